@@ -1,0 +1,50 @@
+cmake_minimum_required(VERSION 3.20)
+project(dem VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# SIMD width is chosen at BUILD time: DEM_NATIVE=ON compiles for the build machine (-march=native,
+# AVX-512 on the target machines); OFF builds portable x86-64 code (SSE2 batches) that runs anywhere.
+option(DEM_NATIVE "Optimise for the build machine (-march=native)" ON)
+option(DEM_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(DEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(DEM_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(xtl REQUIRED)       # Debian's xsimd 8 target links xtl: find it first
+find_package(xsimd REQUIRED)
+find_package(TBB REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+
+add_library(dem_warnings INTERFACE)
+target_compile_options(dem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+                                              -Wno-sign-conversion)
+add_library(dem_arch INTERFACE)
+if(DEM_NATIVE)
+  target_compile_options(dem_arch INTERFACE -march=native)
+endif()
+if(DEM_SANITIZE)
+  target_compile_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                            -fno-sanitize-recover=undefined)
+  target_link_options(dem_arch INTERFACE -fsanitize=address,undefined)
+endif()
+
+add_subdirectory(kernels)
+add_subdirectory(engine)
+add_subdirectory(app)
+
+if(DEM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(DEM_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,52 @@
+#pragma once
+// Uniform cell grid over the domain, cells numbered along the Morton curve. Sized from the sand
+// only (cell >= largest sand diameter + skin); large bodies never enter it. Coordinates are
+// clamped to the grid: clamping is monotone and 1-Lipschitz per axis, so two particles closer
+// than a cell always land in the same or adjacent cells, even outside the box.
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "box.hpp"
+
+namespace dem {
+
+class CellGrid {
+ public:
+  void configure(const Box& box, double min_cell_size);
+
+  std::array<int, 3> coords(double x, double y, double z) const;
+  std::uint32_t rank(int ix, int iy, int iz) const { return rank_[linear(ix, iy, iz)]; }
+  std::uint32_t rank_of(double x, double y, double z) const {
+    const auto c = coords(x, y, z);
+    return rank(c[0], c[1], c[2]);
+  }
+
+  // Bins n particles: afterwards members(r) lists the particles of the cell of Morton rank r,
+  // in increasing index order (a stable counting sort).
+  void bin(const double* x, const double* y, const double* z, std::size_t n);
+  const std::vector<std::uint32_t>& order() const { return order_; }  // particles by cell
+  std::uint32_t begin(std::uint32_t r) const { return start_[r]; }
+  std::uint32_t end(std::uint32_t r) const { return start_[r + 1]; }
+  // After the store has been permuted by order(): members are contiguous index ranges.
+  void mark_sorted();
+
+  std::array<int, 3> dims() const { return {nx_, ny_, nz_}; }
+  double cell_size() const { return cell_; }
+  std::size_t cells() const { return rank_.size(); }
+
+ private:
+  std::size_t linear(int ix, int iy, int iz) const {
+    return (std::size_t(iz) * std::size_t(ny_) + std::size_t(iy)) * std::size_t(nx_) +
+           std::size_t(ix);
+  }
+  Box box_{};
+  double cell_ = 1.0, inv_cell_ = 1.0;
+  int nx_ = 1, ny_ = 1, nz_ = 1;
+  std::vector<std::uint32_t> rank_;   // linear cell -> Morton rank
+  std::vector<std::uint32_t> start_;  // by rank, size cells + 1
+  std::vector<std::uint32_t> order_;
+  std::vector<std::uint32_t> key_;
+};
+
+}  // namespace dem

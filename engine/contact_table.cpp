@@ -1,0 +1,36 @@
+#include "contact_table.hpp"
+
+namespace dem {
+
+void ContactTable::resize(int materials) {
+  if (materials < 1) throw Error("contact table: at least one material");
+  ContactTable t(materials);
+  for (int a = 0; a < std::min(n_, materials); ++a)
+    for (int b = 0; b < std::min(n_, materials); ++b)
+      t.table_[std::size_t(a * materials + b)] = (*this)(a, b);
+  *this = t;
+}
+
+void ContactTable::set(int a, int b, const PairParams& p) {
+  if (a < 0 || b < 0 || a >= n_ || b >= n_)
+    throw Error("contact table: material pair (" + std::to_string(a) + ", " + std::to_string(b) +
+                ") outside the " + std::to_string(n_) + " materials");
+  if (p.stiffness.kn0 < 0 || p.stiffness.ks0 < 0 || p.stiffness.estar < 0 ||
+      p.stiffness.inv_kappa < 0)
+    throw Error("contact table: stiffness parameters must not be negative");
+  if (p.stiffness.kn0 == 0 && p.stiffness.estar == 0)
+    throw Error("contact table: normal stiffness is zero (give kn or E*)");
+  if (p.friction < 0) throw Error("contact table: friction must not be negative");
+  if (p.normal_beta < 0 || p.normal_beta >= 1 || p.shear_beta < 0 || p.shear_beta >= 1)
+    throw Error("contact table: damping ratios must be in [0, 1)");
+  table_[std::size_t(a * n_ + b)] = p;
+  table_[std::size_t(b * n_ + a)] = p;
+}
+
+bool ContactTable::uniform() const {
+  for (const auto& p : table_)
+    if (!(p == table_[0])) return false;
+  return true;
+}
+
+}  // namespace dem

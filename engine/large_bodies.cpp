@@ -1,0 +1,104 @@
+#include "large_bodies.hpp"
+
+#include <algorithm>
+#include <numeric>
+
+#include "kernels/kinematics.hpp"
+
+namespace dem {
+
+std::vector<BodyShear> BodyContacts::carry_history(
+    const std::vector<std::uint32_t>& new_of_old) const {
+  std::vector<BodyShear> out;
+  for (std::size_t e = 0; e < size(); ++e)
+    if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0)
+      out.push_back({new_of_old.empty() ? sand[e] : new_of_old[sand[e]],
+                     body[e],
+                     {shear_x[e], shear_y[e], shear_z[e]}});
+  std::sort(out.begin(), out.end(), [](const BodyShear& a, const BodyShear& b) {
+    return a.sand != b.sand ? a.sand < b.sand : a.body < b.body;
+  });
+  return out;
+}
+
+void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,
+                         const std::vector<LargeBody>& bodies, double skin,
+                         const std::vector<BodyShear>& history) {
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> entries;
+  const auto& order = grid.order();
+  for (std::size_t b = 0; b < bodies.size(); ++b) {
+    const LargeBody& body_b = bodies[b];
+    const double reach = body_b.radius + max_sand_radius + skin;
+    const auto lo = grid.coords(body_b.position.x - reach, body_b.position.y - reach,
+                                body_b.position.z - reach);
+    const auto hi = grid.coords(body_b.position.x + reach, body_b.position.y + reach,
+                                body_b.position.z + reach);
+    for (int cz = lo[2]; cz <= hi[2]; ++cz)
+      for (int cy = lo[1]; cy <= hi[1]; ++cy)
+        for (int cx = lo[0]; cx <= hi[0]; ++cx) {
+          const std::uint32_t r = grid.rank(cx, cy, cz);
+          for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
+            const std::uint32_t q = order[m];
+            const double cut = body_b.radius + s.radius[q] + skin;
+            if (norm2(s.position(q) - body_b.position) < cut * cut)
+              entries.push_back({q, std::uint32_t(b)});
+          }
+        }
+  }
+  std::sort(entries.begin(), entries.end());
+  const std::size_t n = entries.size();
+  sand.resize(n), body.resize(n), touching.assign(n, 0);
+  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+    a->assign(n, 0.0);
+  std::size_t h = 0;
+  for (std::size_t e = 0; e < n; ++e) {
+    sand[e] = entries[e].first, body[e] = entries[e].second;
+    while (h < history.size() &&
+           (history[h].sand < sand[e] || (history[h].sand == sand[e] && history[h].body < body[e])))
+      ++h;
+    if (h < history.size() && history[h].sand == sand[e] && history[h].body == body[e])
+      shear_x[e] = history[h].shear.x, shear_y[e] = history[h].shear.y,
+      shear_z[e] = history[h].shear.z;
+  }
+}
+
+void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
+                           const ParamTable& t, double dt) {
+  for (std::size_t e = 0; e < size(); ++e) {
+    const std::uint32_t p = sand[e];
+    const LargeBody& lb = bodies[body[e]];
+    const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
+                                {s.vx[p], s.vy[p], s.vz[p]},
+                                {s.wx[p], s.wy[p], s.wz[p]},
+                                s.radius[p],
+                                s.inv_mass[p]};
+    const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
+    const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
+    Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
+    const PairOutput<double> out = sphere_sphere_contact(a, b, q, shear, dt);
+    shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
+    force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
+    const double arm_sand = s.radius[p] - out.half_overlap, arm_body = lb.radius - out.half_overlap;
+    torque_x[e] = arm_sand * out.moment.x, torque_y[e] = arm_sand * out.moment.y;
+    torque_z[e] = arm_sand * out.moment.z;
+    body_torque_x[e] = arm_body * out.moment.x, body_torque_y[e] = arm_body * out.moment.y;
+    body_torque_z[e] = arm_body * out.moment.z;
+    touching[e] = out.half_overlap > 0.0;
+  }
+}
+
+void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {
+  for (std::size_t e = 0; e < size(); ++e) {
+    LargeBody& lb = bodies[body[e]];
+    lb.contact_force -= Vec3d{force_x[e], force_y[e], force_z[e]};
+    lb.contact_torque += Vec3d{body_torque_x[e], body_torque_y[e], body_torque_z[e]};
+    lb.sand_contacts += touching[e];
+  }
+}
+
+std::size_t BodyContacts::first_entry_of(std::uint32_t p) const {
+  return std::size_t(std::lower_bound(sand.begin(), sand.end(), p) - sand.begin());
+}
+
+}  // namespace dem

@@ -1,0 +1,69 @@
+#pragma once
+// Large rigid spheres (the rock: ~17x a sand grain, up to 100x). They never enter the sand cell
+// grid: each has its own candidate list of sand particles, found by querying the grid cells
+// under its bounding box, with its own (larger) skin, rebuilt when the body or the sand has
+// moved far enough. Body-wall and body-body contacts are few and evaluated directly.
+#include <cstdint>
+#include <map>
+#include <utility>
+#include <vector>
+
+#include "aligned.hpp"
+#include "cell_grid.hpp"
+#include "kernels/views.hpp"
+#include "particle_store.hpp"
+#include "walls.hpp"
+
+namespace dem {
+
+using BodyId = std::uint32_t;
+
+struct LargeBody {
+  BodyId id = 0;
+  Vec3d position, velocity, spin;
+  double radius = 0, mass = 0, inertia = 0;
+  int material = 0;
+  bool kinematic = false;               // velocity prescribed: contacts do not move it
+  double local_damping = 0.0;           // alpha of the local damping (the rock: 0)
+  Vec3d contact_force, contact_torque;  // resultant of all contacts on it, last evaluation
+  Vec3d force, torque;                  // total used by the integrator (gravity, damping)
+  int sand_contacts = 0;                // sand grains touching it, last evaluation
+  std::vector<Vec3d> wall_shear;        // shear history against each plane
+  // skin bookkeeping
+  Vec3d listed_at;
+  double sand_drift_at_listing = 0.0;
+
+  double inv_mass() const { return kinematic ? 0.0 : 1.0 / mass; }
+};
+
+struct BodyShear {
+  std::uint32_t sand, body;
+  Vec3d shear;
+};
+
+// Sand-body candidate entries, sorted by (sand index, body index).
+class BodyContacts {
+ public:
+  std::size_t size() const { return sand.size(); }
+  std::vector<BodyShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
+  void build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,
+             const std::vector<LargeBody>& bodies, double skin,
+             const std::vector<BodyShear>& history);
+  void compute(const SphereArrays& s, const std::vector<LargeBody>& bodies, const ParamTable& t,
+               double dt);
+  // Adds the reactions on each body (entry order, deterministic).
+  void add_reactions(std::vector<LargeBody>& bodies) const;
+  std::size_t first_entry_of(std::uint32_t p) const;
+
+  std::vector<std::uint32_t> sand, body;
+  std::vector<double> shear_x, shear_y, shear_z;
+  std::vector<double> force_x, force_y, force_z;     // on the sand grain
+  std::vector<double> torque_x, torque_y, torque_z;  // on the sand grain
+  std::vector<double> body_torque_x, body_torque_y, body_torque_z;
+  std::vector<char> touching;
+};
+
+// Body-body shear history, keyed by the ids of the two bodies.
+using BodyPairShear = std::map<std::pair<BodyId, BodyId>, Vec3d>;
+
+}  // namespace dem

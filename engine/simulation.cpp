@@ -1,0 +1,707 @@
+#include "simulation.hpp"
+
+#include <oneapi/tbb/flow_graph.h>
+#include <oneapi/tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+#include <mutex>
+#include <numeric>
+#include <sstream>
+
+#include "kernels/kinematics.hpp"
+#include "kernels/pair_kernels.hpp"
+#include "parallel.hpp"
+
+namespace dem {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+double sign(double v) {
+  return double((v > 0.0) - (v < 0.0));
+}
+// Local (non-viscous) damping: each component reduced by alpha*|F| against the velocity.
+double locally_damped(double f, double v, double alpha) {
+  return f - alpha * std::abs(f) * sign(v);
+}
+Vec3d locally_damped(const Vec3d& f, const Vec3d& v, double alpha) {
+  return {locally_damped(f.x, v.x, alpha), locally_damped(f.y, v.y, alpha),
+          locally_damped(f.z, v.z, alpha)};
+}
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// The task graph of one step.
+struct Simulation::Graph {
+  using Node = tbb::flow::continue_node<tbb::flow::continue_msg>;
+  explicit Graph(int threads) : arena(threads) {}
+  tbb::task_arena arena;
+  std::unique_ptr<tbb::flow::graph> g;
+  std::unique_ptr<tbb::flow::broadcast_node<tbb::flow::continue_msg>> start;
+  std::vector<std::unique_ptr<Node>> nodes;
+  std::mutex error_mutex;
+  std::exception_ptr error;
+
+  template <class F>
+  Node& node(F&& body) {
+    nodes.push_back(std::make_unique<Node>(*g, [this, body](const tbb::flow::continue_msg&) {
+      try {
+        body();
+      } catch (...) {
+        std::lock_guard lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+    }));
+    return *nodes.back();
+  }
+};
+
+Simulation::Simulation(const SimulationConfig& config) : config_(config), table_(config.materials) {
+  if (!(config_.skin > 0.0)) throw Error("simulation: skin must be positive");
+  if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
+  if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
+  if (config_.threads < 1) throw Error("simulation: threads must be at least 1");
+  const Vec3d e = config_.domain.extent();
+  if (!(e.x > 0 && e.y > 0 && e.z > 0)) throw Error("simulation: the domain box has no volume");
+  config_.particle_block = std::max<std::size_t>(64, config_.particle_block);
+  config_.pair_block =
+      std::max<std::size_t>(simd_width(), config_.pair_block / simd_width() * simd_width());
+  set_threads(config_.threads);
+}
+
+Simulation::~Simulation() = default;
+
+void Simulation::set_threads(int threads) {
+  if (threads < 1) throw Error("simulation: threads must be at least 1");
+  config_.threads = threads;
+  graph_ = std::make_unique<Graph>(threads);
+  Graph& G = *graph_;
+  G.arena.execute([&] {
+    G.g = std::make_unique<tbb::flow::graph>();
+    G.start = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*G.g);
+    auto& kick_drift = G.node([this] { this->kick_drift(); });
+    auto& neighbours = G.node([this] { this->neighbours(); });
+    auto& sand_sand = G.node([this] { this->sand_sand(config_.time_step); });
+    auto& sand_walls = G.node([this] { this->sand_walls(config_.time_step); });
+    auto& bodies = G.node([this] { this->body_contacts(config_.time_step); });
+    auto& gather = G.node([this] { this->gather_kick(true); });
+    tbb::flow::make_edge(*G.start, kick_drift);
+    tbb::flow::make_edge(kick_drift, neighbours);
+    for (auto* contact : {&sand_sand, &sand_walls, &bodies}) {
+      tbb::flow::make_edge(neighbours, *contact);
+      tbb::flow::make_edge(*contact, gather);
+    }
+  });
+}
+
+// ---------------------------------------------------------------------------------------------
+// Set-up
+
+void Simulation::set_contact(int a, int b, const PairParams& p) {
+  table_.set(a, b, p);
+  step_checked_ = false;
+  invalidate_forces();
+}
+
+void Simulation::set_contact_table(const ContactTable& t) {
+  table_ = t;
+  step_checked_ = false;
+  invalidate_forces();
+}
+
+ParticleId Simulation::add_sphere(const SphereSpec& s) {
+  if (!(s.radius > 0.0)) throw Error("add_sphere: radius must be positive");
+  if (!(s.density > 0.0)) throw Error("add_sphere: density must be positive");
+  if (s.material < 0 || s.material >= table_.materials())
+    throw Error("add_sphere: unknown material index");
+  if (!(std::isfinite(s.position.x) && std::isfinite(s.position.y) && std::isfinite(s.position.z)))
+    throw Error("add_sphere: position is not finite");
+  const double mass = s.density * 4.0 / 3.0 * M_PI * s.radius * s.radius * s.radius;
+  const ParticleId id = next_id_++;
+  store_.for_each_field([](auto& a) { a.emplace_back(); });
+  const std::size_t i = store_.size() - 1;
+  store_.x[i] = s.position.x, store_.y[i] = s.position.y, store_.z[i] = s.position.z;
+  store_.vx[i] = s.velocity.x, store_.vy[i] = s.velocity.y, store_.vz[i] = s.velocity.z;
+  store_.wx[i] = s.spin.x, store_.wy[i] = s.spin.y, store_.wz[i] = s.spin.z;
+  store_.radius[i] = s.radius;
+  store_.inv_mass[i] = 1.0 / mass;
+  store_.inv_inertia[i] = 1.0 / (0.4 * mass * s.radius * s.radius);
+  store_.material[i] = std::uint16_t(s.material);
+  store_.id[i] = id;
+  index_of_id_.push_back(std::uint32_t(i));
+  ref_x_.push_back(s.position.x), ref_y_.push_back(s.position.y), ref_z_.push_back(s.position.z);
+  if (s.radius > max_sand_radius_) {
+    max_sand_radius_ = s.radius;
+    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+  }
+  lists_valid_ = false;
+  step_checked_ = false;
+  invalidate_forces();
+  return id;
+}
+
+BodyId Simulation::add_large_sphere(const LargeSphereSpec& s) {
+  if (!(s.radius > 0.0)) throw Error("add_large_sphere: radius must be positive");
+  if (!(s.mass > 0.0)) throw Error("add_large_sphere: mass must be positive");
+  if (s.material < 0 || s.material >= table_.materials())
+    throw Error("add_large_sphere: unknown material index");
+  LargeBody b;
+  b.id = next_body_id_++;
+  b.position = s.position, b.velocity = s.velocity, b.spin = s.spin;
+  b.radius = s.radius, b.mass = s.mass, b.inertia = 0.4 * s.mass * s.radius * s.radius;
+  b.material = s.material, b.kinematic = s.kinematic, b.local_damping = s.local_damping;
+  b.wall_shear.assign(planes_.size(), Vec3d{});
+  bodies_.push_back(b);
+  lists_valid_ = false;
+  step_checked_ = false;
+  invalidate_forces();
+  return b.id;
+}
+
+void Simulation::remove_large_body(BodyId id) {
+  const auto it =
+      std::find_if(bodies_.begin(), bodies_.end(), [&](const LargeBody& b) { return b.id == id; });
+  if (it == bodies_.end()) throw Error("remove_large_body: no body with id " + std::to_string(id));
+  bodies_.erase(it);
+  for (auto p = body_pair_shear_.begin(); p != body_pair_shear_.end();)
+    p = (p->first.first == id || p->first.second == id) ? body_pair_shear_.erase(p) : std::next(p);
+  body_contacts_ = BodyContacts{};
+  lists_valid_ = false;
+  invalidate_forces();
+}
+
+std::size_t Simulation::add_plane(const Plane& p) {
+  const double len = std::sqrt(norm2(p.normal));
+  if (!(len > 0.0)) throw Error("add_plane: the normal has zero length");
+  if (p.material < 0 || p.material >= table_.materials())
+    throw Error("add_plane: unknown material index");
+  Plane q = p;
+  q.normal = (1.0 / len) * p.normal;
+  planes_.push_back(q);
+  wall_reaction_.assign(planes_.size(), Vec3d{});
+  for (auto& b : bodies_) b.wall_shear.resize(planes_.size());
+  lists_valid_ = false;
+  step_checked_ = false;
+  invalidate_forces();
+  return planes_.size() - 1;
+}
+
+void Simulation::add_box_walls(const Box& box, bool open_top, int material) {
+  for (const Plane& p : box_walls(box, open_top, material)) add_plane(p);
+}
+
+void Simulation::set_time_step(double dt) {
+  if (!(dt > 0.0)) throw Error("set_time_step: the time step must be positive");
+  config_.time_step = dt;
+  step_checked_ = false;
+}
+
+void Simulation::add_observer(std::uint64_t every, Observer f) {
+  if (every == 0) throw Error("add_observer: interval must be at least one step");
+  observers_.emplace_back(every, std::move(f));
+}
+
+std::size_t Simulation::index_of(ParticleId id) const {
+  if (id >= index_of_id_.size()) throw Error("no particle with id " + std::to_string(id));
+  return index_of_id_[id];
+}
+
+void Simulation::set_velocity(ParticleId id, const Vec3d& v) {
+  const std::size_t i = index_of(id);
+  store_.vx[i] = v.x, store_.vy[i] = v.y, store_.vz[i] = v.z;
+  invalidate_forces();
+}
+
+void Simulation::set_angular_velocity(ParticleId id, const Vec3d& w) {
+  const std::size_t i = index_of(id);
+  store_.wx[i] = w.x, store_.wy[i] = w.y, store_.wz[i] = w.z;
+  invalidate_forces();
+}
+
+const LargeBody& Simulation::body(BodyId id) const {
+  for (const auto& b : bodies_)
+    if (b.id == id) return b;
+  throw Error("no large body with id " + std::to_string(id));
+}
+
+void Simulation::set_body_velocity(BodyId id, const Vec3d& v) {
+  for (auto& b : bodies_)
+    if (b.id == id) {
+      b.velocity = v;
+      invalidate_forces();
+      return;
+    }
+  throw Error("no large body with id " + std::to_string(id));
+}
+
+Vec3d Simulation::wall_force(std::size_t wall) const {
+  if (wall >= wall_reaction_.size()) throw Error("wall_force: no wall " + std::to_string(wall));
+  Vec3d f = wall_reaction_[wall];
+  return f;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Time-step estimate: the fastest single-contact oscillation, sqrt(m/k) with k the stiffest
+// contact a particle can have (any partner material; rotation counts as 2.5 ks/m since
+// I = 2/5 m r^2). Multiple contacts shorten it, hence the safety factor.
+
+double Simulation::critical_time_step() const {
+  const int nm = table_.materials();
+  double best = INFINITY;
+  auto stiffest = [&](int mat, double r) {
+    double k = 0.0;
+    for (int q = 0; q < nm; ++q) {
+      const PairParams& p = table_(mat, q);
+      const double deform_ball = M_PI * r * p.stiffness.estar / 2.0;  // rbar = r, L = 2r
+      const double deform_wall = M_PI * r * p.stiffness.estar;        // rbar = r, L = r
+      const double kn = p.stiffness.kn0 + std::max(deform_ball, deform_wall);
+      const double ks =
+          p.stiffness.ks0 + std::max(deform_ball, deform_wall) * p.stiffness.inv_kappa;
+      k = std::max({k, kn, 2.5 * ks});
+    }
+    return k;
+  };
+  for (std::size_t i = 0; i < store_.size(); ++i) {
+    const double k = stiffest(store_.material[i], store_.radius[i]);
+    if (k > 0.0) best = std::min(best, std::sqrt(store_.mass(i) / k));
+  }
+  for (const auto& b : bodies_) {
+    const double k = stiffest(b.material, b.radius);
+    if (k > 0.0 && !b.kinematic) best = std::min(best, std::sqrt(b.mass / k));
+  }
+  return best;
+}
+
+void Simulation::check_time_step() const {
+  const double crit = critical_time_step();
+  const double allowed = config_.time_step_safety * crit;
+  if (config_.time_step > allowed && !config_.allow_unstable_time_step) {
+    std::ostringstream m;
+    m << "time step " << config_.time_step
+      << " s is above the stability limit: the critical estimate is " << crit
+      << " s (sqrt(m/k) of the lightest, stiffest contact) and the safety factor "
+      << config_.time_step_safety << " allows at most " << allowed
+      << " s; lower the time step, soften the contacts, or force it (allow_unstable_time_step)";
+    throw Error(m.str());
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Running
+
+void Simulation::ensure_ready() {
+  if (store_.size() == 0 && bodies_.empty())
+    throw Error("simulation: nothing to simulate (no particles)");
+  if (!step_checked_) {
+    check_time_step();
+    step_checked_ = true;
+  }
+  if (store_.size() > 0 && max_sand_radius_ > 0.0 && grid_.cells() == 0)
+    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+  graph_->arena.execute([&] {
+    if (!lists_valid_) rebuild(config_.ordering);
+    if (!forces_valid_) evaluate_initial_forces();
+  });
+}
+
+void Simulation::evaluate_initial_forces() {
+  // Forces at the current state without advancing the shear springs (dt = 0).
+  sand_sand(0.0);
+  sand_walls(0.0);
+  body_contacts(0.0);
+  gather_kick(false);
+  forces_valid_ = true;
+}
+
+void Simulation::step(std::uint64_t n) {
+  ensure_ready();
+  for (std::uint64_t s = 0; s < n; ++s) {
+    Graph& G = *graph_;
+    G.arena.execute([&] {
+      G.start->try_put(tbb::flow::continue_msg());
+      G.g->wait_for_all();
+    });
+    if (G.error) {
+      std::exception_ptr e = G.error;
+      G.error = nullptr;
+      lists_valid_ = forces_valid_ = false;
+      std::rethrow_exception(e);
+    }
+    time_ += config_.time_step;
+    ++steps_;
+    check_finite();
+    notify_observers();
+  }
+}
+
+void Simulation::rebuild_now(Ordering ordering) {
+  ensure_ready();
+  graph_->arena.execute([&] { rebuild(ordering); });
+}
+
+void Simulation::notify_observers() {
+  for (auto& [every, f] : observers_)
+    if (steps_ % every == 0) f(*this);
+}
+
+void Simulation::check_finite() const {
+  // A cheap guard: position, velocity and spin are checked in the gather of every block.
+  for (std::size_t i = 0; i < store_.size(); ++i) {
+    const double s = store_.x[i] + store_.y[i] + store_.z[i] + store_.vx[i] + store_.vy[i] +
+                     store_.vz[i] + store_.wx[i] + store_.wy[i] + store_.wz[i];
+    if (!std::isfinite(s)) {
+      std::ostringstream m;
+      m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
+        << " has a non-finite position or velocity; likely cause: the time step is too large for "
+           "the "
+           "contact stiffness (critical estimate "
+        << critical_time_step() << " s, step " << config_.time_step
+        << " s) or particles were created overlapping";
+      throw Error(m.str());
+    }
+  }
+  for (const auto& b : bodies_)
+    if (!std::isfinite(b.position.x + b.position.y + b.position.z + b.velocity.x + b.velocity.y +
+                       b.velocity.z))
+      throw Error("unstable: at step " + std::to_string(steps_) + " large body " +
+                  std::to_string(b.id) +
+                  " has a non-finite position or velocity (time step or stiffness)");
+}
+
+void Simulation::kick_drift() {
+  const auto t0 = Clock::now();
+  const double dt = config_.time_step, half = 0.5 * dt;
+  ParticleStore& s = store_;
+  block_drift2_.assign(block_count(s.size(), config_.particle_block), 0.0);
+  for_blocks(s.size(), config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    double drift2 = 0.0;
+    for (std::size_t i = p0; i < p1; ++i) {
+      const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
+      s.vx[i] += s.fx[i] * im, s.vy[i] += s.fy[i] * im, s.vz[i] += s.fz[i] * im;  // v(t+dt/2)
+      s.wx[i] += s.tx[i] * ii, s.wy[i] += s.ty[i] * ii, s.wz[i] += s.tz[i] * ii;
+      s.x[i] += s.vx[i] * dt, s.y[i] += s.vy[i] * dt, s.z[i] += s.vz[i] * dt;  // x(t+dt)
+      const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
+      drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
+    }
+    block_drift2_[b] = drift2;
+  });
+  for (auto& b : bodies_) {
+    if (!b.kinematic) {
+      b.velocity += (half / b.mass) * b.force;
+      b.spin += (half / b.inertia) * b.torque;
+    }
+    b.position += dt * b.velocity;
+  }
+  times_.integrate += seconds_since(t0);
+}
+
+bool Simulation::body_lists_stale() const {
+  for (const auto& b : bodies_)
+    if (std::sqrt(norm2(b.position - b.listed_at)) + sand_drift_ + b.sand_drift_at_listing >=
+        config_.body_skin)
+      return true;
+  return false;
+}
+
+void Simulation::neighbours() {
+  const auto t0 = Clock::now();
+  const double max2 =
+      block_drift2_.empty() ? 0.0 : *std::max_element(block_drift2_.begin(), block_drift2_.end());
+  sand_drift_ = std::sqrt(max2);
+  if (2.0 * sand_drift_ > config_.skin)
+    rebuild(config_.ordering);
+  else if (body_lists_stale())
+    rebuild_body_lists({});
+  times_.neighbours += seconds_since(t0);
+}
+
+void Simulation::rebuild(Ordering ordering) {
+  ParticleStore& s = store_;
+  const std::size_t n = s.size();
+  std::vector<std::uint32_t> new_of_old(n);
+  if (n > 0) {
+    grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);
+    std::vector<std::uint32_t> old_of_new(n);
+    if (ordering == Ordering::morton)
+      old_of_new = grid_.order();
+    else if (ordering == Ordering::reversed)
+      for (std::size_t k = 0; k < n; ++k) old_of_new[k] = std::uint32_t(n - 1 - k);
+    else
+      std::iota(old_of_new.begin(), old_of_new.end(), 0u);
+    for (std::size_t k = 0; k < n; ++k) new_of_old[old_of_new[k]] = std::uint32_t(k);
+    const auto pair_history = pairs_.carry_history(new_of_old);
+    const auto wall_history = wall_contacts_.carry_history(new_of_old);
+    const auto body_history = body_contacts_.carry_history(new_of_old);
+    if (ordering != Ordering::none) {
+      AlignedVector<double> scratch_d(n);
+      AlignedVector<std::uint16_t> scratch_m(n);
+      AlignedVector<ParticleId> scratch_i(n);
+      auto permute = [&](auto& field, auto& scratch) {
+        for_blocks(n, 8192, [&](std::size_t, std::size_t k0, std::size_t k1) {
+          for (std::size_t k = k0; k < k1; ++k) scratch[k] = field[old_of_new[k]];
+        });
+        field.swap(scratch);
+      };
+      s.for_each_field([&](auto& field) {
+        using V = typename std::decay_t<decltype(field)>::value_type;
+        if constexpr (std::is_same_v<V, double>)
+          permute(field, scratch_d);
+        else if constexpr (std::is_same_v<V, std::uint16_t>)
+          permute(field, scratch_m);
+        else
+          permute(field, scratch_i);
+      });
+      for (std::size_t k = 0; k < n; ++k) index_of_id_[s.id[k]] = std::uint32_t(k);
+      if (ordering == Ordering::morton)
+        grid_.mark_sorted();
+      else
+        grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);
+    }
+    pairs_.build(grid_, s, config_.skin, pair_history, config_.particle_block);
+    wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
+    ref_x_ = s.x, ref_y_ = s.y, ref_z_ = s.z;
+    sand_drift_ = 0.0;
+    body_contacts_ = BodyContacts{};
+    for (auto& b : bodies_) b.sand_drift_at_listing = 0.0;
+    // body histories were carried in new indices: rebuild the lists with them
+    for (auto& b : bodies_) b.listed_at = b.position;
+    body_contacts_.build(grid_, s, max_sand_radius_, bodies_, config_.body_skin, body_history);
+  }
+  ++rebuilds_;
+  lists_valid_ = true;
+}
+
+void Simulation::rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old) {
+  const auto history = body_contacts_.carry_history(new_of_old);
+  for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = sand_drift_;
+  body_contacts_.build(grid_, store_, max_sand_radius_, bodies_, config_.body_skin, history);
+  ++body_rebuilds_;
+}
+
+SphereArrays Simulation::sphere_arrays() const {
+  const ParticleStore& s = store_;
+  return {s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
+          s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
+          s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+}
+
+ParamTable Simulation::param_table() const {
+  return {table_.materials(), table_.data(), table_.uniform()};
+}
+
+void Simulation::sand_sand(double dt) {
+  const auto t0 = Clock::now();
+  const SphereArrays s = sphere_arrays();
+  const PairArrays p = pairs_.arrays();
+  const ParamTable t = param_table();
+  const KernelKind kind = config_.kernel;
+  for_blocks(p.count, config_.pair_block, [&](std::size_t, std::size_t k0, std::size_t k1) {
+    pair_forces(kind, s, p, t, dt, k0, k1);
+  });
+  times_.sand_sand += seconds_since(t0);
+}
+
+void Simulation::sand_walls(double dt) {
+  const auto t0 = Clock::now();
+  wall_contacts_.compute(sphere_arrays(), planes_, param_table(), dt, 4096);
+  wall_contacts_.wall_reactions(wall_reaction_);
+  times_.walls += seconds_since(t0);
+}
+
+void Simulation::body_contacts(double dt) {
+  const auto t0 = Clock::now();
+  const ParamTable t = param_table();
+  body_contacts_.compute(sphere_arrays(), bodies_, t, dt);
+  for (auto& b : bodies_) b.contact_force = {}, b.contact_torque = {}, b.sand_contacts = 0;
+  body_contacts_.add_reactions(bodies_);
+  // body-wall
+  for (auto& b : bodies_) {
+    const SphereState<double> a{b.position, b.velocity, b.spin, b.radius,
+                                b.kinematic ? 1e-300 : 1.0 / b.mass};
+    for (std::size_t w = 0; w < planes_.size(); ++w) {
+      const Plane& pl = planes_[w];
+      const PairOutput<double> out = sphere_plane_contact(
+          a, pl.point, pl.normal, params_of(table_(b.material, pl.material)), b.wall_shear[w], dt);
+      b.contact_force += out.force;
+      b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+      wall_reaction_[w] -= out.force;
+    }
+  }
+  // body-body
+  for (std::size_t i = 0; i < bodies_.size(); ++i)
+    for (std::size_t j = i + 1; j < bodies_.size(); ++j) {
+      LargeBody &a = bodies_[i], &b = bodies_[j];
+      const double reach = a.radius + b.radius;
+      if (norm2(b.position - a.position) >= reach * reach) {
+        body_pair_shear_.erase({a.id, b.id});
+        continue;
+      }
+      Vec3d& shear = body_pair_shear_[{a.id, b.id}];
+      const PairOutput<double> out = sphere_sphere_contact(
+          SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},
+          SphereState<double>{b.position, b.velocity, b.spin, b.radius, b.inv_mass()},
+          params_of(table_(a.material, b.material)), shear, dt);
+      a.contact_force += out.force, b.contact_force -= out.force;
+      a.contact_torque += (a.radius - out.half_overlap) * out.moment;
+      b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+    }
+  times_.bodies += seconds_since(t0);
+}
+
+void Simulation::gather_kick(bool kick) {
+  const auto t0 = Clock::now();
+  ParticleStore& s = store_;
+  const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
+  const Vec3d g = config_.gravity;
+  const SandPairs& P = pairs_;
+  const WallContacts& W = wall_contacts_;
+  const BodyContacts& B = body_contacts_;
+  for_blocks(s.size(), config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    std::size_t we = W.first_entry_of(std::uint32_t(p0)), be = B.first_entry_of(std::uint32_t(p0));
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double r = s.radius[p];
+      Vec3d f{}, t{};
+      for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
+        f += Vec3d{P.force_x[k], P.force_y[k], P.force_z[k]};
+        t += (r - P.half_overlap[k]) * Vec3d{P.moment_x[k], P.moment_y[k], P.moment_z[k]};
+      }
+      for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
+        const std::size_t k = P.col_pair(c);
+        f -= Vec3d{P.force_x[k], P.force_y[k], P.force_z[k]};
+        t += (r - P.half_overlap[k]) * Vec3d{P.moment_x[k], P.moment_y[k], P.moment_z[k]};
+      }
+      for (; we < W.size() && W.particle[we] == p; ++we) {
+        f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
+        t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
+      }
+      for (; be < B.size() && B.sand[be] == p; ++be) {
+        f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
+        t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
+      }
+      f += (1.0 / s.inv_mass[p]) * g;
+      const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
+      if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
+      s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
+      s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
+      const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
+      s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
+      s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
+    }
+  });
+  integrate_bodies_second_half(kick);
+  times_.gather += seconds_since(t0);
+}
+
+void Simulation::integrate_bodies_second_half(bool kick) {
+  const double half = kick ? 0.5 * config_.time_step : 0.0;
+  for (auto& b : bodies_) {
+    if (b.kinematic) {
+      b.force = b.contact_force, b.torque = b.contact_torque;
+      continue;
+    }
+    Vec3d f = b.contact_force + b.mass * config_.gravity, t = b.contact_torque;
+    if (b.local_damping > 0.0)
+      f = locally_damped(f, b.velocity, b.local_damping),
+      t = locally_damped(t, b.spin, b.local_damping);
+    b.force = f, b.torque = t;
+    b.velocity += (half / b.mass) * f;
+    b.spin += (half / b.inertia) * t;
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Diagnostics (not on the hot path)
+
+std::size_t Simulation::sand_contacts() const {
+  std::size_t c = 0;
+  for (std::size_t k = 0; k < pairs_.size(); ++k) c += pairs_.half_overlap[k] > 0.0;
+  return c;
+}
+
+double Simulation::coordination_number() const {
+  return store_.size() == 0 ? 0.0 : 2.0 * double(sand_contacts()) / double(store_.size());
+}
+
+Energies Simulation::energies() const {
+  Energies e;
+  const ParticleStore& s = store_;
+  const Vec3d g = config_.gravity;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double m = s.mass(i), I = 1.0 / s.inv_inertia[i];
+    e.kinetic_sand += 0.5 * m * norm2(s.velocity(i)) + 0.5 * I * norm2(s.angular_velocity(i));
+    e.gravitational -= m * dot(g, s.position(i));
+  }
+  for (const auto& b : bodies_) {
+    e.kinetic_bodies += 0.5 * b.mass * norm2(b.velocity) + 0.5 * b.inertia * norm2(b.spin);
+    if (!b.kinematic) e.gravitational -= b.mass * dot(g, b.position);
+  }
+  auto spring_energy = [](double kn, double ks, double overlap, const Vec3d& shear) {
+    if (overlap <= 0.0) return 0.0;
+    return 0.5 * kn * overlap * overlap + (ks > 0.0 ? 0.5 * norm2(shear) / ks : 0.0);
+  };
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    const std::size_t i = pairs_.i[k], j = pairs_.j[k];
+    const double ri = s.radius[i], rj = s.radius[j];
+    const double g_ = ri + rj - std::sqrt(norm2(s.position(j) - s.position(i)));
+    double kn, ks;
+    pair_stiffness(table_(s.material[i], s.material[j]).stiffness, std::min(ri, rj), ri + rj, kn,
+                   ks);
+    e.elastic +=
+        spring_energy(kn, ks, g_, {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]});
+  }
+  for (std::size_t w = 0; w < wall_contacts_.size(); ++w) {
+    const std::size_t i = wall_contacts_.particle[w];
+    const Plane& pl = planes_[wall_contacts_.wall[w]];
+    const double r = s.radius[i], g_ = r - dot(s.position(i) - pl.point, pl.normal);
+    double kn, ks;
+    pair_stiffness(table_(s.material[i], pl.material).stiffness, r, r, kn, ks);
+    e.elastic += spring_energy(
+        kn, ks, g_,
+        {wall_contacts_.shear_x[w], wall_contacts_.shear_y[w], wall_contacts_.shear_z[w]});
+  }
+  for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
+    const std::size_t i = body_contacts_.sand[q];
+    const LargeBody& b = bodies_[body_contacts_.body[q]];
+    const double r = s.radius[i], g_ = r + b.radius - std::sqrt(norm2(b.position - s.position(i)));
+    double kn, ks;
+    pair_stiffness(table_(s.material[i], b.material).stiffness, std::min(r, b.radius), r + b.radius,
+                   kn, ks);
+    e.elastic += spring_energy(
+        kn, ks, g_,
+        {body_contacts_.shear_x[q], body_contacts_.shear_y[q], body_contacts_.shear_z[q]});
+  }
+  return e;
+}
+
+OverlapSet Simulation::overlaps() const {
+  OverlapSet o;
+  const ParticleStore& s = store_;
+  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+    const std::size_t i = pairs_.i[k], j = pairs_.j[k];
+    const double reach = s.radius[i] + s.radius[j];
+    if (norm2(s.position(j) - s.position(i)) < reach * reach)
+      o.sand_sand.emplace_back(std::min(s.id[i], s.id[j]), std::max(s.id[i], s.id[j]));
+  }
+  for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
+    const std::size_t i = body_contacts_.sand[q];
+    const LargeBody& b = bodies_[body_contacts_.body[q]];
+    const double reach = s.radius[i] + b.radius;
+    if (norm2(b.position - s.position(i)) < reach * reach) o.sand_body.emplace_back(s.id[i], b.id);
+  }
+  std::sort(o.sand_sand.begin(), o.sand_sand.end());
+  std::sort(o.sand_body.begin(), o.sand_body.end());
+  return o;
+}
+
+std::size_t Simulation::memory_bytes() const {
+  const std::size_t n = store_.size(), np = pairs_.size();
+  return n * (18 * sizeof(double) + sizeof(std::uint16_t) + 2 * sizeof(ParticleId) +
+              3 * sizeof(double)) +
+         np * (2 * 4 + 10 * 8 + 2 * 4) + wall_contacts_.size() * (6 + 9 * 8) + grid_.cells() * 8;
+}
+
+}  // namespace dem

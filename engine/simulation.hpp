@@ -1,0 +1,189 @@
+#pragma once
+// The engine's public API: add spheres, walls and large bodies, step, read forces, observe.
+//
+// One time step (velocity Verlet, kick-drift-kick), as a oneTBB flow graph:
+//
+//   kick_drift ──> neighbours ──┬─> sand_sand ──┬──> gather_kick
+//   (v += F dt/2m,  (skin check, ├─> sand_wall ──┤   (sum per particle in a fixed order,
+//    x += v dt)      rebuild)    └─> bodies ─────┘    gravity, local damping, v += F dt/2m)
+//
+// Contact forces use x(t+dt) and v(t+dt/2): the shear increment ks*vt*dt is the exact relative
+// tangential displacement of the step. Every sum has a fixed order (per-pair outputs gathered
+// by particle), so the state is bitwise the same for any thread count.
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "box.hpp"
+#include "cell_grid.hpp"
+#include "contact_table.hpp"
+#include "large_bodies.hpp"
+#include "particle_store.hpp"
+#include "sand_pairs.hpp"
+#include "walls.hpp"
+
+namespace dem {
+
+enum class Ordering {
+  morton,
+  none,
+  reversed
+};  // reversed: a test hook that turns every pair round
+
+struct SimulationConfig {
+  Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
+  Vec3d gravity{0.0, 0.0, -9.8};
+  double time_step = 1e-5;                // s
+  double skin = 0.02;                     // Verlet skin of the sand pair lists, m
+  double body_skin = 0.1;                 // skin of the large-body candidate lists, m
+  double local_damping = 0.0;             // alpha for sand (translation and rotation)
+  double time_step_safety = 0.2;          // dt must be <= safety * critical estimate ...
+  bool allow_unstable_time_step = false;  // ... unless this is set
+  int threads = 1;
+  KernelKind kernel = KernelKind::simd;
+  Ordering ordering = Ordering::morton;
+  int materials = 1;
+  std::size_t particle_block = 2048;  // particles per task
+  std::size_t pair_block = 8192;      // pairs per task
+};
+
+struct SphereSpec {
+  Vec3d position, velocity{}, spin{};
+  double radius = 0.0, density = 0.0;
+  int material = 0;
+};
+
+struct LargeSphereSpec {
+  Vec3d position, velocity{}, spin{};
+  double radius = 0.0, mass = 0.0;
+  int material = 0;
+  bool kinematic = false;
+  double local_damping = 0.0;
+};
+
+struct PhaseTimes {  // seconds of busy time per phase, summed over steps
+  double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
+};
+
+struct Energies {  // J
+  double kinetic_sand = 0, kinetic_bodies = 0, gravitational = 0, elastic = 0;
+  double total() const { return kinetic_sand + kinetic_bodies + gravitational + elastic; }
+};
+
+struct OverlapSet {  // for checks against brute force: ids, first < second
+  std::vector<std::pair<ParticleId, ParticleId>> sand_sand;
+  std::vector<std::pair<ParticleId, BodyId>> sand_body;
+};
+
+class Simulation {
+ public:
+  explicit Simulation(const SimulationConfig& config);
+  ~Simulation();
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  // --- set-up
+  void set_contact(int material_a, int material_b, const PairParams& p);
+  ParticleId add_sphere(const SphereSpec& s);
+  BodyId add_large_sphere(const LargeSphereSpec& s);
+  void remove_large_body(BodyId id);
+  std::size_t add_plane(const Plane& p);  // returns the wall index
+  void add_box_walls(const Box& box, bool open_top, int material = 0);
+  void set_threads(int threads);
+  void set_kernel(KernelKind k) { config_.kernel = k; }
+  void set_time_step(double dt);
+  void set_local_damping(double alpha) { config_.local_damping = alpha; }
+  void set_gravity(const Vec3d& g) {
+    config_.gravity = g;
+    invalidate_forces();
+  }
+  void set_contact_table(const ContactTable& t);
+
+  // --- running
+  void step(std::uint64_t n = 1);
+  void rebuild_now(Ordering ordering);  // forced neighbour rebuild (with this ordering)
+  using Observer = std::function<void(const Simulation&)>;
+  void add_observer(std::uint64_t every, Observer f);
+
+  // --- reading
+  const SimulationConfig& config() const { return config_; }
+  double time() const { return time_; }
+  std::uint64_t steps() const { return steps_; }
+  std::uint64_t rebuilds() const { return rebuilds_; }
+  std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
+  std::size_t particle_count() const { return store_.size(); }
+  const ParticleStore& particles() const { return store_; }  // indices valid until the next step
+  std::size_t index_of(ParticleId id) const;
+  Vec3d position(ParticleId id) const { return store_.position(index_of(id)); }
+  Vec3d velocity(ParticleId id) const { return store_.velocity(index_of(id)); }
+  Vec3d angular_velocity(ParticleId id) const { return store_.angular_velocity(index_of(id)); }
+  Vec3d force(ParticleId id) const { return store_.force(index_of(id)); }
+  void set_velocity(ParticleId id, const Vec3d& v);
+  void set_angular_velocity(ParticleId id, const Vec3d& w);
+  const std::vector<LargeBody>& bodies() const { return bodies_; }
+  const LargeBody& body(BodyId id) const;
+  void set_body_velocity(BodyId id, const Vec3d& v);
+  const std::vector<Plane>& walls() const { return planes_; }
+  Vec3d wall_force(std::size_t wall) const;  // force of the sand on the wall, last evaluation
+  double critical_time_step() const;         // estimate without the safety factor
+  std::size_t pair_count() const { return pairs_.size(); }
+  double cell_size() const { return grid_.cell_size(); }
+  std::size_t sand_contacts() const;   // touching sand-sand pairs
+  double coordination_number() const;  // mean sand-sand contacts per particle
+  Energies energies() const;
+  OverlapSet overlaps() const;  // touching pairs from the candidate lists
+  const PhaseTimes& phase_times() const { return times_; }
+  void reset_phase_times() { times_ = {}; }
+  std::size_t memory_bytes() const;  // engine arrays, approximate
+
+ private:
+  struct Graph;
+  void invalidate_forces() { forces_valid_ = false; }
+  void ensure_ready();
+  void check_time_step() const;
+  void evaluate_initial_forces();
+  void kick_drift();
+  void neighbours();
+  void rebuild(Ordering ordering);
+  void rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old);
+  bool body_lists_stale() const;
+  void sand_sand(double dt);
+  void sand_walls(double dt);
+  void body_contacts(double dt);
+  void gather_kick(bool kick);
+  void integrate_bodies_second_half(bool kick);
+  SphereArrays sphere_arrays() const;
+  ParamTable param_table() const;
+  void notify_observers();
+  void check_finite() const;
+
+  SimulationConfig config_;
+  ContactTable table_;
+  ParticleStore store_;
+  std::vector<std::uint32_t> index_of_id_;
+  ParticleId next_id_ = 0;
+  BodyId next_body_id_ = 0;
+  CellGrid grid_;
+  SandPairs pairs_;
+  WallContacts wall_contacts_;
+  BodyContacts body_contacts_;
+  BodyPairShear body_pair_shear_;
+  std::vector<Plane> planes_;
+  std::vector<Vec3d> wall_reaction_;
+  std::vector<LargeBody> bodies_;
+  AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
+  std::vector<double> block_drift2_;             // max squared drift per particle block
+  double sand_drift_ = 0.0;                      // max drift since the last rebuild, m
+  double max_sand_radius_ = 0.0;
+  bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
+  double time_ = 0.0;
+  std::uint64_t steps_ = 0, rebuilds_ = 0, body_rebuilds_ = 0;
+  PhaseTimes times_;
+  std::vector<std::pair<std::uint64_t, Observer>> observers_;
+  std::unique_ptr<Graph> graph_;
+};
+
+}  // namespace dem

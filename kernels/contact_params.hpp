@@ -1,0 +1,26 @@
+#pragma once
+// Parameters of the linear law for one pair of materials (SI units).
+#include "contact_law.hpp"
+
+namespace dem {
+
+struct PairParams {
+  StiffnessRule<double> stiffness{0.0, 0.0, 0.0, 0.0};
+  double friction = 0.5;     // Coulomb coefficient mu
+  double normal_beta = 0.0;  // critical damping ratio of the normal dashpot
+  double shear_beta = 0.0;   // critical damping ratio of the shear dashpot
+
+  // PFC deformability rule: kn = pi rbar^2 E*/L, ks = kn/kappa.
+  static PairParams deformability(double estar, double kappa, double mu, double beta_n = 0.0,
+                                  double beta_s = 0.0) {
+    return {{0.0, 0.0, estar, 1.0 / kappa}, mu, beta_n, beta_s};
+  }
+  // Stiffnesses given directly (the peers' scripts: kn = 2e6, ks = 2e5 N/m).
+  static PairParams given(double kn, double ks, double mu, double beta_n = 0.0,
+                          double beta_s = 0.0) {
+    return {{kn, ks, 0.0, 0.0}, mu, beta_n, beta_s};
+  }
+  bool operator==(const PairParams&) const = default;
+};
+
+}  // namespace dem

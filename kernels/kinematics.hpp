@@ -1,0 +1,79 @@
+#pragma once
+// Geometry and relative motion of the three contact types, templated on the number type.
+// Each returns the ContactPoint the law needs plus the lever arms for the torques.
+#include "contact_law.hpp"
+#include "contact_params.hpp"
+
+namespace dem {
+
+template <class T>
+struct SphereState {
+  Vec3<T> position, velocity, spin;
+  T radius, inv_mass;
+};
+
+template <class T>
+struct ParamsOf {  // PairParams with every member broadcast/gathered to T
+  StiffnessRule<T> stiffness;
+  T friction, normal_beta, shear_beta;
+};
+inline ParamsOf<double> params_of(const PairParams& p) {
+  return {p.stiffness, p.friction, p.normal_beta, p.shear_beta};
+}
+
+// What a pair kernel stores per contact: the force on the first body, the moment direction
+// n x Fs (torque on either body = its arm * moment) and half the overlap (arm = r - g/2).
+template <class T>
+struct PairOutput {
+  Vec3<T> force;
+  Vec3<T> moment;
+  T half_overlap;
+};
+
+// Ball-ball. Contact point in the middle of the overlap: arm_a = ra - g/2 along n (a -> b).
+template <class T>
+inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a, const SphereState<T>& b,
+                                           const ParamsOf<T>& p, Vec3<T>& shear_spring,
+                                           const T& dt) {
+  const Vec3<T> branch = b.position - a.position;
+  const T distance = simd::max(simd::sqrt(norm2(branch)), T(1e-300));
+  const Vec3<T> n = (T(1.0) / distance) * branch;
+  const T overlap = a.radius + b.radius - distance;  // g = r1 + r2 - d
+  const T half = T(0.5) * overlap;
+  const T arm_a = a.radius - half, arm_b = b.radius - half;
+  // v_c = v + w x (contact point - centre)
+  const Vec3<T> va = a.velocity + cross(a.spin, arm_a * n);
+  const Vec3<T> vb = b.velocity - cross(b.spin, arm_b * n);
+  T kn, ks;
+  pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
+  const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
+  const ContactCoefficients<T> k{kn, ks, p.friction,
+                                 dashpot_coefficient(p.normal_beta, contact_mass, kn),
+                                 dashpot_coefficient(p.shear_beta, contact_mass, ks)};
+  const ContactForce<T> f =
+      linear_contact(ContactPoint<T>{n, overlap, vb - va}, k, shear_spring, dt);
+  return {f.force, cross(n, f.shear), half};
+}
+
+// Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
+template <class T>
+inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>& plane_point,
+                                          const Vec3<T>& plane_normal, const ParamsOf<T>& p,
+                                          Vec3<T>& shear_spring, const T& dt) {
+  const T distance = dot(a.position - plane_point, plane_normal);
+  const T overlap = a.radius - distance;  // g = r - signed distance
+  const T half = T(0.5) * overlap;
+  const Vec3<T> n = -plane_normal;  // self -> wall
+  const T arm = a.radius - half;
+  const Vec3<T> va = a.velocity + cross(a.spin, arm * n);
+  T kn, ks;
+  pair_stiffness(p.stiffness, a.radius, a.radius, kn, ks);
+  const T contact_mass = T(1.0) / a.inv_mass;  // m_c = m against a wall
+  const ContactCoefficients<T> k{kn, ks, p.friction,
+                                 dashpot_coefficient(p.normal_beta, contact_mass, kn),
+                                 dashpot_coefficient(p.shear_beta, contact_mass, ks)};
+  const ContactForce<T> f = linear_contact(ContactPoint<T>{n, overlap, -va}, k, shear_spring, dt);
+  return {f.force, cross(n, f.shear), half};
+}
+
+}  // namespace dem

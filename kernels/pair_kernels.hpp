@@ -1,0 +1,24 @@
+#pragma once
+// Sand-sand contact forces over a range of the flat pair list. Both variants evaluate the same
+// templated law (sphere_sphere_contact); they differ only in how they load and store.
+#include "views.hpp"
+
+namespace dem {
+
+void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                        std::size_t begin, std::size_t end);
+// begin must be a multiple of simd width; a ragged tail is finished by the scalar loop.
+void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                      std::size_t begin, std::size_t end);
+
+inline void pair_forces(KernelKind k, const SphereArrays& s, const PairArrays& p,
+                        const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
+  if (k == KernelKind::simd)
+    pair_forces_simd(s, p, t, dt, begin, end);
+  else
+    pair_forces_scalar(s, p, t, dt, begin, end);
+}
+
+std::size_t simd_width();
+
+}  // namespace dem

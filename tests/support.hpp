@@ -1,0 +1,21 @@
+#pragma once
+// Builders shared by the tests: small beds and simulations with a known contact model.
+#include <cstdint>
+#include <vector>
+
+#include "engine/simulation.hpp"
+
+namespace dem::test {
+
+// Spheres on a jittered cubic lattice inside `box` (no overlaps), radii uniform in [rmin, rmax].
+std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rmin, double rmax,
+                                        std::uint32_t seed, double density = 2600.0);
+
+// Settles a bed of n spheres under gravity in an open box (strong local damping), returns steps
+// run.
+std::uint64_t settle(Simulation& sim, double max_time, double ke_per_particle);
+
+// Every quantity of the state of every particle, by id: for bitwise comparisons.
+std::vector<double> state_by_id(const Simulation& sim);
+
+}  // namespace dem::test

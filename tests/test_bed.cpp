@@ -1,0 +1,82 @@
+// A settled bed: statics (the walls carry its weight) and determinism (thread count).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "engine/simulation.hpp"
+#include "support.hpp"
+
+namespace dem {
+namespace {
+
+constexpr double kRmin = 0.01, kRmax = 0.02;
+
+SimulationConfig bed_config(int threads) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {0.4, 0.4, 0.8}};
+  c.time_step = 5e-5;  // lightest grain: contact time ~ pi sqrt(m*/kn) = 2.1e-3 s, 40+ steps
+  c.skin = 0.004;
+  c.threads = threads;
+  c.particle_block = 128;  // many blocks even in a small bed
+  c.pair_block = 256;
+  return c;
+}
+
+void fill_bed(Simulation& sim, std::size_t n, std::uint32_t seed) {
+  sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+  sim.add_box_walls(sim.config().domain, true);
+  for (const auto& s : test::lattice_spheres(n, sim.config().domain, kRmin, kRmax, seed))
+    sim.add_sphere(s);
+}
+
+TEST(SettledBed, WallsCarryTheWeight) {
+  Simulation sim(bed_config(2));
+  fill_bed(sim, 1000, 3);
+  sim.set_local_damping(0.5);
+  test::settle(sim, 3.0, 1e-9);
+  sim.set_local_damping(0.0);
+  sim.step(200);  // the reaction of an undamped bed
+  double weight = 0;
+  for (std::size_t i = 0; i < sim.particle_count(); ++i) weight += 9.8 * sim.particles().mass(i);
+  Vec3d carried{};
+  for (std::size_t w = 0; w < sim.walls().size(); ++w) carried += sim.wall_force(w);
+  EXPECT_NEAR(-carried.z / weight, 1.0, 0.005) << "kinetic energy " << sim.energies().kinetic_sand;
+  EXPECT_NEAR(carried.x / weight, 0.0, 1e-3);
+  EXPECT_GT(sim.coordination_number(), 3.0);
+}
+
+TEST(Determinism, OneAndTwoThreadsBitwiseIdentical) {
+  auto run = [](int threads, KernelKind kernel) {
+    Simulation sim(bed_config(threads));
+    sim.set_kernel(kernel);
+    fill_bed(sim, 1200, 9);
+    sim.set_local_damping(0.5);
+    sim.step(10000);  // fall and pile up
+    sim.set_local_damping(0.05);
+    sim.step(1000);
+    EXPECT_GT(sim.sand_contacts(), 500u);
+    return test::state_by_id(sim);
+  };
+  for (KernelKind k : {KernelKind::simd, KernelKind::scalar}) {
+    const auto one = run(1, k), two = run(2, k);
+    ASSERT_EQ(one.size(), two.size());
+    std::size_t differing = 0;
+    for (std::size_t i = 0; i < one.size(); ++i) differing += one[i] != two[i];
+    EXPECT_EQ(differing, 0u) << to_string(k);
+  }
+}
+
+TEST(Determinism, SameRunTwiceWithOrderingOff) {
+  auto run = [] {
+    SimulationConfig c = bed_config(2);
+    c.ordering = Ordering::none;
+    Simulation sim(c);
+    fill_bed(sim, 400, 2);
+    sim.step(300);
+    return test::state_by_id(sim);
+  };
+  EXPECT_EQ(run(), run());
+}
+
+}  // namespace
+}  // namespace dem

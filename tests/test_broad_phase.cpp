@@ -1,0 +1,84 @@
+// The broad phase against brute force: every overlapping pair, sand-sand and sand-large body,
+// in random polydisperse boxes (radius ratio 2) with one sphere 20x the largest grain.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "engine/simulation.hpp"
+
+namespace dem {
+namespace {
+
+OverlapSet brute_force(const Simulation& sim) {
+  OverlapSet o;
+  const ParticleStore& s = sim.particles();
+  for (std::size_t a = 0; a < s.size(); ++a) {
+    for (std::size_t b = a + 1; b < s.size(); ++b) {
+      const double reach = s.radius[a] + s.radius[b];
+      if (norm2(s.position(b) - s.position(a)) < reach * reach)
+        o.sand_sand.emplace_back(std::min(s.id[a], s.id[b]), std::max(s.id[a], s.id[b]));
+    }
+    for (const auto& body : sim.bodies()) {
+      const double reach = s.radius[a] + body.radius;
+      if (norm2(body.position - s.position(a)) < reach * reach)
+        o.sand_body.emplace_back(s.id[a], body.id);
+    }
+  }
+  std::sort(o.sand_sand.begin(), o.sand_sand.end());
+  std::sort(o.sand_body.begin(), o.sand_body.end());
+  return o;
+}
+
+class BroadPhase : public ::testing::TestWithParam<std::uint32_t> {};
+
+TEST_P(BroadPhase, EqualsBruteForceWhileParticlesMove) {
+  std::mt19937_64 rng(GetParam());
+  const double rmin = 0.01, rmax = 0.02;
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {0.6, 0.5, 0.4}};
+  c.gravity = {0, 0, -9.8};
+  c.time_step = 1e-4;
+  c.skin = 0.005;
+  c.body_skin = 0.02;
+  c.particle_block = 64;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(500.0, 50.0, 0.5));  // soft: overlaps are allowed here
+  std::uniform_real_distribution<double> ux(0, 0.6), uy(0, 0.5), uz(0, 0.4), ur(rmin, rmax),
+      uv(-0.5, 0.5);
+  for (int k = 0; k < 1500; ++k)
+    sim.add_sphere(
+        {{ux(rng), uy(rng), uz(rng)}, {uv(rng), uv(rng), uv(rng)}, {}, ur(rng), 2600, 0});
+  // a few outside the box too: the grid clamps them
+  sim.add_sphere({{0.65, 0.25, 0.2}, {}, {}, rmax, 2600, 0});
+  sim.add_sphere({{0.64, 0.25, 0.2}, {}, {}, rmax, 2600, 0});
+  sim.add_large_sphere({{0.3, 0.25, 0.35}, {0.0, 0.0, -1.5}, {}, 20 * rmax, 50.0, 0, true});
+  for (int round = 0; round < 6; ++round) {
+    sim.step(round == 0 ? 1 : 40);
+    const OverlapSet got = sim.overlaps(), want = brute_force(sim);
+    EXPECT_EQ(got.sand_sand, want.sand_sand) << "seed " << GetParam() << " round " << round;
+    EXPECT_EQ(got.sand_body, want.sand_body) << "seed " << GetParam() << " round " << round;
+    EXPECT_GT(want.sand_sand.size(), 100u);
+    EXPECT_GT(want.sand_body.size(), 5u);
+  }
+  EXPECT_GT(sim.rebuilds(), 1u);
+  EXPECT_GT(sim.body_list_rebuilds() + sim.rebuilds(), 2u);
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, BroadPhase, ::testing::Values(1u, 2u, 3u, 4u));
+
+TEST(BroadPhase, LargeBodyDoesNotInflateTheCells) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {1, 1, 1}};
+  c.time_step = 1e-4;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(500.0, 50.0, 0.5));
+  sim.add_sphere({{0.5, 0.5, 0.5}, {}, {}, 0.02, 2600, 0});
+  sim.add_large_sphere({{0.5, 0.5, 0.5}, {}, {}, 0.4, 50.0, 0});
+  sim.step();
+  EXPECT_EQ(sim.pair_count(), 0u);  // the body is not in the sand pair list at all
+  EXPECT_LT(sim.cell_size(), 2 * 0.02 + c.skin + 0.02);  // sized from the sand, not the body
+  EXPECT_EQ(sim.overlaps().sand_body.size(), 1u);
+}
+
+}  // namespace
+}  // namespace dem

@@ -1,0 +1,125 @@
+// Scalar reference kernel versus the xsimd kernel on one evaluation of the same state.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "engine/simulation.hpp"
+#include "kernels/pair_kernels.hpp"
+#include "support.hpp"
+
+namespace dem {
+namespace {
+
+struct RandomPairs {  // random spheres and a pair list with sheared history
+  explicit RandomPairs(std::size_t n, std::uint32_t seed) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(-1, 1), ur(0.03, 0.06);
+    for (auto* a : {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz, &r, &im}) a->resize(n);
+    mat.assign(n, 0);
+    for (std::size_t k = 0; k < n; ++k) {
+      x[k] = 0.3 * u(rng), y[k] = 0.3 * u(rng), z[k] = 0.3 * u(rng);
+      vx[k] = u(rng), vy[k] = u(rng), vz[k] = u(rng), wx[k] = 10 * u(rng), wy[k] = 10 * u(rng),
+      wz[k] = 10 * u(rng);
+      r[k] = ur(rng), im[k] = 1.0 / (2600 * 4.18879 * r[k] * r[k] * r[k]);
+      mat[k] = std::uint16_t(k % 2);
+    }
+    for (std::uint32_t a = 0; a < n; ++a)
+      for (std::uint32_t b = a + 1; b < n; ++b) {
+        const double dx = x[b] - x[a], dy = y[b] - y[a], dz = z[b] - z[a],
+                     reach = r[a] + r[b] + 0.01;
+        if (dx * dx + dy * dy + dz * dz < reach * reach) pi.push_back(a), pj.push_back(b);
+      }
+    const std::size_t np = pi.size();
+    for (auto* a : {&sx, &sy, &sz}) {
+      a->resize(np);
+      for (auto& v : *a) v = 20 * u(rng);  // some over the Coulomb limit, some below
+    }
+    for (auto* a : {&fx, &fy, &fz, &mx, &my, &mz, &h}) a->assign(np, 0.0);
+  }
+  SphereArrays spheres() const {
+    return {x.data(),  y.data(),  z.data(),  vx.data(), vy.data(), vz.data(),
+            wx.data(), wy.data(), wz.data(), r.data(),  im.data(), mat.data()};
+  }
+  PairArrays pairs() {
+    return {pi.size(), pi.data(), pj.data(), sx.data(), sy.data(), sz.data(), fx.data(),
+            fy.data(), fz.data(), mx.data(), my.data(), mz.data(), h.data()};
+  }
+  AlignedVector<double> x, y, z, vx, vy, vz, wx, wy, wz, r, im;
+  AlignedVector<std::uint16_t> mat;
+  AlignedVector<std::uint32_t> pi, pj;
+  AlignedVector<double> sx, sy, sz, fx, fy, fz, mx, my, mz, h;
+};
+
+void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b, double scale,
+                  const char* what) {
+  double worst = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) worst = std::max(worst, std::abs(a[k] - b[k]));
+  EXPECT_LE(worst, 1e-12 * scale) << what;
+}
+
+TEST(Kernels, ScalarAndSimdAgreeToRoundOff) {
+  for (bool uniform : {true, false}) {
+    RandomPairs a(1500, 42), b(1500, 42);
+    ASSERT_GT(a.pi.size(), 500u);
+    PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05);
+    PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+    const PairParams table2[4] = {p0, p1, p1, p0};
+    const PairParams table1[1] = {p0};
+    const ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
+    if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
+    pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
+    pair_forces_simd(b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
+    double fscale = 0, mscale = 0;
+    for (std::size_t k = 0; k < a.fx.size(); ++k) {
+      fscale = std::max({fscale, std::abs(a.fx[k]), std::abs(a.fy[k]), std::abs(a.fz[k])});
+      mscale = std::max({mscale, std::abs(a.mx[k]), std::abs(a.my[k]), std::abs(a.mz[k])});
+    }
+    ASSERT_GT(fscale, 1.0);
+    for (auto [u, v, name] :
+         {std::tuple{&a.fx, &b.fx, "fx"}, {&a.fy, &b.fy, "fy"}, {&a.fz, &b.fz, "fz"}})
+      expect_close(*u, *v, fscale, name);
+    for (auto [u, v, name] :
+         {std::tuple{&a.mx, &b.mx, "mx"}, {&a.my, &b.my, "my"}, {&a.mz, &b.mz, "mz"}})
+      expect_close(*u, *v, mscale, name);
+    for (auto [u, v, name] :
+         {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
+      expect_close(*u, *v, fscale, name);
+  }
+}
+
+TEST(Kernels, EngineStepAgreesBetweenKernels) {
+  auto run = [](KernelKind k) {
+    SimulationConfig c;
+    c.domain = {{0, 0, 0}, {0.4, 0.4, 0.8}};
+    c.time_step = 5e-5;
+    c.skin = 0.004;
+    c.kernel = k;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.1, 0.1));
+    sim.add_box_walls(c.domain, true);
+    for (const auto& s : test::lattice_spheres(800, c.domain, 0.01, 0.02, 4)) sim.add_sphere(s);
+    sim.set_kernel(KernelKind::simd);
+    sim.step(1500);  // both runs share the same history up to here
+    sim.set_kernel(k);
+    sim.step(1);
+    return test::state_by_id(sim);
+  };
+  const auto a = run(KernelKind::scalar), b = run(KernelKind::simd);
+  double fscale = 0, worst = 0;
+  for (std::size_t i = 0; i < a.size(); i += 15)
+    for (int c = 9; c < 12; ++c) {
+      fscale = std::max(fscale, std::abs(a[i + c]));
+      worst = std::max(worst, std::abs(a[i + c] - b[i + c]));
+    }
+  EXPECT_LE(worst, 1e-12 * fscale);
+}
+
+TEST(Kernels, NamesRoundTripAndUnknownIsRefused) {
+  EXPECT_EQ(kernel_from_string("simd"), KernelKind::simd);
+  EXPECT_EQ(kernel_from_string("scalar"), KernelKind::scalar);
+  EXPECT_THROW(kernel_from_string("avx9000"), Error);
+}
+
+}  // namespace
+}  // namespace dem
