@@ -24,7 +24,7 @@ find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 
 add_library(dem_warnings INTERFACE)
-target_compile_options(dem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+target_compile_options(dem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wmissing-field-initializers
                                               -Wno-sign-conversion)
 add_library(dem_arch INTERFACE)
 if(DEM_NATIVE)
@@ -38,6 +38,7 @@ endif()
 
 add_subdirectory(kernels)
 add_subdirectory(engine)
+add_subdirectory(cases)
 add_subdirectory(app)
 
 if(DEM_BUILD_TESTS)

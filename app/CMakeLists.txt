@@ -1,2 +1,2 @@
-add_executable(dem main.cpp)
-target_link_libraries(dem PRIVATE dem_engine CLI11::CLI11 tomlplusplus::tomlplusplus dem_warnings)
+add_executable(dem main.cpp demo_command.cpp bench_command.cpp)
+target_link_libraries(dem PRIVATE dem_cases CLI11::CLI11 tomlplusplus::tomlplusplus dem_warnings)

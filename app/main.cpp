@@ -1,2 +1,36 @@
+// The `dem` command line. Subcommands:
+//   dem                 the default job (a rock dropped on a small prepared bed)
+//   dem bench ...       time steps of the large bed (the peers' model), per-phase breakdown
+#include <CLI/CLI.hpp>
+
 #include <cstdio>
-int main() { return 0; }
+#include <exception>
+
+#include "commands.hpp"
+#include "engine/errors.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"dem: a SIMD- and cache-optimised discrete element engine (rockfall on sand cushions)"};
+  app.require_subcommand(0, 1);
+  dem::app::DemoOptions demo;
+  dem::app::BenchOptions bench;
+  auto* demo_cmd = app.add_subcommand("demo", "drop a rock on a small prepared bed (the default job)");
+  dem::app::add_demo_options(*demo_cmd, demo);
+  auto* bench_cmd = app.add_subcommand("bench", "time steps of the 76,801-sphere bed with the peers' model");
+  dem::app::add_bench_options(*bench_cmd, bench);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (*bench_cmd) return dem::app::run_bench(bench);
+    return dem::app::run_demo(demo);
+  } catch (const dem::Error& e) {
+    std::fprintf(stderr, "dem: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "dem: unexpected failure: %s\n", e.what());
+    return 3;
+  }
+}

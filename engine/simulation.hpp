@@ -40,7 +40,7 @@ struct SimulationConfig {
   double skin = 0.02;                     // Verlet skin of the sand pair lists, m
   double body_skin = 0.1;                 // skin of the large-body candidate lists, m
   double local_damping = 0.0;             // alpha for sand (translation and rotation)
-  double time_step_safety = 0.2;          // dt must be <= safety * critical estimate ...
+  double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
   bool allow_unstable_time_step = false;  // ... unless this is set
   int threads = 1;
   KernelKind kernel = KernelKind::simd;
@@ -130,6 +130,7 @@ class Simulation {
   Vec3d wall_force(std::size_t wall) const;  // force of the sand on the wall, last evaluation
   double critical_time_step() const;         // estimate without the safety factor
   std::size_t pair_count() const { return pairs_.size(); }
+  const SandPairs& pairs() const { return pairs_; }  // for kernel benchmarks
   double cell_size() const { return grid_.cell_size(); }
   std::size_t sand_contacts() const;   // touching sand-sand pairs
   double coordination_number() const;  // mean sand-sand contacts per particle

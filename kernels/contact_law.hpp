@@ -47,10 +47,11 @@ inline void pair_stiffness(const StiffnessRule<T>& rule, const T& rbar, const T&
   ks = rule.ks0 + deform * rule.inv_kappa;
 }
 
-// Critical damping coefficient of a dashpot: c = 2 beta sqrt(m_c k).
+// Dashpot coefficient: c = 2 beta sqrt(m_c k) (critical damping ratio beta, PFC) plus
+// m_c gamma (mass-proportional, LAMMPS gran/hooke's gamma in 1/s). Either term may be zero.
 template <class T>
-inline T dashpot_coefficient(const T& beta, const T& contact_mass, const T& stiffness) {
-  return T(2.0) * beta * simd::sqrt(contact_mass * stiffness);
+inline T dashpot_coefficient(const T& beta, const T& gamma, const T& contact_mass, const T& stiffness) {
+  return T(2.0) * beta * simd::sqrt(contact_mass * stiffness) + gamma * contact_mass;
 }
 
 // Rotate the stored shear force into the current tangent plane, keeping its magnitude.

@@ -15,10 +15,10 @@ struct SphereState {
 template <class T>
 struct ParamsOf {  // PairParams with every member broadcast/gathered to T
   StiffnessRule<T> stiffness;
-  T friction, normal_beta, shear_beta;
+  T friction, normal_beta, shear_beta, normal_gamma, shear_gamma;
 };
 inline ParamsOf<double> params_of(const PairParams& p) {
-  return {p.stiffness, p.friction, p.normal_beta, p.shear_beta};
+  return {p.stiffness, p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma};
 }
 
 // What a pair kernel stores per contact: the force on the first body, the moment direction
@@ -48,8 +48,8 @@ inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a, const Sphere
   pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
   const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
   const ContactCoefficients<T> k{kn, ks, p.friction,
-                                 dashpot_coefficient(p.normal_beta, contact_mass, kn),
-                                 dashpot_coefficient(p.shear_beta, contact_mass, ks)};
+                                 dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
+                                 dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, vb - va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};
@@ -70,8 +70,8 @@ inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>
   pair_stiffness(p.stiffness, a.radius, a.radius, kn, ks);
   const T contact_mass = T(1.0) / a.inv_mass;  // m_c = m against a wall
   const ContactCoefficients<T> k{kn, ks, p.friction,
-                                 dashpot_coefficient(p.normal_beta, contact_mass, kn),
-                                 dashpot_coefficient(p.shear_beta, contact_mass, ks)};
+                                 dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
+                                 dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
   const ContactForce<T> f = linear_contact(ContactPoint<T>{n, overlap, -va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};
 }

@@ -62,7 +62,7 @@ TEST(Kernels, ScalarAndSimdAgreeToRoundOff) {
   for (bool uniform : {true, false}) {
     RandomPairs a(1500, 42), b(1500, 42);
     ASSERT_GT(a.pi.size(), 500u);
-    PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05);
+    PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
     PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
     const PairParams table2[4] = {p0, p1, p1, p0};
     const PairParams table1[1] = {p0};

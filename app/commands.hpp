@@ -1,0 +1,26 @@
+#pragma once
+#include <CLI/CLI.hpp>
+
+#include <string>
+
+namespace dem::app {
+
+struct DemoOptions {
+  int threads = 2;
+  bool quiet = false;
+};
+void add_demo_options(CLI::App& cmd, DemoOptions& o);
+int run_demo(const DemoOptions& o);
+
+struct BenchOptions {
+  std::string bed;         // LAMMPS data file; empty: the cached/settled benchmark bed
+  std::string write_data;  // export the bed as a LAMMPS data file and exit
+  int steps = 500, warmup = 50, threads = 2;
+  std::string kernel = "simd", ordering = "morton";
+  bool rock = false, json = false;
+  double rock_speed = 31.3;
+};
+void add_bench_options(CLI::App& cmd, BenchOptions& o);
+int run_bench(const BenchOptions& o);
+
+}  // namespace dem::app

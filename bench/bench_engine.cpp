@@ -1,0 +1,83 @@
+// Google Benchmark: the contact kernel (scalar vs SIMD), the neighbour rebuild, and whole steps
+// of the 76,801-sphere bed (1 and 2 threads, with and without the 0.5 m rock pushed in).
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "kernels/pair_kernels.hpp"
+#include "cases/lib/bench_bed.hpp"
+
+namespace dem::cases {
+namespace {
+
+void BM_PairKernel(benchmark::State& state) {
+  const auto kind = KernelKind(state.range(0));
+  auto sim = bed_simulation(large_bed(), 1, kind);
+  sim->step(1);  // lists built, state real
+  // One evaluation of every pair of the bed per iteration, single thread, kernel only.
+  const ParticleStore& s = sim->particles();
+  const SphereArrays a{s.x.data(), s.y.data(), s.z.data(), s.vx.data(), s.vy.data(), s.vz.data(), s.wx.data(),
+                       s.wy.data(), s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  SandPairs& pairs = const_cast<SandPairs&>(sim->pairs());
+  const PairArrays p = pairs.arrays();
+  const PairParams table[1] = {peer_timing_model()};
+  const ParamTable t{1, table, true};
+  for (auto _ : state) {
+    pair_forces(kind, a, p, t, 0.0, 0, p.count);
+    benchmark::ClobberMemory();
+  }
+  state.counters["pairs_per_s"] = benchmark::Counter(double(p.count), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["contacts_per_s"] =
+      benchmark::Counter(double(sim->sand_contacts()), benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(to_string(kind));
+}
+BENCHMARK(BM_PairKernel)->Arg(int(KernelKind::scalar))->Arg(int(KernelKind::simd))->Unit(benchmark::kMillisecond);
+
+void BM_Rebuild(benchmark::State& state) {
+  auto sim = bed_simulation(large_bed(), int(state.range(0)), KernelKind::simd);
+  sim->step(1);
+  for (auto _ : state) sim->rebuild_now(Ordering::morton);
+  state.counters["particles_per_s"] =
+      benchmark::Counter(double(sim->particle_count()), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_Rebuild)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+
+// args: threads, rock (0/1), kernel, ordering (0 morton, 1 none)
+void BM_Step(benchmark::State& state) {
+  const int threads = int(state.range(0));
+  const bool rock = state.range(1) != 0;
+  const auto kind = KernelKind(state.range(2));
+  const auto ordering = state.range(3) == 0 ? Ordering::morton : Ordering::none;
+  auto sim = bed_simulation(large_bed(), threads, kind, ordering);
+  if (ordering == Ordering::none) {  // shuffle once so "no ordering" means a random memory order
+    sim->rebuild_now(Ordering::reversed);
+  }
+  if (rock) push_rock(*sim, 31.3);
+  sim->step(20);  // warm: lists built, caches hot
+  const auto rebuilds0 = sim->rebuilds();
+  sim->reset_phase_times();
+  for (auto _ : state) sim->step(1);
+  const double n = double(sim->particle_count());
+  state.counters["particle_steps_per_s"] = benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["ms_per_step"] = benchmark::Counter(1e-3, benchmark::Counter::kIsIterationInvariantRate |
+                                                               benchmark::Counter::kInvert);
+  state.counters["rebuilds"] = double(sim->rebuilds() - rebuilds0);
+  state.counters["contacts_per_particle"] = sim->coordination_number();
+  state.SetLabel(std::string(to_string(kind)) + (rock ? " +rock" : "") +
+                 (ordering == Ordering::none ? " unordered" : ""));
+}
+BENCHMARK(BM_Step)
+    ->ArgNames({"threads", "rock", "kernel", "unordered"})
+    ->Args({1, 0, int(KernelKind::simd), 0})
+    ->Args({2, 0, int(KernelKind::simd), 0})
+    ->Args({1, 1, int(KernelKind::simd), 0})
+    ->Args({2, 1, int(KernelKind::simd), 0})
+    ->Args({2, 0, int(KernelKind::scalar), 0})
+    ->Args({2, 0, int(KernelKind::simd), 1})
+    ->Iterations(300)
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace dem::cases
+
+BENCHMARK_MAIN();

@@ -1,0 +1,39 @@
+#pragma once
+// Beds of sand: seeded radii, an FCC lattice start, and loading a peer code's data file.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/lammps_data.hpp"
+#include "engine/simulation.hpp"
+
+namespace dem::cases {
+
+enum class RadiusDistribution { gaussian, uniform };
+
+struct BedSpec {
+  Box box{{0, 0, 0}, {5, 5, 2}};
+  std::size_t count = 76801;
+  double rmin = 0.03, rmax = 0.06;
+  RadiusDistribution distribution = RadiusDistribution::gaussian;
+  double sigma_fraction = 1.0 / 6.0;  // standard deviation = (rmax - rmin) * this
+  std::uint32_t seed = 12345;
+  double density = 2600.0;
+};
+
+// Seeded radii: truncated normal (mean at the middle, sd = range * sigma_fraction) or uniform.
+std::vector<double> seeded_radii(const BedSpec& spec);
+
+// Spheres on an FCC lattice of nearest-neighbour distance 2 rmax (+1 mm) filling the box's
+// plan area layer by layer from the floor: no overlaps, ready to be settled under gravity.
+std::vector<SphereSpec> lattice_bed(const BedSpec& spec);
+
+// Adds the type-1 spheres of a data file as sand (material `sand_material`); returns how many.
+std::size_t add_sand_from_data(Simulation& sim, const DataFile& data, int sand_material = 0);
+
+// Settles under gravity with strong local damping until the mean kinetic energy per particle
+// is below `ke_per_particle` (J) or `max_time` (s) has passed. Returns the simulated time.
+double settle(Simulation& sim, double max_time, double ke_per_particle, double damping = 0.7,
+              std::uint64_t chunk = 500);
+
+}  // namespace dem::cases

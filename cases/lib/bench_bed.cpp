@@ -1,0 +1,85 @@
+#include "bench_bed.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+
+#include "bed.hpp"
+
+namespace dem::cases {
+
+PairParams peer_timing_model() { return PairParams::given(2.0e6, 2.0e5, 0.5).with_mass_damping(190.0, 95.0); }
+
+namespace {
+
+Box bed_domain(const DataFile& d) { return d.box; }
+
+DataFile build_and_cache(const std::string& path) {
+  std::fprintf(stderr, "building the benchmark bed (settling 76,801 spheres; cached in %s)\n", path.c_str());
+  BedSpec spec;
+  spec.box = {{0, 0, 0}, {5, 5, 6}};
+  spec.distribution = RadiusDistribution::uniform;  // as the peers' gen_lattice.py
+  SimulationConfig c;
+  c.domain = spec.box;
+  c.time_step = 1e-4;
+  c.skin = 0.02;
+  c.threads = 2;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(2.0e6, 2.0e5, 0.0).with_mass_damping(1900.0, 950.0));
+  sim.add_box_walls(spec.box, true);
+  for (const auto& s : lattice_bed(spec)) sim.add_sphere(s);
+  settle(sim, 3.0, 1.3e-5, 0.3);  // frictionless: dense
+  sim.set_contact(0, 0, PairParams::given(2.0e6, 2.0e5, 0.5).with_mass_damping(1900.0, 950.0));
+  settle(sim, 0.5, 1.3e-5, 0.3);
+  write_lammps_data(path, sim, "dem benchmark bed: 76801 spheres r U[0.03,0.06], settled");
+  return read_lammps_data(path);
+}
+
+}  // namespace
+
+const DataFile& large_bed() {
+  static const DataFile bed = [] {
+    if (const char* p = std::getenv("DEM_BED")) return read_lammps_data(p);
+    const char* c = std::getenv("DEM_BED_CACHE");
+    const std::string cache = c ? c : "dem_bench_bed.data";
+    if (std::filesystem::exists(cache)) return read_lammps_data(cache);
+    return build_and_cache(cache);
+  }();
+  return bed;
+}
+
+std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel, Ordering ordering) {
+  SimulationConfig c;
+  c.domain = bed_domain(bed);
+  c.time_step = 2e-5;
+  c.skin = 0.02;
+  c.body_skin = 0.1;
+  c.threads = threads;
+  c.kernel = kernel;
+  c.ordering = ordering;
+  auto sim = std::make_unique<Simulation>(c);
+  sim->set_contact(0, 0, peer_timing_model());
+  sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true);
+  add_sand_from_data(*sim, bed);
+  return sim;
+}
+
+BodyId push_rock(Simulation& sim, double speed) {
+  const double R = 0.5, xc = 2.5, yc = 2.5;
+  const ParticleStore& s = sim.particles();
+  double zc = 0;
+  for (std::size_t i = 0; i < s.size(); ++i) {  // lowest contact-free centre height (as mkdata.py)
+    const double d = std::hypot(s.x[i] - xc, s.y[i] - yc), reach = R + s.radius[i];
+    if (d < reach) zc = std::max(zc, s.z[i] + std::sqrt(reach * reach - d * d));
+  }
+  LargeSphereSpec rock;
+  rock.position = {xc, yc, zc + 0.005};
+  rock.velocity = {0, 0, -speed};
+  rock.radius = R;
+  rock.mass = 1144.0;
+  rock.kinematic = true;
+  return sim.add_large_sphere(rock);
+}
+
+}  // namespace dem::cases

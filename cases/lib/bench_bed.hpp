@@ -1,0 +1,21 @@
+#pragma once
+// The benchmark bed: 76,801 spheres, radii 0.03-0.06 m, in a 5 x 5 m box with walls, under the
+// peers' timing model (kn = 2e6, ks = 2e5 N/m, mu = 0.5, gamma_n = 190, gamma_t = 95 1/s,
+// dt = 2e-5 s, skin 0.02 m). Loaded from $DEM_BED (a LAMMPS data file such as the peers'
+// data.bed) or built once by settling an FCC lattice and cached in $DEM_BED_CACHE
+// (default ./dem_bench_bed.data).
+#include <memory>
+
+#include "engine/lammps_data.hpp"
+#include "engine/simulation.hpp"
+
+namespace dem::cases {
+
+const DataFile& large_bed();
+PairParams peer_timing_model();
+std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
+                                           Ordering ordering = Ordering::morton);
+// A kinematic 0.5 m sphere 5 mm above the bed at its centre, moving down at `speed`.
+BodyId push_rock(Simulation& sim, double speed);
+
+}  // namespace dem::cases
