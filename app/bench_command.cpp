@@ -12,16 +12,19 @@
 namespace dem::app {
 
 void add_bench_options(CLI::App& cmd, BenchOptions& o) {
-  cmd.add_option("--bed", o.bed, "LAMMPS data file of the bed (default: the settled benchmark bed, built once)");
+  cmd.add_option("--bed", o.bed,
+                 "LAMMPS data file of the bed (default: the settled benchmark bed, built once)");
   cmd.add_option("--steps", o.steps, "timed steps")->check(CLI::PositiveNumber);
   cmd.add_option("--warmup", o.warmup, "untimed steps first")->check(CLI::NonNegativeNumber);
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
   cmd.add_option("--kernel", o.kernel, "contact kernel")->check(CLI::IsMember({"scalar", "simd"}));
-  cmd.add_option("--ordering", o.ordering, "particle order at rebuilds")->check(CLI::IsMember({"morton", "none"}));
+  cmd.add_option("--ordering", o.ordering, "particle order at rebuilds")
+      ->check(CLI::IsMember({"morton", "none"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_flag("--json", o.json, "print one JSON object");
-  cmd.add_option("--write-data", o.write_data, "write the bed as a LAMMPS data file (atom_style sphere) and exit");
+  cmd.add_option("--write-data", o.write_data,
+                 "write the bed as a LAMMPS data file (atom_style sphere) and exit");
 }
 
 namespace {
@@ -37,11 +40,13 @@ int run_bench(const BenchOptions& o) {
   const Ordering ordering = o.ordering == "none" ? Ordering::none : Ordering::morton;
   auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering);
   if (!o.write_data.empty()) {
-    write_lammps_data(o.write_data, *sim, "dem bed export (atom_style sphere: id type diameter density x y z)");
+    write_lammps_data(o.write_data, *sim,
+                      "dem bed export (atom_style sphere: id type diameter density x y z)");
     std::printf("wrote %s (%zu spheres)\n", o.write_data.c_str(), sim->particle_count());
     return 0;
   }
-  if (ordering == Ordering::none) sim->rebuild_now(Ordering::reversed);  // start from the file order, reversed
+  if (ordering == Ordering::none)
+    sim->rebuild_now(Ordering::reversed);  // start from the file order, reversed
   if (o.rock) cases::push_rock(*sim, o.rock_speed);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds();
@@ -53,29 +58,39 @@ int run_bench(const BenchOptions& o) {
   const double pps = double(sim->particle_count()) * o.steps / wall;
   const PhaseTimes& p = sim->phase_times();
   const double cpp = sim->coordination_number();
-  const auto rebuilds = sim->rebuilds() - rebuilds0, body_rebuilds = sim->body_list_rebuilds() - body0;
+  const auto rebuilds = sim->rebuilds() - rebuilds0,
+             body_rebuilds = sim->body_list_rebuilds() - body0;
   if (o.json) {
     std::printf(
-        "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, \"rebuilds\": %llu, "
-        "\"body_list_rebuilds\": %llu, \"threads\": %d, \"kernel\": \"%s\", \"ordering\": \"%s\", \"particles\": %zu, "
+        "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
+        "\"rebuilds\": %llu, "
+        "\"body_list_rebuilds\": %llu, \"threads\": %d, \"kernel\": \"%s\", \"ordering\": \"%s\", "
+        "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"sand_sand\": %.4f, \"walls\": %.4f, "
+        "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"sand_sand\": %.4f, \"walls\": "
+        "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
-        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds, o.threads, o.kernel.c_str(),
-        o.ordering.c_str(), sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
-        peak_rss_mb(), simd_width(), p.integrate, p.neighbours, p.sand_sand, p.walls, p.bodies, p.gather);
+        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds, o.threads,
+        o.kernel.c_str(), o.ordering.c_str(), sim->particle_count(), o.steps,
+        o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
+        p.neighbours, p.sand_sand, p.walls, p.bodies, p.gather);
     return 0;
   }
-  std::printf("bed: %zu spheres, %zu candidate pairs, %.3f contacts per particle%s\n", sim->particle_count(),
-              sim->pair_count(), cpp, o.rock ? ", rock pushed in" : "");
-  std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s\n", o.steps, o.threads, o.kernel.c_str(),
-              o.kernel == "simd" ? simd_width() : std::size_t(1), o.ordering.c_str());
-  std::printf("  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (%llu body-list rebuilds)\n", ms,
-              pps, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds);
+  std::printf("bed: %zu spheres, %zu candidate pairs, %.3f contacts per particle%s\n",
+              sim->particle_count(), sim->pair_count(), cpp, o.rock ? ", rock pushed in" : "");
+  std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s\n", o.steps, o.threads,
+              o.kernel.c_str(), o.kernel == "simd" ? simd_width() : std::size_t(1),
+              o.ordering.c_str());
+  std::printf(
+      "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (%llu body-list "
+      "rebuilds)\n",
+      ms, pps, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds);
   std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", peak_rss_mb(),
               peak_rss_mb() * 1048576.0 / double(sim->particle_count()));
   std::printf("  phase       time (s)   %%step   (busy time; contact phases run concurrently)\n");
-  auto row = [&](const char* n, double t) { std::printf("  %-10s %9.4f  %6.1f\n", n, t, 100.0 * t / wall); };
+  auto row = [&](const char* n, double t) {
+    std::printf("  %-10s %9.4f  %6.1f\n", n, t, 100.0 * t / wall);
+  };
   row("integrate", p.integrate);
   row("neighbours", p.neighbours);
   row("sand-sand", p.sand_sand);

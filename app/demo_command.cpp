@@ -33,22 +33,26 @@ int run_demo(const DemoOptions& o) {
   sim.set_contact(0, 0, PairParams::deformability(30e6, 10, 0.0));  // frictionless settle: dense
   sim.add_box_walls(spec.box, true);
   for (const auto& s : cases::lattice_bed(spec)) sim.add_sphere(s);
-  std::printf("demo: %zu grains, radii %.3f-%.3f m (truncated Gaussian), E* = 30 MPa, kappa = 10, dt = %g s\n",
-              sim.particle_count(), spec.rmin, spec.rmax, c.time_step);
+  std::printf(
+      "demo: %zu grains, radii %.3f-%.3f m (truncated Gaussian), E* = 30 MPa, kappa = 10, dt = %g "
+      "s\n",
+      sim.particle_count(), spec.rmin, spec.rmax, c.time_step);
   cases::settle(sim, 0.6, 1e-7, 0.7);
   sim.set_contact(0, 0, sand);
   cases::settle(sim, 0.3, 1e-8, 0.7);
   double surface = 0;
   for (std::size_t i = 0; i < sim.particle_count(); ++i)
     surface = std::max(surface, sim.particles().z[i] + sim.particles().radius[i]);
-  std::printf("bed settled in %.2f s simulated: top %.3f m, coordination %.2f\n", sim.time(), surface,
-              sim.coordination_number());
+  std::printf("bed settled in %.2f s simulated: top %.3f m, coordination %.2f\n", sim.time(),
+              surface, sim.coordination_number());
 
-  // The rock: radius 0.1 m, 2187 kg/m^3, from H = 2 m (v0 = sqrt(2 g H)), local damping 0.01 on the sand.
+  // The rock: radius 0.1 m, 2187 kg/m^3, from H = 2 m (v0 = sqrt(2 g H)), local damping 0.01 on the
+  // sand.
   const double R = 0.1, H = 2.0, v0 = std::sqrt(2 * 9.8 * H);
   const double mass = 2187.0 * 4.0 / 3.0 * M_PI * R * R * R;
   sim.set_local_damping(0.01);
-  const BodyId rock = sim.add_large_sphere({{0.4, 0.4, surface + R + 0.003}, {0, 0, -v0}, {}, R, mass, 0, false, 0.0});
+  const BodyId rock = sim.add_large_sphere(
+      {{0.4, 0.4, surface + R + 0.003}, {0, 0, -v0}, {}, R, mass, 0, false, 0.0});
   double peak = 0, peak_t = 0, deepest = 0;
   const double t0 = sim.time();
   const auto wall0 = Clock::now();
@@ -61,17 +65,20 @@ int run_demo(const DemoOptions& o) {
     if (fz > peak) peak = fz, peak_t = sim.time() - t0;
     deepest = std::max(deepest, depth);
     if (!o.quiet) {
-      const double rate = double(steps) / std::chrono::duration<double>(Clock::now() - wall0).count();
-      std::printf("  t = %6.4f s  force %8.2f kN  penetration %7.4f m  rock vz %7.3f m/s  (%.0f steps/s)\n",
-                  sim.time() - t0, fz / 1e3, depth, b.velocity.z, rate);
+      const double rate =
+          double(steps) / std::chrono::duration<double>(Clock::now() - wall0).count();
+      std::printf(
+          "  t = %6.4f s  force %8.2f kN  penetration %7.4f m  rock vz %7.3f m/s  (%.0f steps/s)\n",
+          sim.time() - t0, fz / 1e3, depth, b.velocity.z, rate);
     }
   }
-  std::printf("impact from H = %.1f m (v0 = %.2f m/s, rock %.1f kg): sampled peak force %.2f kN at %.4f s, "
-              "max penetration %.4f m\n",
-              H, v0, mass, peak / 1e3, peak_t, deepest);
+  std::printf(
+      "impact from H = %.1f m (v0 = %.2f m/s, rock %.1f kg): sampled peak force %.2f kN at %.4f s, "
+      "max penetration %.4f m\n",
+      H, v0, mass, peak / 1e3, peak_t, deepest);
   std::printf("done in %.1f s wall, %llu steps, %llu neighbour rebuilds\n",
-              std::chrono::duration<double>(Clock::now() - t_start).count(), (unsigned long long)sim.steps(),
-              (unsigned long long)sim.rebuilds());
+              std::chrono::duration<double>(Clock::now() - t_start).count(),
+              (unsigned long long)sim.steps(), (unsigned long long)sim.rebuilds());
   return 0;
 }
 

@@ -1,8 +1,9 @@
 // The `dem` command line. Subcommands:
 //   dem                 the default job (a rock dropped on a small prepared bed)
 //   dem bench ...       time steps of the large bed (the peers' model), per-phase breakdown
-#include <CLI/CLI.hpp>
+#include <malloc.h>
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 
@@ -10,13 +11,19 @@
 #include "engine/errors.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app{"dem: a SIMD- and cache-optimised discrete element engine (rockfall on sand cushions)"};
+  // Keep freed memory in the heap: on the target VMs every fresh page costs ~14 us to fault in.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  CLI::App app{
+      "dem: a SIMD- and cache-optimised discrete element engine (rockfall on sand cushions)"};
   app.require_subcommand(0, 1);
   dem::app::DemoOptions demo;
   dem::app::BenchOptions bench;
-  auto* demo_cmd = app.add_subcommand("demo", "drop a rock on a small prepared bed (the default job)");
+  auto* demo_cmd =
+      app.add_subcommand("demo", "drop a rock on a small prepared bed (the default job)");
   dem::app::add_demo_options(*demo_cmd, demo);
-  auto* bench_cmd = app.add_subcommand("bench", "time steps of the 76,801-sphere bed with the peers' model");
+  auto* bench_cmd =
+      app.add_subcommand("bench", "time steps of the 76,801-sphere bed with the peers' model");
   dem::app::add_bench_options(*bench_cmd, bench);
   try {
     app.parse(argc, argv);

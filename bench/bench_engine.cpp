@@ -1,11 +1,12 @@
 // Google Benchmark: the contact kernel (scalar vs SIMD), the neighbour rebuild, and whole steps
 // of the 76,801-sphere bed (1 and 2 threads, with and without the 0.5 m rock pushed in).
 #include <benchmark/benchmark.h>
+#include <malloc.h>
 
 #include <random>
 
-#include "kernels/pair_kernels.hpp"
 #include "cases/lib/bench_bed.hpp"
+#include "kernels/pair_kernels.hpp"
 
 namespace dem::cases {
 namespace {
@@ -16,8 +17,9 @@ void BM_PairKernel(benchmark::State& state) {
   sim->step(1);  // lists built, state real
   // One evaluation of every pair of the bed per iteration, single thread, kernel only.
   const ParticleStore& s = sim->particles();
-  const SphereArrays a{s.x.data(), s.y.data(), s.z.data(), s.vx.data(), s.vy.data(), s.vz.data(), s.wx.data(),
-                       s.wy.data(), s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  const SphereArrays a{s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
+                       s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
+                       s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
   SandPairs& pairs = const_cast<SandPairs&>(sim->pairs());
   const PairArrays p = pairs.arrays();
   const PairParams table[1] = {peer_timing_model()};
@@ -26,19 +28,23 @@ void BM_PairKernel(benchmark::State& state) {
     pair_forces(kind, a, p, t, 0.0, 0, p.count);
     benchmark::ClobberMemory();
   }
-  state.counters["pairs_per_s"] = benchmark::Counter(double(p.count), benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["contacts_per_s"] =
-      benchmark::Counter(double(sim->sand_contacts()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["pairs_per_s"] =
+      benchmark::Counter(double(p.count), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["contacts_per_s"] = benchmark::Counter(
+      double(sim->sand_contacts()), benchmark::Counter::kIsIterationInvariantRate);
   state.SetLabel(to_string(kind));
 }
-BENCHMARK(BM_PairKernel)->Arg(int(KernelKind::scalar))->Arg(int(KernelKind::simd))->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PairKernel)
+    ->Arg(int(KernelKind::scalar))
+    ->Arg(int(KernelKind::simd))
+    ->Unit(benchmark::kMillisecond);
 
 void BM_Rebuild(benchmark::State& state) {
   auto sim = bed_simulation(large_bed(), int(state.range(0)), KernelKind::simd);
   sim->step(1);
   for (auto _ : state) sim->rebuild_now(Ordering::morton);
-  state.counters["particles_per_s"] =
-      benchmark::Counter(double(sim->particle_count()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["particles_per_s"] = benchmark::Counter(
+      double(sim->particle_count()), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_Rebuild)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 
@@ -58,9 +64,10 @@ void BM_Step(benchmark::State& state) {
   sim->reset_phase_times();
   for (auto _ : state) sim->step(1);
   const double n = double(sim->particle_count());
-  state.counters["particle_steps_per_s"] = benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["ms_per_step"] = benchmark::Counter(1e-3, benchmark::Counter::kIsIterationInvariantRate |
-                                                               benchmark::Counter::kInvert);
+  state.counters["particle_steps_per_s"] =
+      benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["ms_per_step"] = benchmark::Counter(
+      1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
   state.counters["rebuilds"] = double(sim->rebuilds() - rebuilds0);
   state.counters["contacts_per_particle"] = sim->coordination_number();
   state.SetLabel(std::string(to_string(kind)) + (rock ? " +rock" : "") +
@@ -80,4 +87,12 @@ BENCHMARK(BM_Step)
 }  // namespace
 }  // namespace dem::cases
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);  // keep freed memory: fresh pages are expensive on the VMs
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

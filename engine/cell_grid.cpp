@@ -34,6 +34,7 @@ void CellGrid::configure(const Box& box, double min_cell_size) {
   std::sort(by_code.begin(), by_code.end(), [&](auto a, auto b) { return code[a] < code[b]; });
   rank_.assign(n, 0);
   for (std::size_t r = 0; r < n; ++r) rank_[by_code[r]] = std::uint32_t(r);
+  cell_of_rank_ = by_code;
   start_.assign(n + 1, 0);
 }
 
@@ -55,12 +56,14 @@ void CellGrid::bin(const double* x, const double* y, const double* z, std::size_
   for (std::size_t i = 0; i < n; ++i) ++start_[key_[i] + 1];
   std::partial_sum(start_.begin(), start_.end(), start_.begin());
   order_.resize(n);
-  std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
-  for (std::size_t i = 0; i < n; ++i) order_[fill[key_[i]]++] = std::uint32_t(i);
+  sorted_ = false;
+  fill_.assign(start_.begin(), start_.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) order_[fill_[key_[i]]++] = std::uint32_t(i);
 }
 
 void CellGrid::mark_sorted() {
   std::iota(order_.begin(), order_.end(), 0u);
+  sorted_ = true;
 }
 
 }  // namespace dem

@@ -30,8 +30,14 @@ class CellGrid {
   std::uint32_t end(std::uint32_t r) const { return start_[r + 1]; }
   // After the store has been permuted by order(): members are contiguous index ranges.
   void mark_sorted();
+  bool is_sorted() const { return sorted_; }  // order() is the identity
 
   std::array<int, 3> dims() const { return {nx_, ny_, nz_}; }
+  std::array<int, 3> coords_of_rank(std::uint32_t r) const {
+    const std::uint32_t l = cell_of_rank_[r];
+    return {int(l % std::uint32_t(nx_)), int(l / std::uint32_t(nx_) % std::uint32_t(ny_)),
+            int(l / std::uint32_t(nx_ * ny_))};
+  }
   double cell_size() const { return cell_; }
   std::size_t cells() const { return rank_.size(); }
 
@@ -43,10 +49,12 @@ class CellGrid {
   Box box_{};
   double cell_ = 1.0, inv_cell_ = 1.0;
   int nx_ = 1, ny_ = 1, nz_ = 1;
-  std::vector<std::uint32_t> rank_;   // linear cell -> Morton rank
-  std::vector<std::uint32_t> start_;  // by rank, size cells + 1
+  std::vector<std::uint32_t> rank_;          // linear cell -> Morton rank
+  std::vector<std::uint32_t> cell_of_rank_;  // Morton rank -> linear cell
+  std::vector<std::uint32_t> start_;         // by rank, size cells + 1
   std::vector<std::uint32_t> order_;
-  std::vector<std::uint32_t> key_;
+  std::vector<std::uint32_t> key_, fill_;
+  bool sorted_ = false;
 };
 
 }  // namespace dem

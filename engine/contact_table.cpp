@@ -23,7 +23,8 @@ void ContactTable::set(int a, int b, const PairParams& p) {
   if (p.friction < 0) throw Error("contact table: friction must not be negative");
   if (p.normal_beta < 0 || p.normal_beta >= 1 || p.shear_beta < 0 || p.shear_beta >= 1)
     throw Error("contact table: damping ratios must be in [0, 1)");
-  if (p.normal_gamma < 0 || p.shear_gamma < 0) throw Error("contact table: damping rates must not be negative");
+  if (p.normal_gamma < 0 || p.shear_gamma < 0)
+    throw Error("contact table: damping rates must not be negative");
   table_[std::size_t(a * n_ + b)] = p;
   table_[std::size_t(b * n_ + a)] = p;
 }

@@ -67,7 +67,8 @@ DataFile read_lammps_data(const std::string& path) {
       }
     } else if (section == Section::atoms) {
       DataSphere d;
-      ls >> d.id >> d.type >> d.diameter >> d.density >> d.position.x >> d.position.y >> d.position.z;
+      ls >> d.id >> d.type >> d.diameter >> d.density >> d.position.x >> d.position.y >>
+          d.position.z;
       if (!ls) fail("expected an atom_style sphere line 'id type diameter density x y z'");
       if (!(d.diameter > 0)) fail("diameter must be positive");
       if (!(d.density > 0)) fail("density must be positive");
@@ -86,10 +87,12 @@ DataFile read_lammps_data(const std::string& path) {
     }
   }
   lineno = 0;
-  if (!(have_box[0] && have_box[1] && have_box[2])) throw Error(path + ": the header lacks the box (xlo xhi ...)");
+  if (!(have_box[0] && have_box[1] && have_box[2]))
+    throw Error(path + ": the header lacks the box (xlo xhi ...)");
   if (natoms != out.spheres.size())
-    throw Error(path + ": header says " + std::to_string(natoms) + " atoms, the Atoms section has " +
-                std::to_string(out.spheres.size()) + " (truncated file?)");
+    throw Error(path + ": header says " + std::to_string(natoms) +
+                " atoms, the Atoms section has " + std::to_string(out.spheres.size()) +
+                " (truncated file?)");
   return out;
 }
 
@@ -101,36 +104,39 @@ void write_lammps_data(const std::string& path, const Simulation& sim, const std
     const ParticleStore& s = sim.particles();
     const Box& b = sim.config().domain;
     const std::size_t n = s.size() + sim.bodies().size();
-    std::fprintf(f, "%s\n\n%zu atoms\n%d atom types\n\n", title.c_str(), n, sim.bodies().empty() ? 1 : 2);
-    std::fprintf(f, "%.16g %.16g xlo xhi\n%.16g %.16g ylo yhi\n%.16g %.16g zlo zhi\n\nAtoms # sphere\n\n", b.lower.x,
-                 b.upper.x, b.lower.y, b.upper.y, b.lower.z, b.upper.z);
+    std::fprintf(f, "%s\n\n%zu atoms\n%d atom types\n\n", title.c_str(), n,
+                 sim.bodies().empty() ? 1 : 2);
+    std::fprintf(
+        f, "%.16g %.16g xlo xhi\n%.16g %.16g ylo yhi\n%.16g %.16g zlo zhi\n\nAtoms # sphere\n\n",
+        b.lower.x, b.upper.x, b.lower.y, b.upper.y, b.lower.z, b.upper.z);
     // in id order, so the file does not depend on the internal (Morton) order
     std::vector<std::size_t> by_id(s.size());
     for (std::size_t i = 0; i < s.size(); ++i) by_id[s.id[i]] = i;
     for (std::size_t k = 0; k < s.size(); ++k) {
       const std::size_t i = by_id[k];
       const double m = s.mass(i), r = s.radius[i];
-      std::fprintf(f, "%zu 1 %.17g %.17g %.17g %.17g %.17g\n", k + 1, 2 * r, m / (4.0 / 3.0 * M_PI * r * r * r), s.x[i],
-                   s.y[i], s.z[i]);
+      std::fprintf(f, "%zu 1 %.17g %.17g %.17g %.17g %.17g\n", k + 1, 2 * r,
+                   m / (4.0 / 3.0 * M_PI * r * r * r), s.x[i], s.y[i], s.z[i]);
     }
     std::size_t next = s.size() + 1;
     for (const auto& body : sim.bodies())
       std::fprintf(f, "%zu 2 %.17g %.17g %.17g %.17g %.17g\n", next++, 2 * body.radius,
-                   body.mass / (4.0 / 3.0 * M_PI * std::pow(body.radius, 3)), body.position.x, body.position.y,
-                   body.position.z);
+                   body.mass / (4.0 / 3.0 * M_PI * std::pow(body.radius, 3)), body.position.x,
+                   body.position.y, body.position.z);
     std::fprintf(f, "\nVelocities\n\n");
     for (std::size_t k = 0; k < s.size(); ++k) {
       const std::size_t i = by_id[k];
-      std::fprintf(f, "%zu %.17g %.17g %.17g %.17g %.17g %.17g\n", k + 1, s.vx[i], s.vy[i], s.vz[i], s.wx[i], s.wy[i],
-                   s.wz[i]);
+      std::fprintf(f, "%zu %.17g %.17g %.17g %.17g %.17g %.17g\n", k + 1, s.vx[i], s.vy[i], s.vz[i],
+                   s.wx[i], s.wy[i], s.wz[i]);
     }
     next = s.size() + 1;
     for (const auto& body : sim.bodies())
-      std::fprintf(f, "%zu %.17g %.17g %.17g %.17g %.17g %.17g\n", next++, body.velocity.x, body.velocity.y,
-                   body.velocity.z, body.spin.x, body.spin.y, body.spin.z);
+      std::fprintf(f, "%zu %.17g %.17g %.17g %.17g %.17g %.17g\n", next++, body.velocity.x,
+                   body.velocity.y, body.velocity.z, body.spin.x, body.spin.y, body.spin.z);
     if (std::fclose(f) != 0) throw Error(path + ": write failed (disk full?)");
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error(path + ": cannot rename the temporary file");
+  if (std::rename(tmp.c_str(), path.c_str()) != 0)
+    throw Error(path + ": cannot rename the temporary file");
 }
 
 }  // namespace dem

@@ -7,9 +7,9 @@
 
 namespace dem {
 
-std::vector<CarriedShear> SandPairs::carry_history(
-    const std::vector<std::uint32_t>& new_of_old) const {
-  std::vector<CarriedShear> out;
+void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
+                              std::vector<CarriedShear>& out) const {
+  out.clear();
   for (std::size_t k = 0; k < size(); ++k) {
     if (shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0) continue;
     const std::uint32_t a = new_of_old[i[k]], b = new_of_old[j[k]];
@@ -18,29 +18,36 @@ std::vector<CarriedShear> SandPairs::carry_history(
     else  // the pair turned round: the spring on the new first particle is the opposite one
       out.push_back({b, a, -shear_x[k], -shear_y[k], -shear_z[k]});
   }
-  return out;
 }
 
 void SandPairs::resize(std::size_t n) {
+  const std::size_t room = n + n / 8;  // headroom: the list breathes by a few percent per rebuild
+  for (auto* a : {&i, &j})
+    if (a->capacity() < n) a->reserve(room);
+  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &moment_x, &moment_y,
+                  &moment_z, &half_overlap})
+    if (a->capacity() < n) a->reserve(room);
   for (auto* a : {&i, &j}) a->resize(n);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &moment_x, &moment_y,
                   &moment_z, &half_overlap})
     a->assign(n, 0.0);
 }
 
-void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
-                      const std::vector<CarriedShear>& history, std::size_t block) {
-  const std::size_t n = s.size();
+// Unsorted particles: each particle visits its 27 cells and tests their members.
+void SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
+                                   std::size_t block) {
+  const std::size_t n = s.size(), nb = block_count(n, block);
   const auto dims = grid.dims();
   const auto& order = grid.order();
-  const std::size_t nb = block_count(n, block);
-  std::vector<std::vector<std::uint32_t>> bi(nb), bj(nb);
+  const bool sorted = false;
+  block_j_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    auto& li = bi[b];
-    auto& lj = bj[b];
+    auto& lj = block_j_[b];
+    lj.clear();
     for (std::size_t p = p0; p < p1; ++p) {
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + skin;
       const auto c = grid.coords(xi, yi, zi);
+      const std::size_t row_start = lj.size();
       for (int dz = -1; dz <= 1; ++dz) {
         const int cz = c[2] + dz;
         if (cz < 0 || cz >= dims[2]) continue;
@@ -51,50 +58,122 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
             const int cx = c[0] + dx;
             if (cx < 0 || cx >= dims[0]) continue;
             const std::uint32_t r = grid.rank(cx, cy, cz);
-            for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
-              const std::uint32_t q = order[m];
-              if (q <= p) continue;
+            // sorted (Morton order): the cell's members are the index range [begin, end), so the
+            // partners q > p are its tail; unsorted: test every member.
+            const std::uint32_t first =
+                sorted ? std::max(grid.begin(r), std::uint32_t(p + 1)) : grid.begin(r);
+            const std::uint32_t last = grid.end(r);
+            if (first >= last) continue;
+            // branch-free append: write every candidate, advance only on a hit
+            std::size_t count = lj.size();
+            lj.resize(count + (last - first));
+            for (std::uint32_t m = first; m < last; ++m) {
+              const std::uint32_t q = sorted ? m : order[m];
               const double ddx = s.x[q] - xi, ddy = s.y[q] - yi, ddz = s.z[q] - zi;
               const double reach = ri + s.radius[q];
-              if (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach) {
-                li.push_back(std::uint32_t(p));
-                lj.push_back(q);
-              }
+              lj[count] = q;
+              count += (q > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
+            }
+            lj.resize(count);
+          }
+        }
+      }
+      // the row sorted by j: a fixed order, independent of the cell visiting order (insertion
+      // sort: a row holds a handful of entries)
+      for (std::size_t a = row_start + 1; a < lj.size(); ++a)
+        for (std::size_t b2 = a; b2 > row_start && lj[b2 - 1] > lj[b2]; --b2)
+          std::swap(lj[b2 - 1], lj[b2]);
+      row_[p + 1] = std::uint32_t(lj.size() - row_start);
+    }
+  });
+}
+
+// Morton-sorted particles: a cell's members are an index range. The 27-cell neighbourhood is
+// copied once per cell into a contiguous buffer and every member of the cell is tested against
+// it (the candidate q must be > p: the half list).
+void SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin) {
+  const auto dims = grid.dims();
+  const std::size_t cells = grid.cells(), cell_block = 256;
+  const std::size_t nb = block_count(cells, cell_block);
+  block_j_.resize(nb);
+  for_blocks(cells, cell_block, [&](std::size_t b, std::size_t r0, std::size_t r1) {
+    auto& lj = block_j_[b];
+    lj.clear();
+    thread_local std::vector<std::uint32_t> cq;
+    thread_local std::vector<double> cx_, cy_, cz_, cr_;
+    for (std::size_t r = r0; r < r1; ++r) {
+      const std::uint32_t p0 = grid.begin(std::uint32_t(r)), p1 = grid.end(std::uint32_t(r));
+      if (p0 == p1) continue;
+      const auto c = grid.coords_of_rank(std::uint32_t(r));
+      cq.clear(), cx_.clear(), cy_.clear(), cz_.clear(), cr_.clear();
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int z = c[2] + dz;
+        if (z < 0 || z >= dims[2]) continue;
+        for (int dy = -1; dy <= 1; ++dy) {
+          const int y = c[1] + dy;
+          if (y < 0 || y >= dims[1]) continue;
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int x = c[0] + dx;
+            if (x < 0 || x >= dims[0]) continue;
+            const std::uint32_t rr = grid.rank(x, y, z);
+            for (std::uint32_t q = std::max(grid.begin(rr), p0 + 1); q < grid.end(rr); ++q) {
+              cq.push_back(q), cx_.push_back(s.x[q]), cy_.push_back(s.y[q]), cz_.push_back(s.z[q]);
+              cr_.push_back(s.radius[q] + skin);
             }
           }
         }
       }
+      const std::size_t nc = cq.size();
+      for (std::uint32_t p = p0; p < p1; ++p) {
+        const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p];
+        const std::size_t row_start = lj.size();
+        lj.resize(row_start + nc);
+        std::size_t count = row_start;
+        for (std::size_t k = 0; k < nc; ++k) {  // branch-free append
+          const double ddx = cx_[k] - xi, ddy = cy_[k] - yi, ddz = cz_[k] - zi, reach = ri + cr_[k];
+          lj[count] = cq[k];
+          count += (cq[k] > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
+        }
+        lj.resize(count);
+        for (std::size_t a = row_start + 1; a < count; ++a)  // row sorted by j (insertion sort)
+          for (std::size_t b2 = a; b2 > row_start && lj[b2 - 1] > lj[b2]; --b2)
+            std::swap(lj[b2 - 1], lj[b2]);
+        row_[p + 1] = std::uint32_t(count - row_start);
+      }
     }
-    // rows sorted by j: a fixed order, independent of the cell visiting order
-    std::vector<std::size_t> idx(li.size());
-    std::iota(idx.begin(), idx.end(), 0);
-    std::stable_sort(idx.begin(), idx.end(), [&](auto a, auto b2) {
-      return li[a] != li[b2] ? li[a] < li[b2] : lj[a] < lj[b2];
-    });
-    std::vector<std::uint32_t> si(li.size()), sj(lj.size());
-    for (std::size_t k = 0; k < idx.size(); ++k) si[k] = li[idx[k]], sj[k] = lj[idx[k]];
-    li.swap(si), lj.swap(sj);
   });
-  std::vector<std::size_t> offset(nb + 1, 0);
-  for (std::size_t b = 0; b < nb; ++b) offset[b + 1] = offset[b] + bi[b].size();
-  resize(offset[nb]);
-  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
-    std::copy(bi[b].begin(), bi[b].end(), i.begin() + std::ptrdiff_t(offset[b]));
-    std::copy(bj[b].begin(), bj[b].end(), j.begin() + std::ptrdiff_t(offset[b]));
-  });
+}
 
-  // Rows (pairs where p is i) and columns (pairs where p is j), both in pair order.
-  const std::size_t np = size();
+void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
+                      const std::vector<CarriedShear>& history, std::size_t block) {
+  const std::size_t n = s.size();
   row_.assign(n + 1, 0);
-  col_.assign(n + 1, 0);
-  for (std::size_t k = 0; k < np; ++k) ++row_[i[k] + 1], ++col_[j[k] + 1];
+  if (grid.is_sorted())
+    search_by_cell(grid, s, skin);
+  else
+    search_by_particle(grid, s, skin, block);
+  const std::size_t nb = block_j_.size();
+  offset_.assign(nb + 1, 0);
+  for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
+  resize(offset_[nb]);
+  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
+    std::copy(block_j_[b].begin(), block_j_[b].end(), j.begin() + std::ptrdiff_t(offset_[b]));
+  });
+  // Rows (pairs where p is i): the row lengths were recorded in row_ during the search.
   std::partial_sum(row_.begin(), row_.end(), row_.begin());
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p)
+      std::fill(i.begin() + std::ptrdiff_t(row_[p]), i.begin() + std::ptrdiff_t(row_[p + 1]),
+                std::uint32_t(p));
+  });
+  // Columns (pairs where p is j), in pair order.
+  const std::size_t np = size();
+  col_.assign(n + 1, 0);
+  for (std::size_t k = 0; k < np; ++k) ++col_[j[k] + 1];
   std::partial_sum(col_.begin(), col_.end(), col_.begin());
   col_pair_.resize(np);
-  {
-    std::vector<std::uint32_t> fill(col_.begin(), col_.end() - 1);
-    for (std::size_t k = 0; k < np; ++k) col_pair_[fill[j[k]]++] = std::uint32_t(k);
-  }
+  fill_.assign(col_.begin(), col_.end() - 1);
+  for (std::size_t k = 0; k < np; ++k) col_pair_[fill_[j[k]]++] = std::uint32_t(k);
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {

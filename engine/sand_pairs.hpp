@@ -24,7 +24,8 @@ class SandPairs {
 
   // History of every closed-or-open pair with a non-zero spring, mapped to new indices
   // through new_of_old (the inverse of the re-ordering).
-  std::vector<CarriedShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
+  void carry_history(const std::vector<std::uint32_t>& new_of_old,
+                     std::vector<CarriedShear>& out) const;
 
   // Rebuilds the list from the binned grid: pairs with d < ri + rj + skin.
   void build(const CellGrid& grid, const ParticleStore& s, double skin,
@@ -43,7 +44,13 @@ class SandPairs {
 
  private:
   void resize(std::size_t n);
-  std::vector<std::uint32_t> row_, col_, col_pair_;
+  void search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
+  void search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
+                          std::size_t block);
+  std::vector<std::uint32_t> row_, col_, col_pair_, fill_;
+  // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
+  std::vector<std::vector<std::uint32_t>> block_j_;
+  std::vector<std::size_t> offset_;
 };
 
 }  // namespace dem

@@ -422,24 +422,23 @@ void Simulation::neighbours() {
 void Simulation::rebuild(Ordering ordering) {
   ParticleStore& s = store_;
   const std::size_t n = s.size();
-  std::vector<std::uint32_t> new_of_old(n);
   if (n > 0) {
     grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);
-    std::vector<std::uint32_t> old_of_new(n);
+    std::vector<std::uint32_t>& old_of_new = old_of_new_;
+    std::vector<std::uint32_t>& new_of_old = new_of_old_;
+    old_of_new.resize(n), new_of_old.resize(n);
     if (ordering == Ordering::morton)
-      old_of_new = grid_.order();
+      std::copy(grid_.order().begin(), grid_.order().end(), old_of_new.begin());
     else if (ordering == Ordering::reversed)
       for (std::size_t k = 0; k < n; ++k) old_of_new[k] = std::uint32_t(n - 1 - k);
     else
       std::iota(old_of_new.begin(), old_of_new.end(), 0u);
     for (std::size_t k = 0; k < n; ++k) new_of_old[old_of_new[k]] = std::uint32_t(k);
-    const auto pair_history = pairs_.carry_history(new_of_old);
+    pairs_.carry_history(new_of_old, pair_history_);
     const auto wall_history = wall_contacts_.carry_history(new_of_old);
     const auto body_history = body_contacts_.carry_history(new_of_old);
     if (ordering != Ordering::none) {
-      AlignedVector<double> scratch_d(n);
-      AlignedVector<std::uint16_t> scratch_m(n);
-      AlignedVector<ParticleId> scratch_i(n);
+      scratch_d_.resize(n), scratch_m_.resize(n), scratch_i_.resize(n);
       auto permute = [&](auto& field, auto& scratch) {
         for_blocks(n, 8192, [&](std::size_t, std::size_t k0, std::size_t k1) {
           for (std::size_t k = k0; k < k1; ++k) scratch[k] = field[old_of_new[k]];
@@ -449,11 +448,11 @@ void Simulation::rebuild(Ordering ordering) {
       s.for_each_field([&](auto& field) {
         using V = typename std::decay_t<decltype(field)>::value_type;
         if constexpr (std::is_same_v<V, double>)
-          permute(field, scratch_d);
+          permute(field, scratch_d_);
         else if constexpr (std::is_same_v<V, std::uint16_t>)
-          permute(field, scratch_m);
+          permute(field, scratch_m_);
         else
-          permute(field, scratch_i);
+          permute(field, scratch_i_);
       });
       for (std::size_t k = 0; k < n; ++k) index_of_id_[s.id[k]] = std::uint32_t(k);
       if (ordering == Ordering::morton)
@@ -461,14 +460,13 @@ void Simulation::rebuild(Ordering ordering) {
       else
         grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);
     }
-    pairs_.build(grid_, s, config_.skin, pair_history, config_.particle_block);
+    pairs_.build(grid_, s, config_.skin, pair_history_, config_.particle_block);
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
-    ref_x_ = s.x, ref_y_ = s.y, ref_z_ = s.z;
+    std::copy(s.x.begin(), s.x.end(), ref_x_.begin());
+    std::copy(s.y.begin(), s.y.end(), ref_y_.begin());
+    std::copy(s.z.begin(), s.z.end(), ref_z_.begin());
     sand_drift_ = 0.0;
-    body_contacts_ = BodyContacts{};
-    for (auto& b : bodies_) b.sand_drift_at_listing = 0.0;
-    // body histories were carried in new indices: rebuild the lists with them
-    for (auto& b : bodies_) b.listed_at = b.position;
+    for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
     body_contacts_.build(grid_, s, max_sand_radius_, bodies_, config_.body_skin, body_history);
   }
   ++rebuilds_;

@@ -177,7 +177,13 @@ class Simulation {
   std::vector<LargeBody> bodies_;
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
   std::vector<double> block_drift2_;             // max squared drift per particle block
-  double sand_drift_ = 0.0;                      // max drift since the last rebuild, m
+  // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs
+  std::vector<std::uint32_t> new_of_old_, old_of_new_;
+  std::vector<CarriedShear> pair_history_;
+  AlignedVector<double> scratch_d_;
+  AlignedVector<std::uint16_t> scratch_m_;
+  AlignedVector<ParticleId> scratch_i_;
+  double sand_drift_ = 0.0;  // max drift since the last rebuild, m
   double max_sand_radius_ = 0.0;
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
   double time_ = 0.0;

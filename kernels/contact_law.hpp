@@ -50,7 +50,8 @@ inline void pair_stiffness(const StiffnessRule<T>& rule, const T& rbar, const T&
 // Dashpot coefficient: c = 2 beta sqrt(m_c k) (critical damping ratio beta, PFC) plus
 // m_c gamma (mass-proportional, LAMMPS gran/hooke's gamma in 1/s). Either term may be zero.
 template <class T>
-inline T dashpot_coefficient(const T& beta, const T& gamma, const T& contact_mass, const T& stiffness) {
+inline T dashpot_coefficient(const T& beta, const T& gamma, const T& contact_mass,
+                             const T& stiffness) {
   return T(2.0) * beta * simd::sqrt(contact_mass * stiffness) + gamma * contact_mass;
 }
 

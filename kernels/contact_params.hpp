@@ -6,9 +6,9 @@ namespace dem {
 
 struct PairParams {
   StiffnessRule<double> stiffness{0.0, 0.0, 0.0, 0.0};
-  double friction = 0.5;     // Coulomb coefficient mu
-  double normal_beta = 0.0;  // critical damping ratio of the normal dashpot
-  double shear_beta = 0.0;   // critical damping ratio of the shear dashpot
+  double friction = 0.5;      // Coulomb coefficient mu
+  double normal_beta = 0.0;   // critical damping ratio of the normal dashpot
+  double shear_beta = 0.0;    // critical damping ratio of the shear dashpot
   double normal_gamma = 0.0;  // mass-proportional normal damping (LAMMPS gamma_n), 1/s
   double shear_gamma = 0.0;   // mass-proportional shear damping (LAMMPS gamma_t), 1/s
 

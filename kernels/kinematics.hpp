@@ -47,9 +47,9 @@ inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a, const Sphere
   T kn, ks;
   pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
   const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
-  const ContactCoefficients<T> k{kn, ks, p.friction,
-                                 dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
-                                 dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
+  const ContactCoefficients<T> k{
+      kn, ks, p.friction, dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
+      dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, vb - va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};
@@ -69,9 +69,9 @@ inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>
   T kn, ks;
   pair_stiffness(p.stiffness, a.radius, a.radius, kn, ks);
   const T contact_mass = T(1.0) / a.inv_mass;  // m_c = m against a wall
-  const ContactCoefficients<T> k{kn, ks, p.friction,
-                                 dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
-                                 dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
+  const ContactCoefficients<T> k{
+      kn, ks, p.friction, dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
+      dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
   const ContactForce<T> f = linear_contact(ContactPoint<T>{n, overlap, -va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};
 }

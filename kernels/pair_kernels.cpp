@@ -44,10 +44,19 @@ inline SphereState<T> load_sphere(const SphereArrays& s, const I& i) {
           load(s.inv_mass, i)};
 }
 
+// Eight (or four, two) 32-bit pair indices widened to the 64-bit lanes the gathers take.
 inline IndexBatch load_indices(const std::uint32_t* p) {
+#if XSIMD_WITH_AVX512F
+  static_assert(IndexBatch::size == 8);
+  return IndexBatch(_mm512_cvtepu32_epi64(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(p))));
+#elif XSIMD_WITH_AVX2
+  static_assert(IndexBatch::size == 4);
+  return IndexBatch(_mm256_cvtepu32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+#else
   alignas(64) std::int64_t wide[IndexBatch::size];
   for (std::size_t l = 0; l < IndexBatch::size; ++l) wide[l] = p[l];
   return IndexBatch::load_aligned(wide);
+#endif
 }
 
 ParamsOf<Batch> gather_params(const ParamTable& t, const std::uint16_t* material,

@@ -9,15 +9,16 @@ namespace dem::cases {
 
 std::vector<double> seeded_radii(const BedSpec& spec) {
   if (!(spec.rmin > 0 && spec.rmax >= spec.rmin))
-    throw Error("bed: radii must satisfy 0 < rmin <= rmax (got " + std::to_string(spec.rmin) + ", " +
-                std::to_string(spec.rmax) + ")");
+    throw Error("bed: radii must satisfy 0 < rmin <= rmax (got " + std::to_string(spec.rmin) +
+                ", " + std::to_string(spec.rmax) + ")");
   std::mt19937_64 rng(spec.seed);
   std::vector<double> r(spec.count);
   if (spec.distribution == RadiusDistribution::uniform || spec.rmax == spec.rmin) {
     std::uniform_real_distribution<double> u(spec.rmin, spec.rmax);
     for (auto& v : r) v = u(rng);
   } else {
-    std::normal_distribution<double> g(0.5 * (spec.rmin + spec.rmax), (spec.rmax - spec.rmin) * spec.sigma_fraction);
+    std::normal_distribution<double> g(0.5 * (spec.rmin + spec.rmax),
+                                       (spec.rmax - spec.rmin) * spec.sigma_fraction);
     for (auto& v : r) {
       do v = g(rng);
       while (v < spec.rmin || v > spec.rmax);  // truncated: redraw outside the bounds
@@ -29,7 +30,8 @@ std::vector<double> seeded_radii(const BedSpec& spec) {
 std::vector<SphereSpec> lattice_bed(const BedSpec& spec) {
   const std::vector<double> radii = seeded_radii(spec);
   const double nn = 2 * spec.rmax + 0.001, h = nn / std::sqrt(2.0);  // FCC: half cell edge
-  const Vec3d lo = spec.box.lower + Vec3d{spec.rmax + 0.0005, spec.rmax + 0.0005, spec.rmax + 0.0005};
+  const Vec3d lo =
+      spec.box.lower + Vec3d{spec.rmax + 0.0005, spec.rmax + 0.0005, spec.rmax + 0.0005};
   const Vec3d hi = spec.box.upper - Vec3d{spec.rmax + 0.0005, spec.rmax + 0.0005, 0};
   const int nx = int((hi.x - lo.x) / h) + 1, ny = int((hi.y - lo.y) / h) + 1;
   std::vector<SphereSpec> out;
@@ -57,7 +59,8 @@ std::size_t add_sand_from_data(Simulation& sim, const DataFile& data, int sand_m
   return n;
 }
 
-double settle(Simulation& sim, double max_time, double ke_per_particle, double damping, std::uint64_t chunk) {
+double settle(Simulation& sim, double max_time, double ke_per_particle, double damping,
+              std::uint64_t chunk) {
   const double alpha = sim.config().local_damping;
   sim.set_local_damping(damping);
   const double t0 = sim.time();

@@ -9,14 +9,19 @@
 
 namespace dem::cases {
 
-PairParams peer_timing_model() { return PairParams::given(2.0e6, 2.0e5, 0.5).with_mass_damping(190.0, 95.0); }
+PairParams peer_timing_model() {
+  return PairParams::given(2.0e6, 2.0e5, 0.5).with_mass_damping(190.0, 95.0);
+}
 
 namespace {
 
-Box bed_domain(const DataFile& d) { return d.box; }
+Box bed_domain(const DataFile& d) {
+  return d.box;
+}
 
 DataFile build_and_cache(const std::string& path) {
-  std::fprintf(stderr, "building the benchmark bed (settling 76,801 spheres; cached in %s)\n", path.c_str());
+  std::fprintf(stderr, "building the benchmark bed (settling 76,801 spheres; cached in %s)\n",
+               path.c_str());
   BedSpec spec;
   spec.box = {{0, 0, 0}, {5, 5, 6}};
   spec.distribution = RadiusDistribution::uniform;  // as the peers' gen_lattice.py
@@ -49,7 +54,8 @@ const DataFile& large_bed() {
   return bed;
 }
 
-std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel, Ordering ordering) {
+std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
+                                           Ordering ordering) {
   SimulationConfig c;
   c.domain = bed_domain(bed);
   c.time_step = 2e-5;
