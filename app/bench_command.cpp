@@ -17,7 +17,7 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--steps", o.steps, "timed steps")->check(CLI::PositiveNumber);
   cmd.add_option("--warmup", o.warmup, "untimed steps first")->check(CLI::NonNegativeNumber);
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
-  cmd.add_option("--kernel", o.kernel, "contact kernel")->check(CLI::IsMember({"scalar", "simd"}));
+  cmd.add_option("--kernel", o.kernel, "contact kernel")->check(CLI::IsMember({"scalar", "simd", "packed"}));
   cmd.add_option("--ordering", o.ordering, "particle order at rebuilds")
       ->check(CLI::IsMember({"morton", "none"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
@@ -79,7 +79,7 @@ int run_bench(const BenchOptions& o) {
   std::printf("bed: %zu spheres, %zu candidate pairs, %.3f contacts per particle%s\n",
               sim->particle_count(), sim->pair_count(), cpp, o.rock ? ", rock pushed in" : "");
   std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s\n", o.steps, o.threads,
-              o.kernel.c_str(), o.kernel == "simd" ? simd_width() : std::size_t(1),
+              o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
               o.ordering.c_str());
   std::printf(
       "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (%llu body-list "

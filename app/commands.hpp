@@ -15,7 +15,7 @@ struct BenchOptions {
   std::string bed;         // LAMMPS data file; empty: the cached/settled benchmark bed
   std::string write_data;  // export the bed as a LAMMPS data file and exit
   int steps = 500, warmup = 50, threads = 2;
-  std::string kernel = "simd", ordering = "morton";
+  std::string kernel = "packed", ordering = "morton";
   bool rock = false, json = false;
   double rock_speed = 31.3;
 };

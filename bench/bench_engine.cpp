@@ -17,9 +17,10 @@ void BM_PairKernel(benchmark::State& state) {
   sim->step(1);  // lists built, state real
   // One evaluation of every pair of the bed per iteration, single thread, kernel only.
   const ParticleStore& s = sim->particles();
-  const SphereArrays a{s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
-                       s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
-                       s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  SphereArrays a{s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
+                 s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
+                 s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  a.packed = sim->packed_kinematics();
   SandPairs& pairs = const_cast<SandPairs&>(sim->pairs());
   const PairArrays p = pairs.arrays();
   const PairParams table[1] = {peer_timing_model()};
@@ -37,6 +38,7 @@ void BM_PairKernel(benchmark::State& state) {
 BENCHMARK(BM_PairKernel)
     ->Arg(int(KernelKind::scalar))
     ->Arg(int(KernelKind::simd))
+    ->Arg(int(KernelKind::packed))
     ->Unit(benchmark::kMillisecond);
 
 void BM_Rebuild(benchmark::State& state) {

@@ -24,13 +24,12 @@ void SandPairs::resize(std::size_t n) {
   const std::size_t room = n + n / 8;  // headroom: the list breathes by a few percent per rebuild
   for (auto* a : {&i, &j})
     if (a->capacity() < n) a->reserve(room);
-  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &moment_x, &moment_y,
-                  &moment_z, &half_overlap})
+  for (auto* a : {&shear_x, &shear_y, &shear_z})
     if (a->capacity() < n) a->reserve(room);
+  if (out.capacity() < kOutStride * n) out.reserve(kOutStride * room);
+  out.assign(kOutStride * n, 0.0);
   for (auto* a : {&i, &j}) a->resize(n);
-  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &moment_x, &moment_y,
-                  &moment_z, &half_overlap})
-    a->assign(n, 0.0);
+  for (auto* a : {&shear_x, &shear_y, &shear_z}) a->assign(n, 0.0);
 }
 
 // Unsorted particles: each particle visits its 27 cells and tests their members.
@@ -190,9 +189,7 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
 }
 
 PairArrays SandPairs::arrays() {
-  return {size(),          i.data(),        j.data(),           shear_x.data(), shear_y.data(),
-          shear_z.data(),  force_x.data(),  force_y.data(),     force_z.data(), moment_x.data(),
-          moment_y.data(), moment_z.data(), half_overlap.data()};
+  return {size(), i.data(), j.data(), shear_x.data(), shear_y.data(), shear_z.data(), out.data()};
 }
 
 }  // namespace dem

@@ -40,7 +40,7 @@ class SandPairs {
 
   AlignedVector<std::uint32_t> i, j;
   AlignedVector<double> shear_x, shear_y, shear_z;
-  AlignedVector<double> force_x, force_y, force_z, moment_x, moment_y, moment_z, half_overlap;
+  AlignedVector<double> out;  // kOutStride doubles per pair (views.hpp)
 
  private:
   void resize(std::size_t n);

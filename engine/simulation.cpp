@@ -308,8 +308,21 @@ void Simulation::ensure_ready() {
   });
 }
 
+void Simulation::pack_kinematics(std::size_t begin, std::size_t end) {
+  const ParticleStore& s = store_;
+  for (std::size_t i = begin; i < end; ++i) {
+    double* k = packed_.data() + kPackedStride * i;
+    k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[3] = s.radius[i];
+    k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i], k[7] = s.inv_mass[i];
+    k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i], k[11] = 0.0;
+  }
+}
+
 void Simulation::evaluate_initial_forces() {
   // Forces at the current state without advancing the shear springs (dt = 0).
+  packed_.resize(kPackedStride * store_.size());
+  for_blocks(store_.size(), config_.particle_block,
+             [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
   sand_sand(0.0);
   sand_walls(0.0);
   body_contacts(0.0);
@@ -384,6 +397,9 @@ void Simulation::kick_drift() {
       s.vx[i] += s.fx[i] * im, s.vy[i] += s.fy[i] * im, s.vz[i] += s.fz[i] * im;  // v(t+dt/2)
       s.wx[i] += s.tx[i] * ii, s.wy[i] += s.ty[i] * ii, s.wz[i] += s.tz[i] * ii;
       s.x[i] += s.vx[i] * dt, s.y[i] += s.vy[i] * dt, s.z[i] += s.vz[i] * dt;  // x(t+dt)
+      double* k = packed_.data() + kPackedStride * i;
+      k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i];
+      k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
       const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
       drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
     }
@@ -460,6 +476,9 @@ void Simulation::rebuild(Ordering ordering) {
       else
         grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);
     }
+    packed_.resize(kPackedStride * n);
+    for_blocks(n, config_.particle_block,
+               [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
     pairs_.build(grid_, s, config_.skin, pair_history_, config_.particle_block);
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
     std::copy(s.x.begin(), s.x.end(), ref_x_.begin());
@@ -482,9 +501,11 @@ void Simulation::rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old
 
 SphereArrays Simulation::sphere_arrays() const {
   const ParticleStore& s = store_;
-  return {s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
-          s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
-          s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  SphereArrays a{s.x.data(),  s.y.data(),      s.z.data(),        s.vx.data(),
+                 s.vy.data(), s.vz.data(),     s.wx.data(),       s.wy.data(),
+                 s.wz.data(), s.radius.data(), s.inv_mass.data(), s.material.data()};
+  a.packed = packed_.size() == kPackedStride * s.size() ? packed_.data() : nullptr;
+  return a;
 }
 
 ParamTable Simulation::param_table() const {
@@ -564,13 +585,15 @@ void Simulation::gather_kick(bool kick) {
       const double r = s.radius[p];
       Vec3d f{}, t{};
       for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
-        f += Vec3d{P.force_x[k], P.force_y[k], P.force_z[k]};
-        t += (r - P.half_overlap[k]) * Vec3d{P.moment_x[k], P.moment_y[k], P.moment_z[k]};
+        const double* o = P.out.data() + kOutStride * k;
+        f += Vec3d{o[0], o[1], o[2]};
+        t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
       }
       for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
         const std::size_t k = P.col_pair(c);
-        f -= Vec3d{P.force_x[k], P.force_y[k], P.force_z[k]};
-        t += (r - P.half_overlap[k]) * Vec3d{P.moment_x[k], P.moment_y[k], P.moment_z[k]};
+        const double* o = P.out.data() + kOutStride * k;
+        f -= Vec3d{o[0], o[1], o[2]};
+        t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
       }
       for (; we < W.size() && W.particle[we] == p; ++we) {
         f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
@@ -616,7 +639,7 @@ void Simulation::integrate_bodies_second_half(bool kick) {
 
 std::size_t Simulation::sand_contacts() const {
   std::size_t c = 0;
-  for (std::size_t k = 0; k < pairs_.size(); ++k) c += pairs_.half_overlap[k] > 0.0;
+  for (std::size_t k = 0; k < pairs_.size(); ++k) c += pairs_.out[kOutStride * k + 3] > 0.0;
   return c;
 }
 

@@ -43,7 +43,7 @@ struct SimulationConfig {
   double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
   bool allow_unstable_time_step = false;  // ... unless this is set
   int threads = 1;
-  KernelKind kernel = KernelKind::simd;
+  KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;
   int materials = 1;
   std::size_t particle_block = 2048;  // particles per task
@@ -130,7 +130,8 @@ class Simulation {
   Vec3d wall_force(std::size_t wall) const;  // force of the sand on the wall, last evaluation
   double critical_time_step() const;         // estimate without the safety factor
   std::size_t pair_count() const { return pairs_.size(); }
-  const SandPairs& pairs() const { return pairs_; }  // for kernel benchmarks
+  const SandPairs& pairs() const { return pairs_; }                   // for kernel benchmarks
+  const double* packed_kinematics() const { return packed_.data(); }  // for kernel benchmarks
   double cell_size() const { return grid_.cell_size(); }
   std::size_t sand_contacts() const;   // touching sand-sand pairs
   double coordination_number() const;  // mean sand-sand contacts per particle
@@ -160,6 +161,7 @@ class Simulation {
   ParamTable param_table() const;
   void notify_observers();
   void check_finite() const;
+  void pack_kinematics(std::size_t begin, std::size_t end);  // refresh packed_ for [begin, end)
 
   SimulationConfig config_;
   ContactTable table_;
@@ -175,6 +177,7 @@ class Simulation {
   std::vector<Plane> planes_;
   std::vector<Vec3d> wall_reaction_;
   std::vector<LargeBody> bodies_;
+  AlignedVector<double> packed_;  // per particle [x y z r | v 1/m | w 0] for the packed kernel
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
   std::vector<double> block_drift2_;             // max squared drift per particle block
   // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs

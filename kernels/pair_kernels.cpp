@@ -9,13 +9,22 @@
 namespace dem {
 
 const char* to_string(KernelKind k) {
-  return k == KernelKind::simd ? "simd" : "scalar";
+  switch (k) {
+    case KernelKind::scalar:
+      return "scalar";
+    case KernelKind::simd:
+      return "simd";
+    case KernelKind::packed:
+      return "packed";
+  }
+  return "?";
 }
 
 KernelKind kernel_from_string(const char* name) {
   if (std::strcmp(name, "simd") == 0) return KernelKind::simd;
   if (std::strcmp(name, "scalar") == 0) return KernelKind::scalar;
-  throw Error(std::string("unknown kernel '") + name + "' (expected 'scalar' or 'simd')");
+  if (std::strcmp(name, "packed") == 0) return KernelKind::packed;
+  throw Error(std::string("unknown kernel '") + name + "' (expected 'scalar', 'simd' or 'packed')");
 }
 
 std::size_t simd_width() {
@@ -82,6 +91,76 @@ ParamsOf<Batch> broadcast_params(const PairParams& q) {
           Batch(q.shear_gamma)};
 }
 
+// The eight lanes of a batch of pair outputs written as eight 8-double records.
+inline void store_outputs(double* o, const PairOutput<Batch>& r) {
+#if XSIMD_WITH_AVX512F
+  // 4 batches -> 8 chunks of 4 (the inverse of load_transposed), twice.
+  auto chunks = [&](const Batch& a, const Batch& b, const Batch& c, const Batch& d,
+                    std::size_t offset) {
+    const __m512d u0 = _mm512_unpacklo_pd(a, b), u1 = _mm512_unpackhi_pd(a, b);  // a0 b0 | a2 b2 ..
+    const __m512d u2 = _mm512_unpacklo_pd(c, d), u3 = _mm512_unpackhi_pd(c, d);
+    const __m512i even = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11),
+                  odd = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
+    const __m512d l02 = _mm512_permutex2var_pd(u0, even, u2),
+                  l46 = _mm512_permutex2var_pd(u0, odd, u2);
+    const __m512d l13 = _mm512_permutex2var_pd(u1, even, u3),
+                  l57 = _mm512_permutex2var_pd(u1, odd, u3);
+    _mm256_store_pd(o + 0 * kOutStride + offset, _mm512_castpd512_pd256(l02));
+    _mm256_store_pd(o + 2 * kOutStride + offset, _mm512_extractf64x4_pd(l02, 1));
+    _mm256_store_pd(o + 4 * kOutStride + offset, _mm512_castpd512_pd256(l46));
+    _mm256_store_pd(o + 6 * kOutStride + offset, _mm512_extractf64x4_pd(l46, 1));
+    _mm256_store_pd(o + 1 * kOutStride + offset, _mm512_castpd512_pd256(l13));
+    _mm256_store_pd(o + 3 * kOutStride + offset, _mm512_extractf64x4_pd(l13, 1));
+    _mm256_store_pd(o + 5 * kOutStride + offset, _mm512_castpd512_pd256(l57));
+    _mm256_store_pd(o + 7 * kOutStride + offset, _mm512_extractf64x4_pd(l57, 1));
+  };
+  chunks(r.force.x, r.force.y, r.force.z, r.half_overlap, 0);
+  chunks(r.moment.x, r.moment.y, r.moment.z, Batch(0.0), 4);
+#else
+  alignas(64) double v[7][Batch::size];
+  r.force.x.store_aligned(v[0]), r.force.y.store_aligned(v[1]), r.force.z.store_aligned(v[2]);
+  r.half_overlap.store_aligned(v[3]), r.moment.x.store_aligned(v[4]),
+      r.moment.y.store_aligned(v[5]);
+  r.moment.z.store_aligned(v[6]);
+  for (std::size_t l = 0; l < Batch::size; ++l) {
+    double* rec = o + kOutStride * l;
+    for (int c = 0; c < 7; ++c) rec[c] = v[c][l];
+    rec[7] = 0.0;
+  }
+#endif
+}
+
+#if XSIMD_WITH_AVX512F
+// Eight particles' 4-double chunks (packed + 12*idx + offset) transposed into 4 batches.
+inline void load_transposed(const double* packed, const std::uint32_t* idx, std::size_t offset,
+                            Batch out[4]) {
+  auto ld = [&](int l) { return _mm256_load_pd(packed + kPackedStride * idx[l] + offset); };
+  const __m512d t0 =
+      _mm512_insertf64x4(_mm512_castpd256_pd512(ld(0)), ld(4), 1);  // a0 b0 c0 d0 | a4 ..
+  const __m512d t1 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(1)), ld(5), 1);
+  const __m512d t2 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(2)), ld(6), 1);
+  const __m512d t3 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(3)), ld(7), 1);
+  const __m512d u0 = _mm512_unpacklo_pd(t0, t1);  // a0 a1 c0 c1 | a4 a5 c4 c5
+  const __m512d u1 = _mm512_unpackhi_pd(t0, t1);  // b0 b1 d0 d1 | b4 b5 d4 d5
+  const __m512d u2 = _mm512_unpacklo_pd(t2, t3);  // a2 a3 c2 c3 | a6 a7 c6 c7
+  const __m512d u3 = _mm512_unpackhi_pd(t2, t3);
+  const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13),
+                hi = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  out[0] = Batch(_mm512_permutex2var_pd(u0, lo, u2));
+  out[1] = Batch(_mm512_permutex2var_pd(u1, lo, u3));
+  out[2] = Batch(_mm512_permutex2var_pd(u0, hi, u2));
+  out[3] = Batch(_mm512_permutex2var_pd(u1, hi, u3));
+}
+
+inline SphereState<Batch> load_packed_sphere(const double* packed, const std::uint32_t* idx) {
+  Batch a[4], b[4], c[4];
+  load_transposed(packed, idx, 0, a);  // x y z r
+  load_transposed(packed, idx, 4, b);  // vx vy vz 1/m
+  load_transposed(packed, idx, 8, c);  // wx wy wz 0
+  return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
+}
+#endif
+
 }  // namespace
 
 void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
@@ -93,9 +172,9 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
     Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
     const PairOutput<double> out = sphere_sphere_contact(a, b, q, shear, dt);
     p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
-    p.force_x[k] = out.force.x, p.force_y[k] = out.force.y, p.force_z[k] = out.force.z;
-    p.moment_x[k] = out.moment.x, p.moment_y[k] = out.moment.y, p.moment_z[k] = out.moment.z;
-    p.half_overlap[k] = out.half_overlap;
+    double* o = p.out + kOutStride * k;
+    o[0] = out.force.x, o[1] = out.force.y, o[2] = out.force.z, o[3] = out.half_overlap;
+    o[4] = out.moment.x, o[5] = out.moment.y, o[6] = out.moment.z, o[7] = 0.0;
   }
 }
 
@@ -114,13 +193,33 @@ void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTab
     const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
     shear.x.store_aligned(p.shear_x + k), shear.y.store_aligned(p.shear_y + k),
         shear.z.store_aligned(p.shear_z + k);
-    out.force.x.store_aligned(p.force_x + k), out.force.y.store_aligned(p.force_y + k);
-    out.force.z.store_aligned(p.force_z + k);
-    out.moment.x.store_aligned(p.moment_x + k), out.moment.y.store_aligned(p.moment_y + k);
-    out.moment.z.store_aligned(p.moment_z + k);
-    out.half_overlap.store_aligned(p.half_overlap + k);
+    store_outputs(p.out + kOutStride * k, out);
   }
   pair_forces_scalar(s, p, t, dt, vec_end, end);
+}
+
+void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                        std::size_t begin, std::size_t end) {
+#if XSIMD_WITH_AVX512F
+  constexpr std::size_t W = Batch::size;
+  const std::size_t vec_end = begin + (end - begin) / W * W;
+  const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
+  const Batch bdt(dt);
+  for (std::size_t k = begin; k < vec_end; k += W) {
+    const SphereState<Batch> a = load_packed_sphere(s.packed, p.i + k),
+                             b = load_packed_sphere(s.packed, p.j + k);
+    const ParamsOf<Batch> q = t.uniform ? uniform : gather_params(t, s.material, p.i + k, p.j + k);
+    Vec3<Batch> shear{Batch::load_aligned(p.shear_x + k), Batch::load_aligned(p.shear_y + k),
+                      Batch::load_aligned(p.shear_z + k)};
+    const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
+    shear.x.store_aligned(p.shear_x + k), shear.y.store_aligned(p.shear_y + k),
+        shear.z.store_aligned(p.shear_z + k);
+    store_outputs(p.out + kOutStride * k, out);
+  }
+  pair_forces_scalar(s, p, t, dt, vec_end, end);
+#else
+  pair_forces_simd(s, p, t, dt, begin, end);
+#endif
 }
 
 }  // namespace dem

@@ -11,12 +11,18 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
 void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end);
 
+// Same, loading particle data from s.packed by transposing 4-double chunks (no gathers).
+void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                        std::size_t begin, std::size_t end);
+
 inline void pair_forces(KernelKind k, const SphereArrays& s, const PairArrays& p,
                         const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
-  if (k == KernelKind::simd)
-    pair_forces_simd(s, p, t, dt, begin, end);
-  else
+  if (k == KernelKind::packed && s.packed != nullptr)
+    pair_forces_packed(s, p, t, dt, begin, end);
+  else if (k == KernelKind::scalar)
     pair_forces_scalar(s, p, t, dt, begin, end);
+  else
+    pair_forces_simd(s, p, t, dt, begin, end);
 }
 
 std::size_t simd_width();

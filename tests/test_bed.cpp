@@ -57,7 +57,7 @@ TEST(Determinism, OneAndTwoThreadsBitwiseIdentical) {
     EXPECT_GT(sim.sand_contacts(), 500u);
     return test::state_by_id(sim);
   };
-  for (KernelKind k : {KernelKind::simd, KernelKind::scalar}) {
+  for (KernelKind k : {KernelKind::packed, KernelKind::simd, KernelKind::scalar}) {
     const auto one = run(1, k), two = run(2, k);
     ASSERT_EQ(one.size(), two.size());
     std::size_t differing = 0;

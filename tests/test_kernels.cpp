@@ -35,20 +35,27 @@ struct RandomPairs {  // random spheres and a pair list with sheared history
       a->resize(np);
       for (auto& v : *a) v = 20 * u(rng);  // some over the Coulomb limit, some below
     }
-    for (auto* a : {&fx, &fy, &fz, &mx, &my, &mz, &h}) a->assign(np, 0.0);
+    out.assign(kOutStride * np, 0.0);
   }
-  SphereArrays spheres() const {
-    return {x.data(),  y.data(),  z.data(),  vx.data(), vy.data(), vz.data(),
-            wx.data(), wy.data(), wz.data(), r.data(),  im.data(), mat.data()};
+  SphereArrays spheres() {
+    packed.assign(kPackedStride * x.size(), 0.0);
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      const double v[12] = {x[k],  y[k],  z[k],  r[k],  vx[k], vy[k],
+                            vz[k], im[k], wx[k], wy[k], wz[k], 0.0};
+      std::copy(v, v + 12, packed.begin() + std::ptrdiff_t(kPackedStride * k));
+    }
+    SphereArrays a{x.data(),  y.data(),  z.data(),  vx.data(), vy.data(), vz.data(),
+                   wx.data(), wy.data(), wz.data(), r.data(),  im.data(), mat.data()};
+    a.packed = packed.data();
+    return a;
   }
   PairArrays pairs() {
-    return {pi.size(), pi.data(), pj.data(), sx.data(), sy.data(), sz.data(), fx.data(),
-            fy.data(), fz.data(), mx.data(), my.data(), mz.data(), h.data()};
+    return {pi.size(), pi.data(), pj.data(), sx.data(), sy.data(), sz.data(), out.data()};
   }
-  AlignedVector<double> x, y, z, vx, vy, vz, wx, wy, wz, r, im;
+  AlignedVector<double> x, y, z, vx, vy, vz, wx, wy, wz, r, im, packed;
   AlignedVector<std::uint16_t> mat;
   AlignedVector<std::uint32_t> pi, pj;
-  AlignedVector<double> sx, sy, sz, fx, fy, fz, mx, my, mz, h;
+  AlignedVector<double> sx, sy, sz, out;
 };
 
 void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b, double scale,
@@ -58,34 +65,39 @@ void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b
   EXPECT_LE(worst, 1e-12 * scale) << what;
 }
 
-TEST(Kernels, ScalarAndSimdAgreeToRoundOff) {
-  for (bool uniform : {true, false}) {
-    RandomPairs a(1500, 42), b(1500, 42);
-    ASSERT_GT(a.pi.size(), 500u);
-    PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
-    PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
-    const PairParams table2[4] = {p0, p1, p1, p0};
-    const PairParams table1[1] = {p0};
-    const ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
-    if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
-    pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
-    pair_forces_simd(b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
-    double fscale = 0, mscale = 0;
-    for (std::size_t k = 0; k < a.fx.size(); ++k) {
-      fscale = std::max({fscale, std::abs(a.fx[k]), std::abs(a.fy[k]), std::abs(a.fz[k])});
-      mscale = std::max({mscale, std::abs(a.mx[k]), std::abs(a.my[k]), std::abs(a.mz[k])});
+TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
+  for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
+    for (bool uniform : {true, false}) {
+      SCOPED_TRACE(to_string(kind));
+      RandomPairs a(1500, 42), b(1500, 42);
+      ASSERT_GT(a.pi.size(), 500u);
+      PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
+      PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+      const PairParams table2[4] = {p0, p1, p1, p0};
+      const PairParams table1[1] = {p0};
+      const ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
+      if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
+      pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
+      pair_forces(kind, b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
+      double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0;
+      for (std::size_t k = 0; k < a.pi.size(); ++k) {
+        const double* u = &a.out[kOutStride * k];
+        const double* v = &b.out[kOutStride * k];
+        for (int c = 0; c < 3; ++c) {
+          fscale = std::max(fscale, std::abs(u[c])), mscale = std::max(mscale, std::abs(u[4 + c]));
+          fworst = std::max(fworst, std::abs(u[c] - v[c])),
+          mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
+        }
+        hworst = std::max(hworst, std::abs(u[3] - v[3]));
+      }
+      ASSERT_GT(fscale, 1.0);
+      EXPECT_LE(fworst, 1e-12 * fscale) << "force";
+      EXPECT_LE(mworst, 1e-12 * mscale) << "moment";
+      EXPECT_LE(hworst, 1e-15) << "half overlap";
+      for (auto [u, v, name] :
+           {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
+        expect_close(*u, *v, fscale, name);
     }
-    ASSERT_GT(fscale, 1.0);
-    for (auto [u, v, name] :
-         {std::tuple{&a.fx, &b.fx, "fx"}, {&a.fy, &b.fy, "fy"}, {&a.fz, &b.fz, "fz"}})
-      expect_close(*u, *v, fscale, name);
-    for (auto [u, v, name] :
-         {std::tuple{&a.mx, &b.mx, "mx"}, {&a.my, &b.my, "my"}, {&a.mz, &b.mz, "mz"}})
-      expect_close(*u, *v, mscale, name);
-    for (auto [u, v, name] :
-         {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
-      expect_close(*u, *v, fscale, name);
-  }
 }
 
 TEST(Kernels, EngineStepAgreesBetweenKernels) {
@@ -105,19 +117,23 @@ TEST(Kernels, EngineStepAgreesBetweenKernels) {
     sim.step(1);
     return test::state_by_id(sim);
   };
-  const auto a = run(KernelKind::scalar), b = run(KernelKind::simd);
-  double fscale = 0, worst = 0;
-  for (std::size_t i = 0; i < a.size(); i += 15)
-    for (int c = 9; c < 12; ++c) {
-      fscale = std::max(fscale, std::abs(a[i + c]));
-      worst = std::max(worst, std::abs(a[i + c] - b[i + c]));
-    }
-  EXPECT_LE(worst, 1e-12 * fscale);
+  const auto a = run(KernelKind::scalar);
+  for (KernelKind k : {KernelKind::simd, KernelKind::packed}) {
+    const auto b = run(k);
+    double fscale = 0, worst = 0;
+    for (std::size_t i = 0; i < a.size(); i += 15)
+      for (int c = 9; c < 12; ++c) {
+        fscale = std::max(fscale, std::abs(a[i + c]));
+        worst = std::max(worst, std::abs(a[i + c] - b[i + c]));
+      }
+    EXPECT_LE(worst, 1e-12 * fscale) << to_string(k);
+  }
 }
 
 TEST(Kernels, NamesRoundTripAndUnknownIsRefused) {
   EXPECT_EQ(kernel_from_string("simd"), KernelKind::simd);
   EXPECT_EQ(kernel_from_string("scalar"), KernelKind::scalar);
+  EXPECT_EQ(kernel_from_string("packed"), KernelKind::packed);
   EXPECT_THROW(kernel_from_string("avx9000"), Error);
 }
 
