@@ -17,12 +17,16 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--steps", o.steps, "timed steps")->check(CLI::PositiveNumber);
   cmd.add_option("--warmup", o.warmup, "untimed steps first")->check(CLI::NonNegativeNumber);
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
-  cmd.add_option("--kernel", o.kernel, "contact kernel")->check(CLI::IsMember({"scalar", "simd", "packed"}));
+  cmd.add_option("--kernel", o.kernel, "contact kernel")
+      ->check(CLI::IsMember({"scalar", "simd", "packed"}));
   cmd.add_option("--ordering", o.ordering, "particle order at rebuilds")
       ->check(CLI::IsMember({"morton", "none"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_flag("--json", o.json, "print one JSON object");
+  cmd.add_option("--inner-skin", o.inner_skin,
+                 "inner (pruned) list skin, m (0: skin/4; 0.02: no pruning)")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--write-data", o.write_data,
                  "write the bed as a LAMMPS data file (atom_style sphere) and exit");
 }
@@ -38,7 +42,8 @@ double peak_rss_mb() {
 int run_bench(const BenchOptions& o) {
   const DataFile bed = o.bed.empty() ? cases::large_bed() : read_lammps_data(o.bed);
   const Ordering ordering = o.ordering == "none" ? Ordering::none : Ordering::morton;
-  auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering);
+  auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering,
+                                   o.inner_skin);
   if (!o.write_data.empty()) {
     write_lammps_data(o.write_data, *sim,
                       "dem bed export (atom_style sphere: id type diameter density x y z)");
@@ -49,7 +54,8 @@ int run_bench(const BenchOptions& o) {
     sim->rebuild_now(Ordering::reversed);  // start from the file order, reversed
   if (o.rock) cases::push_rock(*sim, o.rock_speed);
   sim->step(std::uint64_t(o.warmup));
-  const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds();
+  const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds(),
+             prunes0 = sim->prunes();
   sim->reset_phase_times();
   const auto t0 = std::chrono::steady_clock::now();
   sim->step(std::uint64_t(o.steps));
@@ -64,27 +70,36 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, "
-        "\"body_list_rebuilds\": %llu, \"threads\": %d, \"kernel\": \"%s\", \"ordering\": \"%s\", "
+        "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
+        "\"kernel\": \"%s\", \"ordering\": \"%s\", "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
         "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"sand_sand\": %.4f, \"walls\": "
         "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
-        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds, o.threads,
+        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds,
+        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.kernel.c_str(), o.ordering.c_str(), sim->particle_count(), o.steps,
         o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
         p.neighbours, p.sand_sand, p.walls, p.bodies, p.gather);
     return 0;
   }
-  std::printf("bed: %zu spheres, %zu candidate pairs, %.3f contacts per particle%s\n",
-              sim->particle_count(), sim->pair_count(), cpp, o.rock ? ", rock pushed in" : "");
-  std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s\n", o.steps, o.threads,
-              o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
-              o.ordering.c_str());
   std::printf(
-      "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (%llu body-list "
-      "rebuilds)\n",
-      ms, pps, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds);
+      "bed: %zu spheres, %zu candidate pairs (outer list), %zu evaluated (inner list), %.3f "
+      "contacts "
+      "per particle%s\n",
+      sim->particle_count(), sim->candidate_count(), sim->pair_count(), cpp,
+      o.rock ? ", rock pushed in" : "");
+  std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m\n",
+              o.steps, o.threads, o.kernel.c_str(),
+              o.kernel != "scalar" ? simd_width() : std::size_t(1), o.ordering.c_str(),
+              sim->config().inner_skin);
+  std::printf(
+      "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds, %llu inner-list "
+      "selections, %llu "
+      "body-list rebuilds\n",
+      ms, pps, (unsigned long long)rebuilds, (unsigned long long)(sim->prunes() - prunes0),
+      (unsigned long long)body_rebuilds);
   std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", peak_rss_mb(),
               peak_rss_mb() * 1048576.0 / double(sim->particle_count()));
   std::printf("  phase       time (s)   %%step   (busy time; contact phases run concurrently)\n");

@@ -12,7 +12,8 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
   out.clear();
   for (std::size_t k = 0; k < size(); ++k) {
     if (shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0) continue;
-    const std::uint32_t a = new_of_old[i[k]], b = new_of_old[j[k]];
+    const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
+    const std::uint32_t b = new_of_old.empty() ? j[k] : new_of_old[j[k]];
     if (a < b)
       out.push_back({a, b, shear_x[k], shear_y[k], shear_z[k]});
     else  // the pair turned round: the spring on the new first particle is the opposite one
@@ -33,13 +34,13 @@ void SandPairs::resize(std::size_t n) {
 }
 
 // Unsorted particles: each particle visits its 27 cells and tests their members.
-void SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
-                                   std::size_t block) {
+std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
+                                          std::size_t block) {
   const std::size_t n = s.size(), nb = block_count(n, block);
   const auto dims = grid.dims();
   const auto& order = grid.order();
   const bool sorted = false;
-  block_j_.resize(nb);
+  if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
     lj.clear();
@@ -82,19 +83,20 @@ void SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s,
       for (std::size_t a = row_start + 1; a < lj.size(); ++a)
         for (std::size_t b2 = a; b2 > row_start && lj[b2 - 1] > lj[b2]; --b2)
           std::swap(lj[b2 - 1], lj[b2]);
-      row_[p + 1] = std::uint32_t(lj.size() - row_start);
+      outer_row_[p + 1] = std::uint32_t(lj.size() - row_start);
     }
   });
+  return nb;
 }
 
 // Morton-sorted particles: a cell's members are an index range. The 27-cell neighbourhood is
 // copied once per cell into a contiguous buffer and every member of the cell is tested against
 // it (the candidate q must be > p: the half list).
-void SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin) {
+std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin) {
   const auto dims = grid.dims();
   const std::size_t cells = grid.cells(), cell_block = 256;
   const std::size_t nb = block_count(cells, cell_block);
-  block_j_.resize(nb);
+  if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(cells, cell_block, [&](std::size_t b, std::size_t r0, std::size_t r1) {
     auto& lj = block_j_[b];
     lj.clear();
@@ -137,26 +139,61 @@ void SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore& s, dou
         for (std::size_t a = row_start + 1; a < count; ++a)  // row sorted by j (insertion sort)
           for (std::size_t b2 = a; b2 > row_start && lj[b2 - 1] > lj[b2]; --b2)
             std::swap(lj[b2 - 1], lj[b2]);
-        row_[p + 1] = std::uint32_t(count - row_start);
+        outer_row_[p + 1] = std::uint32_t(count - row_start);
       }
     }
   });
+  return nb;
 }
 
-void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
+void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
                       const std::vector<CarriedShear>& history, std::size_t block) {
   const std::size_t n = s.size();
+  outer_row_.assign(n + 1, 0);
+  const std::size_t nb =
+      grid.is_sorted() ? search_by_cell(grid, s, skin) : search_by_particle(grid, s, skin, block);
+  offset_.assign(nb + 1, 0);
+  for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
+  if (outer_j_.capacity() < offset_[nb]) outer_j_.reserve(offset_[nb] + offset_[nb] / 8);
+  outer_j_.resize(offset_[nb]);
+  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
+    std::copy(block_j_[b].begin(), block_j_[b].end(),
+              outer_j_.begin() + std::ptrdiff_t(offset_[b]));
+  });
+  std::partial_sum(outer_row_.begin(), outer_row_.end(), outer_row_.begin());
+  select(s, inner_skin, history, block);
+}
+
+void SandPairs::select(const ParticleStore& s, double inner_skin,
+                       const std::vector<CarriedShear>& history, std::size_t block) {
+  const std::size_t n = s.size(), nb = block_count(n, block);
   row_.assign(n + 1, 0);
-  if (grid.is_sorted())
-    search_by_cell(grid, s, skin);
-  else
-    search_by_particle(grid, s, skin, block);
-  const std::size_t nb = block_j_.size();
+  if (block_j_.size() < nb) block_j_.resize(nb);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    auto& lj = block_j_[b];
+    lj.clear();
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
+      const std::size_t start = lj.size();
+      lj.resize(start + (outer_row_[p + 1] - outer_row_[p]));
+      std::size_t count = start;
+      for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k) {  // branch-free append
+        const std::uint32_t q = outer_j_[k];
+        const double dx = s.x[q] - xi, dy = s.y[q] - yi, dz = s.z[q] - zi, reach = ri + s.radius[q];
+        lj[count] = q;
+        count += dx * dx + dy * dy + dz * dz < reach * reach;
+      }
+      lj.resize(count);
+      row_[p + 1] = std::uint32_t(count - start);
+    }
+  });
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   resize(offset_[nb]);
   for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
-    std::copy(block_j_[b].begin(), block_j_[b].end(), j.begin() + std::ptrdiff_t(offset_[b]));
+    std::copy(block_j_[b].begin(),
+              block_j_[b].begin() + std::ptrdiff_t(offset_[b + 1] - offset_[b]),
+              j.begin() + std::ptrdiff_t(offset_[b]));
   });
   // Rows (pairs where p is i): the row lengths were recorded in row_ during the search.
   std::partial_sum(row_.begin(), row_.end(), row_.begin());

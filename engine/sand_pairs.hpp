@@ -1,8 +1,14 @@
 #pragma once
-// The sand-sand Verlet pair list: a flat list of candidate pairs (i < j, i ascending, so the
-// pairs of each i form a row), with the shear history and the per-pair output the kernel
-// writes, plus a transposed index (the pairs in which a particle is j) for the force gather.
-// Summation order is fixed by the list, so forces do not depend on the thread count.
+// The sand-sand pair lists, two levels (as GROMACS' dynamic pruning):
+// - the outer Verlet list: candidates with d < ri + rj + skin, found in the cell grid at a
+//   rebuild (when a particle has moved half the skin);
+// - the inner list the kernel runs on: the outer pairs with d < ri + rj + inner_skin,
+//   re-selected from the outer list (cheap, no grid) when a particle has moved half the inner
+//   skin. Every contact is in it, so the physics is that of the outer list, bitwise.
+// The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
+// history, the per-pair output record the kernel writes, and a transposed index (the pairs in
+// which a particle is j) for the force gather. Summation order is fixed by the list, so forces
+// do not depend on the thread count.
 #include <cstdint>
 #include <vector>
 
@@ -23,13 +29,17 @@ class SandPairs {
   std::size_t size() const { return i.size(); }
 
   // History of every closed-or-open pair with a non-zero spring, mapped to new indices
-  // through new_of_old (the inverse of the re-ordering).
+  // through new_of_old (the inverse of the re-ordering; empty: the order is unchanged).
   void carry_history(const std::vector<std::uint32_t>& new_of_old,
                      std::vector<CarriedShear>& out) const;
 
-  // Rebuilds the list from the binned grid: pairs with d < ri + rj + skin.
-  void build(const CellGrid& grid, const ParticleStore& s, double skin,
+  // Rebuilds the outer list from the binned grid (d < ri + rj + skin), then selects the inner.
+  void build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
              const std::vector<CarriedShear>& history, std::size_t block);
+  // Re-selects the inner list from the outer one (d < ri + rj + inner_skin), same order.
+  void select(const ParticleStore& s, double inner_skin, const std::vector<CarriedShear>& history,
+              std::size_t block);
+  std::size_t candidate_count() const { return outer_j_.size(); }
 
   PairArrays arrays();
   std::size_t row_begin(std::size_t p) const { return row_[p]; }
@@ -44,10 +54,12 @@ class SandPairs {
 
  private:
   void resize(std::size_t n);
-  void search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
-  void search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
-                          std::size_t block);
+  std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
+  std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
+                                 std::size_t block);
   std::vector<std::uint32_t> row_, col_, col_pair_, fill_;
+  std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
+  AlignedVector<std::uint32_t> outer_j_;
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
   std::vector<std::vector<std::uint32_t>> block_j_;
   std::vector<std::size_t> offset_;

@@ -62,6 +62,9 @@ struct Simulation::Graph {
 
 Simulation::Simulation(const SimulationConfig& config) : config_(config), table_(config.materials) {
   if (!(config_.skin > 0.0)) throw Error("simulation: skin must be positive");
+  if (config_.inner_skin == 0.0) config_.inner_skin = 0.1 * config_.skin;
+  if (!(config_.inner_skin > 0.0 && config_.inner_skin <= config_.skin))
+    throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/10)");
   if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
   if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
   if (config_.threads < 1) throw Error("simulation: threads must be at least 1");
@@ -390,8 +393,9 @@ void Simulation::kick_drift() {
   const double dt = config_.time_step, half = 0.5 * dt;
   ParticleStore& s = store_;
   block_drift2_.assign(block_count(s.size(), config_.particle_block), 0.0);
+  block_inner_drift2_.assign(block_drift2_.size(), 0.0);
   for_blocks(s.size(), config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    double drift2 = 0.0;
+    double drift2 = 0.0, inner2 = 0.0;
     for (std::size_t i = p0; i < p1; ++i) {
       const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
       s.vx[i] += s.fx[i] * im, s.vy[i] += s.fy[i] * im, s.vz[i] += s.fz[i] * im;  // v(t+dt/2)
@@ -402,7 +406,11 @@ void Simulation::kick_drift() {
       k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
       const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
       drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
+      const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
+                   iz = s.z[i] - inner_ref_z_[i];
+      inner2 = std::max(inner2, ix * ix + iy * iy + iz * iz);
     }
+    block_inner_drift2_[b] = inner2;
     block_drift2_[b] = drift2;
   });
   for (auto& b : bodies_) {
@@ -425,14 +433,41 @@ bool Simulation::body_lists_stale() const {
 
 void Simulation::neighbours() {
   const auto t0 = Clock::now();
-  const double max2 =
-      block_drift2_.empty() ? 0.0 : *std::max_element(block_drift2_.begin(), block_drift2_.end());
-  sand_drift_ = std::sqrt(max2);
+  auto largest = [](const std::vector<double>& v) {
+    return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end());
+  };
+  sand_drift_ = std::sqrt(largest(block_drift2_));
+  inner_drift_ = std::sqrt(largest(block_inner_drift2_));
+  ++steps_since_selection_;
   if (2.0 * sand_drift_ > config_.skin)
     rebuild(config_.ordering);
-  else if (body_lists_stale())
-    rebuild_body_lists({});
+  else {
+    if (2.0 * inner_drift_ > config_.inner_skin) prune();
+    if (body_lists_stale()) rebuild_body_lists({});
+  }
   times_.neighbours += seconds_since(t0);
+}
+
+void Simulation::save_inner_reference() {
+  inner_ref_x_.resize(store_.size()), inner_ref_y_.resize(store_.size()),
+      inner_ref_z_.resize(store_.size());
+  std::copy(store_.x.begin(), store_.x.end(), inner_ref_x_.begin());
+  std::copy(store_.y.begin(), store_.y.end(), inner_ref_y_.begin());
+  std::copy(store_.z.begin(), store_.z.end(), inner_ref_z_.begin());
+  inner_drift_ = 0.0;
+}
+
+void Simulation::prune() {
+  const bool was_active = pruning_active_;
+  if (pruning_active_ && steps_since_selection_ < 4) pruning_active_ = false;
+  if (!pruning_active_ && steps_since_selection_ >= 16) pruning_active_ = true;
+  steps_since_selection_ = 0;
+  save_inner_reference();
+  if (!pruning_active_ && !was_active) return;  // the inner list is the outer list: nothing to do
+  pairs_.carry_history({}, pair_history_);
+  pairs_.select(store_, pruning_active_ ? config_.inner_skin : config_.skin, pair_history_,
+                config_.particle_block);
+  ++prunes_;
 }
 
 void Simulation::rebuild(Ordering ordering) {
@@ -479,7 +514,9 @@ void Simulation::rebuild(Ordering ordering) {
     packed_.resize(kPackedStride * n);
     for_blocks(n, config_.particle_block,
                [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
-    pairs_.build(grid_, s, config_.skin, pair_history_, config_.particle_block);
+    pairs_.build(grid_, s, config_.skin, pruning_active_ ? config_.inner_skin : config_.skin,
+                 pair_history_, config_.particle_block);
+    save_inner_reference();
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
     std::copy(s.x.begin(), s.x.end(), ref_x_.begin());
     std::copy(s.y.begin(), s.y.end(), ref_y_.begin());

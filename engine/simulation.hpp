@@ -36,8 +36,10 @@ enum class Ordering {
 struct SimulationConfig {
   Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
   Vec3d gravity{0.0, 0.0, -9.8};
-  double time_step = 1e-5;                // s
-  double skin = 0.02;                     // Verlet skin of the sand pair lists, m
+  double time_step = 1e-5;  // s
+  double skin = 0.02;       // Verlet skin of the sand pair lists, m
+  double inner_skin =
+      0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/10; = skin: no pruning
   double body_skin = 0.1;                 // skin of the large-body candidate lists, m
   double local_damping = 0.0;             // alpha for sand (translation and rotation)
   double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
@@ -114,6 +116,8 @@ class Simulation {
   std::uint64_t steps() const { return steps_; }
   std::uint64_t rebuilds() const { return rebuilds_; }
   std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
+  std::uint64_t prunes() const { return prunes_; }  // inner-list re-selections (no grid search)
+  std::size_t candidate_count() const { return pairs_.candidate_count(); }  // outer list
   std::size_t particle_count() const { return store_.size(); }
   const ParticleStore& particles() const { return store_; }  // indices valid until the next step
   std::size_t index_of(ParticleId id) const;
@@ -150,6 +154,8 @@ class Simulation {
   void kick_drift();
   void neighbours();
   void rebuild(Ordering ordering);
+  void prune();  // re-select the inner pair list from the outer one
+  void save_inner_reference();
   void rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old);
   bool body_lists_stale() const;
   void sand_sand(double dt);
@@ -180,6 +186,14 @@ class Simulation {
   AlignedVector<double> packed_;  // per particle [x y z r | v 1/m | w 0] for the packed kernel
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
   std::vector<double> block_drift2_;             // max squared drift per particle block
+  std::vector<double> block_inner_drift2_;       // ... since the last inner-list selection
+  AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
+  double inner_drift_ = 0.0;
+  // Pruning pays while re-selections are rare. The interval between the re-selections that the
+  // inner skin asks for (counted also while pruning is off) switches it: off below 4 steps,
+  // back on at 16 or more. Depends on the state only, so on no thread count.
+  bool pruning_active_ = true;
+  std::uint64_t steps_since_selection_ = 0;
   // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs
   std::vector<std::uint32_t> new_of_old_, old_of_new_;
   std::vector<CarriedShear> pair_history_;
@@ -190,7 +204,7 @@ class Simulation {
   double max_sand_radius_ = 0.0;
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
   double time_ = 0.0;
-  std::uint64_t steps_ = 0, rebuilds_ = 0, body_rebuilds_ = 0;
+  std::uint64_t steps_ = 0, rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;
   std::unique_ptr<Graph> graph_;

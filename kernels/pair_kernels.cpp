@@ -1,5 +1,6 @@
 #include "pair_kernels.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 
@@ -178,45 +179,69 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
   }
 }
 
-void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
-                      std::size_t begin, std::size_t end) {
+namespace {
+
+// Runs body(i, j, shear_x, shear_y, shear_z, out) on each full batch of W pairs in [begin, end),
+// then on the ragged tail as one padded batch (lanes past the end repeat a valid pair and are
+// not written back). Every pair goes through the same vector code wherever it sits in the list,
+// so a result never depends on the list's length or blocking.
+template <class Body>
+void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&& body) {
   constexpr std::size_t W = Batch::size;
   const std::size_t vec_end = begin + (end - begin) / W * W;
+  for (std::size_t k = begin; k < vec_end; k += W)
+    body(p.i + k, p.j + k, p.shear_x + k, p.shear_y + k, p.shear_z + k, p.out + kOutStride * k);
+  if (vec_end == end) return;
+  const std::size_t n = end - vec_end;
+  alignas(64) std::uint32_t ii[W], jj[W];
+  alignas(64) double sx[W], sy[W], sz[W], out[W * kOutStride];
+  for (std::size_t l = 0; l < W; ++l) {
+    const std::size_t k = vec_end + (l < n ? l : 0);
+    ii[l] = p.i[k], jj[l] = p.j[k];
+    sx[l] = p.shear_x[k], sy[l] = p.shear_y[k], sz[l] = p.shear_z[k];
+  }
+  body(ii, jj, sx, sy, sz, out);
+  for (std::size_t l = 0; l < n; ++l) {
+    const std::size_t k = vec_end + l;
+    p.shear_x[k] = sx[l], p.shear_y[k] = sy[l], p.shear_z[k] = sz[l];
+    std::copy(out + kOutStride * l, out + kOutStride * (l + 1), p.out + kOutStride * k);
+  }
+}
+
+// The law on one batch, whatever the loader of the particle states.
+template <class Loader>
+void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                      std::size_t begin, std::size_t end, Loader&& load) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
-  for (std::size_t k = begin; k < vec_end; k += W) {
-    const IndexBatch ii = load_indices(p.i + k), jj = load_indices(p.j + k);
-    const SphereState<Batch> a = load_sphere<Batch>(s, ii), b = load_sphere<Batch>(s, jj);
-    const ParamsOf<Batch> q = t.uniform ? uniform : gather_params(t, s.material, p.i + k, p.j + k);
-    Vec3<Batch> shear{Batch::load_aligned(p.shear_x + k), Batch::load_aligned(p.shear_y + k),
-                      Batch::load_aligned(p.shear_z + k)};
-    const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
-    shear.x.store_aligned(p.shear_x + k), shear.y.store_aligned(p.shear_y + k),
-        shear.z.store_aligned(p.shear_z + k);
-    store_outputs(p.out + kOutStride * k, out);
-  }
-  pair_forces_scalar(s, p, t, dt, vec_end, end);
+  over_batches(p, begin, end,
+               [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy,
+                   double* sz, double* o) {
+                 const SphereState<Batch> a = load(ii), b = load(jj);
+                 const ParamsOf<Batch> q =
+                     t.uniform ? uniform : gather_params(t, s.material, ii, jj);
+                 Vec3<Batch> shear{Batch::load_aligned(sx), Batch::load_aligned(sy),
+                                   Batch::load_aligned(sz)};
+                 const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
+                 shear.x.store_aligned(sx), shear.y.store_aligned(sy), shear.z.store_aligned(sz);
+                 store_outputs(o, out);
+               });
+}
+
+}  // namespace
+
+void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
+                      std::size_t begin, std::size_t end) {
+  evaluate_batches(s, p, t, dt, begin, end, [&](const std::uint32_t* idx) {
+    return load_sphere<Batch>(s, load_indices(idx));
+  });
 }
 
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
 #if XSIMD_WITH_AVX512F
-  constexpr std::size_t W = Batch::size;
-  const std::size_t vec_end = begin + (end - begin) / W * W;
-  const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
-  const Batch bdt(dt);
-  for (std::size_t k = begin; k < vec_end; k += W) {
-    const SphereState<Batch> a = load_packed_sphere(s.packed, p.i + k),
-                             b = load_packed_sphere(s.packed, p.j + k);
-    const ParamsOf<Batch> q = t.uniform ? uniform : gather_params(t, s.material, p.i + k, p.j + k);
-    Vec3<Batch> shear{Batch::load_aligned(p.shear_x + k), Batch::load_aligned(p.shear_y + k),
-                      Batch::load_aligned(p.shear_z + k)};
-    const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
-    shear.x.store_aligned(p.shear_x + k), shear.y.store_aligned(p.shear_y + k),
-        shear.z.store_aligned(p.shear_z + k);
-    store_outputs(p.out + kOutStride * k, out);
-  }
-  pair_forces_scalar(s, p, t, dt, vec_end, end);
+  evaluate_batches(s, p, t, dt, begin, end,
+                   [&](const std::uint32_t* idx) { return load_packed_sphere(s.packed, idx); });
 #else
   pair_forces_simd(s, p, t, dt, begin, end);
 #endif

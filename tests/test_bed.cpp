@@ -80,3 +80,35 @@ TEST(Determinism, SameRunTwiceWithOrderingOff) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+TEST(InnerList, PruningChangesNothingBitwise) {
+  // The inner (pruned) list holds every contact, so running with it or with the outer list
+  // alone (inner_skin = skin) gives the same state, bit for bit, while far fewer pairs are
+  // evaluated.
+  auto run = [](double inner_skin, std::size_t* evaluated, std::uint64_t* prunes) {
+    SimulationConfig c = bed_config(2);
+    c.inner_skin = inner_skin;
+    Simulation sim(c);
+    fill_bed(sim, 1200, 5);
+    sim.set_local_damping(0.5);
+    sim.step(6000);
+    sim.set_local_damping(0.02);
+    sim.step(600);
+    *evaluated = sim.pair_count();
+    *prunes = sim.prunes();
+    return test::state_by_id(sim);
+  };
+  std::size_t pruned_pairs = 0, full_pairs = 0;
+  std::uint64_t prunes = 0, no_prunes = 0;
+  const auto pruned = run(0.001, &pruned_pairs, &prunes);
+  const auto full = run(0.004, &full_pairs, &no_prunes);
+  EXPECT_EQ(pruned, full);
+  EXPECT_LT(pruned_pairs, full_pairs);
+  EXPECT_GT(prunes, 0u);
+}
+
+}  // namespace
+}  // namespace dem

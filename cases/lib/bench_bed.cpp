@@ -55,7 +55,7 @@ const DataFile& large_bed() {
 }
 
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
-                                           Ordering ordering) {
+                                           Ordering ordering, double inner_skin) {
   SimulationConfig c;
   c.domain = bed_domain(bed);
   c.time_step = 2e-5;
@@ -64,6 +64,7 @@ std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, Ker
   c.threads = threads;
   c.kernel = kernel;
   c.ordering = ordering;
+  c.inner_skin = inner_skin;
   auto sim = std::make_unique<Simulation>(c);
   sim->set_contact(0, 0, peer_timing_model());
   sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true);

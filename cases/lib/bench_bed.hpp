@@ -14,7 +14,8 @@ namespace dem::cases {
 const DataFile& large_bed();
 PairParams peer_timing_model();
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
-                                           Ordering ordering = Ordering::morton);
+                                           Ordering ordering = Ordering::morton,
+                                           double inner_skin = 0.0);
 // A kinematic 0.5 m sphere 5 mm above the bed at its centre, moving down at `speed`.
 BodyId push_rock(Simulation& sim, double speed);
 
