@@ -19,11 +19,18 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
   cmd.add_option("--kernel", o.kernel, "contact kernel")
       ->check(CLI::IsMember({"scalar", "simd", "packed"}));
-  cmd.add_option("--ordering", o.ordering, "particle order at rebuilds")
-      ->check(CLI::IsMember({"morton", "none"}));
+  cmd.add_option(
+         "--ordering", o.ordering,
+         "particle order: morton (re-sorted at rebuilds), none (the file's order, kept), shuffled "
+         "(a random order, kept)")
+      ->check(CLI::IsMember({"morton", "none", "shuffled"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_flag("--json", o.json, "print one JSON object");
+  cmd.add_option("--tile", o.tile, "n x n copies of the bed side by side (size scaling)")
+      ->check(CLI::PositiveNumber);
+  cmd.add_option("--crop", o.crop, "keep only x, y < crop (m) of the (tiled) bed")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_option("--inner-skin", o.inner_skin,
                  "inner (pruned) list skin, m (0: skin/4; 0.02: no pruning)")
       ->check(CLI::NonNegativeNumber);
@@ -40,8 +47,9 @@ double peak_rss_mb() {
 }  // namespace
 
 int run_bench(const BenchOptions& o) {
-  const DataFile bed = o.bed.empty() ? cases::large_bed() : read_lammps_data(o.bed);
-  const Ordering ordering = o.ordering == "none" ? Ordering::none : Ordering::morton;
+  DataFile bed = o.bed.empty() ? cases::large_bed() : read_lammps_data(o.bed);
+  if (o.tile > 1 || o.crop > 0) bed = cases::tiled_bed(bed, o.tile, o.crop);
+  const Ordering ordering = o.ordering == "morton" ? Ordering::morton : Ordering::none;
   auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering,
                                    o.inner_skin);
   if (!o.write_data.empty()) {
@@ -50,8 +58,8 @@ int run_bench(const BenchOptions& o) {
     std::printf("wrote %s (%zu spheres)\n", o.write_data.c_str(), sim->particle_count());
     return 0;
   }
-  if (ordering == Ordering::none)
-    sim->rebuild_now(Ordering::reversed);  // start from the file order, reversed
+  if (o.ordering == "shuffled")
+    sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
   if (o.rock) cases::push_rock(*sim, o.rock_speed);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds(),

@@ -18,6 +18,8 @@ struct BenchOptions {
   std::string kernel = "packed", ordering = "morton";
   bool rock = false, json = false;
   double rock_speed = 31.3;
+  int tile = 1;
+  double crop = 0.0;
   double inner_skin = 0.0;  // 0: the engine's default (skin/4)
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);

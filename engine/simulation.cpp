@@ -8,6 +8,7 @@
 #include <exception>
 #include <mutex>
 #include <numeric>
+#include <random>
 #include <sstream>
 
 #include "kernels/kinematics.hpp"
@@ -482,7 +483,11 @@ void Simulation::rebuild(Ordering ordering) {
       std::copy(grid_.order().begin(), grid_.order().end(), old_of_new.begin());
     else if (ordering == Ordering::reversed)
       for (std::size_t k = 0; k < n; ++k) old_of_new[k] = std::uint32_t(n - 1 - k);
-    else
+    else if (ordering == Ordering::shuffled) {
+      std::iota(old_of_new.begin(), old_of_new.end(), 0u);
+      std::shuffle(old_of_new.begin(), old_of_new.end(),
+                   std::mt19937(12345u + std::uint32_t(rebuilds_)));
+    } else
       std::iota(old_of_new.begin(), old_of_new.end(), 0u);
     for (std::size_t k = 0; k < n; ++k) new_of_old[old_of_new[k]] = std::uint32_t(k);
     pairs_.carry_history(new_of_old, pair_history_);

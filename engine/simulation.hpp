@@ -27,11 +27,10 @@
 
 namespace dem {
 
-enum class Ordering {
-  morton,
-  none,
-  reversed
-};  // reversed: a test hook that turns every pair round
+// The particle order set at a rebuild. morton: along the Z curve of the cells (the default);
+// none: keep the current order; reversed, shuffled: test and measurement hooks (a pair list
+// turned round; a seeded random order, to measure what the Morton order is worth).
+enum class Ordering { morton, none, reversed, shuffled };
 
 struct SimulationConfig {
   Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in

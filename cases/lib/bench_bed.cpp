@@ -9,6 +9,26 @@
 
 namespace dem::cases {
 
+DataFile tiled_bed(const DataFile& bed, int n, double crop) {
+  DataFile out;
+  const Vec3d e = bed.box.extent();
+  out.box = {bed.box.lower,
+             {bed.box.lower.x + n * e.x, bed.box.lower.y + n * e.y, bed.box.upper.z}};
+  std::uint64_t id = 1;
+  for (int tx = 0; tx < n; ++tx)
+    for (int ty = 0; ty < n; ++ty)
+      for (DataSphere s : bed.spheres) {
+        s.position.x += tx * e.x, s.position.y += ty * e.y;
+        if (crop > 0 &&
+            (s.position.x - bed.box.lower.x > crop || s.position.y - bed.box.lower.y > crop))
+          continue;
+        s.id = id++;
+        out.spheres.push_back(s);
+      }
+  if (crop > 0) out.box.upper.x = bed.box.lower.x + crop, out.box.upper.y = bed.box.lower.y + crop;
+  return out;
+}
+
 PairParams peer_timing_model() {
   return PairParams::given(2.0e6, 2.0e5, 0.5).with_mass_damping(190.0, 95.0);
 }
