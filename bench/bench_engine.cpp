@@ -50,7 +50,7 @@ void BM_Rebuild(benchmark::State& state) {
 }
 BENCHMARK(BM_Rebuild)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 
-// args: threads, rock (0/1), kernel, ordering (0 morton, 1 none)
+// args: threads, rock (0/1), kernel, unordered (0: Morton order; 1: shuffled once, never re-sorted)
 void BM_Step(benchmark::State& state) {
   const int threads = int(state.range(0));
   const bool rock = state.range(1) != 0;
@@ -68,8 +68,6 @@ void BM_Step(benchmark::State& state) {
   const double n = double(sim->particle_count());
   state.counters["particle_steps_per_s"] =
       benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["ms_per_step"] = benchmark::Counter(
-      1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
   state.counters["rebuilds"] = double(sim->rebuilds() - rebuilds0);
   state.counters["contacts_per_particle"] = sim->coordination_number();
   state.SetLabel(std::string(to_string(kind)) + (rock ? " +rock" : "") +
@@ -77,12 +75,13 @@ void BM_Step(benchmark::State& state) {
 }
 BENCHMARK(BM_Step)
     ->ArgNames({"threads", "rock", "kernel", "unordered"})
-    ->Args({1, 0, int(KernelKind::simd), 0})
+    ->Args({1, 0, int(KernelKind::packed), 0})
+    ->Args({2, 0, int(KernelKind::packed), 0})
+    ->Args({1, 1, int(KernelKind::packed), 0})
+    ->Args({2, 1, int(KernelKind::packed), 0})
     ->Args({2, 0, int(KernelKind::simd), 0})
-    ->Args({1, 1, int(KernelKind::simd), 0})
-    ->Args({2, 1, int(KernelKind::simd), 0})
     ->Args({2, 0, int(KernelKind::scalar), 0})
-    ->Args({2, 0, int(KernelKind::simd), 1})
+    ->Args({2, 0, int(KernelKind::packed), 1})
     ->Iterations(300)
     ->Unit(benchmark::kMillisecond);
 

@@ -50,7 +50,10 @@ for l in L:
     if l.strip().endswith("atoms"): l = "%d atoms" % (len(P) + 1)
     if l.strip().endswith("atom types"): l = "2 atom types"
     out.append(l)
-out.insert(ia + 2 + len(atoms), "%d 2 %.6f %.6f %.6f %.6f %.6f" % (nid, 2 * R, M / (4 / 3 * math.pi * R ** 3), xc, yc, zs + 0.005))
+rock = "%d 2 %.6f %.6f %.6f %.6f %.6f" % (nid, 2 * R, M / (4 / 3 * math.pi * R ** 3), xc, yc, zs + 0.005)
+if len(atoms[0].split()) == 10: rock += " 0 0 0"  # same columns as the other atoms (image flags)
+out.insert(ia + 2 + len(atoms), rock)
+while out and not out[-1].strip(): out.pop()  # the rock's velocity right after the others
 out.append("%d 0 0 -31.3 0 0 0" % nid)
 open(dst, "w").write("\n".join(out) + "\n")
 PY
