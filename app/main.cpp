@@ -10,10 +10,9 @@
 #include "commands.hpp"
 #include "engine/errors.hpp"
 
-int main(int argc, char** argv) {
-  // Keep freed memory in the heap: on the target VMs every fresh page costs ~14 us to fault in.
-  mallopt(M_MMAP_THRESHOLD, 32 << 20);
-  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+namespace {
+
+int run(int argc, char** argv) {
   CLI::App app{
       "dem: a SIMD- and cache-optimised discrete element engine (rockfall on sand cushions)"};
   app.require_subcommand(0, 1);
@@ -30,14 +29,26 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
+  if (*bench_cmd) return dem::app::run_bench(bench);
+  return dem::app::run_demo(demo);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Keep freed memory in the heap: on the target VMs every fresh page costs ~14 us to fault in.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   try {
-    if (*bench_cmd) return dem::app::run_bench(bench);
-    return dem::app::run_demo(demo);
+    return run(argc, argv);
   } catch (const dem::Error& e) {
     std::fprintf(stderr, "dem: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "dem: unexpected failure: %s\n", e.what());
+    return 3;
+  } catch (...) {
+    std::fprintf(stderr, "dem: unexpected failure\n");
     return 3;
   }
 }

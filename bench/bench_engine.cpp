@@ -25,7 +25,7 @@ void BM_PairKernel(benchmark::State& state) {
   const PairArrays p = pairs.arrays();
   const PairParams table[1] = {peer_timing_model()};
   const ParamTable t{1, table, true};
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): benchmark idiom
     pair_forces(kind, a, p, t, 0.0, 0, p.count);
     benchmark::ClobberMemory();
   }
@@ -44,7 +44,8 @@ BENCHMARK(BM_PairKernel)
 void BM_Rebuild(benchmark::State& state) {
   auto sim = bed_simulation(large_bed(), int(state.range(0)), KernelKind::simd);
   sim->step(1);
-  for (auto _ : state) sim->rebuild_now(Ordering::morton);
+  for (auto _ : state) /* NOLINT(clang-analyzer-deadcode.DeadStores) */
+    sim->rebuild_now(Ordering::morton);
   state.counters["particles_per_s"] = benchmark::Counter(
       double(sim->particle_count()), benchmark::Counter::kIsIterationInvariantRate);
 }
@@ -64,7 +65,8 @@ void BM_Step(benchmark::State& state) {
   sim->step(20);  // warm: lists built, caches hot
   const auto rebuilds0 = sim->rebuilds();
   sim->reset_phase_times();
-  for (auto _ : state) sim->step(1);
+  for (auto _ : state) /* NOLINT(clang-analyzer-deadcode.DeadStores) */
+    sim->step(1);
   const double n = double(sim->particle_count());
   state.counters["particle_steps_per_s"] =
       benchmark::Counter(n, benchmark::Counter::kIsIterationInvariantRate);

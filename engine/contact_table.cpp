@@ -7,7 +7,7 @@ void ContactTable::resize(int materials) {
   ContactTable t(materials);
   for (int a = 0; a < std::min(n_, materials); ++a)
     for (int b = 0; b < std::min(n_, materials); ++b)
-      t.table_[std::size_t(a * materials + b)] = (*this)(a, b);
+      t.table_[std::size_t(a) * std::size_t(materials) + std::size_t(b)] = (*this)(a, b);
   *this = t;
 }
 
@@ -25,8 +25,8 @@ void ContactTable::set(int a, int b, const PairParams& p) {
     throw Error("contact table: damping ratios must be in [0, 1)");
   if (p.normal_gamma < 0 || p.shear_gamma < 0)
     throw Error("contact table: damping rates must not be negative");
-  table_[std::size_t(a * n_ + b)] = p;
-  table_[std::size_t(b * n_ + a)] = p;
+  table_[std::size_t(a) * std::size_t(n_) + std::size_t(b)] = p;
+  table_[std::size_t(b) * std::size_t(n_) + std::size_t(a)] = p;
 }
 
 bool ContactTable::uniform() const {

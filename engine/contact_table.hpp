@@ -13,12 +13,14 @@ namespace dem {
 class ContactTable {
  public:
   explicit ContactTable(int materials = 1)
-      : n_(materials), table_(std::size_t(materials * materials)) {}
+      : n_(materials), table_(std::size_t(materials) * std::size_t(materials)) {}
 
   int materials() const { return n_; }
   void resize(int materials);
   void set(int a, int b, const PairParams& p);
-  const PairParams& operator()(int a, int b) const { return table_[std::size_t(a * n_ + b)]; }
+  const PairParams& operator()(int a, int b) const {
+    return table_[std::size_t(a) * std::size_t(n_) + std::size_t(b)];
+  }
   const PairParams* data() const { return table_.data(); }
   bool uniform() const;  // every pair has the same parameters: kernels may broadcast
 
