@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "engine/simulation.hpp"
 #include "support.hpp"
@@ -40,6 +41,8 @@ TEST(SettledBed, WallsCarryTheWeight) {
   for (std::size_t i = 0; i < sim.particle_count(); ++i) weight += 9.8 * sim.particles().mass(i);
   Vec3d carried{};
   for (std::size_t w = 0; w < sim.walls().size(); ++w) carried += sim.wall_force(w);
+  std::printf("walls carry %.5f of the weight (%zu spheres, coordination %.2f)\n",
+              -carried.z / weight, sim.particle_count(), sim.coordination_number());
   EXPECT_NEAR(-carried.z / weight, 1.0, 0.005) << "kinetic energy " << sim.energies().kinetic_sand;
   EXPECT_NEAR(carried.x / weight, 0.0, 1e-3);
   EXPECT_GT(sim.coordination_number(), 3.0);

@@ -110,6 +110,10 @@ TEST(BallBall, UndampedDurationAndEnergy) {  // 50 and 100 steps per contact
 TEST(BallWall, UndampedDurationAndEnergy) {
   const double tc = M_PI * std::sqrt(sphere_mass() / kKn);
   const Collision c50 = ball_wall(50, 0.0), c100 = ball_wall(100, 0.0), c200 = ball_wall(200, 0.0);
+  std::printf(
+      "ball-wall duration/tc: %.5f (50), %.5f (100), %.5f (200); 1-KE ratio: %.2e %.2e %.2e\n",
+      c50.duration / tc, c100.duration / tc, c200.duration / tc, 1 - c50.energy_ratio,
+      1 - c100.energy_ratio, 1 - c200.energy_ratio);
   EXPECT_NEAR(c50.duration / tc, 1.0, 0.02);
   EXPECT_NEAR(c100.duration / tc, 1.0, 0.01);
   EXPECT_NEAR(c50.energy_ratio, 1.0, 1e-3);
@@ -138,6 +142,8 @@ TEST_P(Restitution, BallWallMatchesNoTensionSolution) {
   const double beta = GetParam();
   const Analytic a = no_tension_solution(beta, sphere_mass());
   const Collision c = ball_wall(100, beta);
+  std::printf("beta %.2f ball-wall e = %.5f, no-tension solution %.5f\n", beta, c.speed_ratio,
+              a.restitution);
   EXPECT_NEAR(c.speed_ratio / a.restitution, 1.0, 0.01) << "beta " << beta;
 }
 

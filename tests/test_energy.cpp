@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "engine/simulation.hpp"
@@ -39,6 +40,9 @@ TEST(Energy, FrictionlessUndampedBoxConservesEnergy) {
   // contact time of the lightest pair ~ pi sqrt(m*/kn) ~ 4.6e-3 s: dt = 5e-5 is ~90 steps
   const double coarse = max_energy_drift(5e-5, 10000);
   const double fine = max_energy_drift(2.5e-5, 20000);
+  std::printf(
+      "energy drift over 10,000 steps: %.3e (dt 5e-5 s), %.3e (dt 2.5e-5 s, 20,000 steps)\n",
+      coarse, fine);
   EXPECT_LT(coarse, 1e-3);
   EXPECT_LT(fine, coarse);
 }

@@ -54,3 +54,28 @@ TEST(TimeStep, DeformabilityEstimateUsesTheWallStiffness) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+TEST(Observers, CalledAtTheirIntervalWithTheCurrentState) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {1, 1, 1}};
+  c.time_step = 1e-4;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
+  const auto id = sim.add_sphere({{0.5, 0.5, 0.5}, {}, {}, 0.03, 2600, 0});
+  std::vector<std::uint64_t> seen;
+  std::vector<double> heights;
+  sim.add_observer(25, [&](const Simulation& s) {
+    seen.push_back(s.steps());
+    heights.push_back(s.position(id).z);
+  });
+  EXPECT_THROW(sim.add_observer(0, [](const Simulation&) {}), Error);
+  sim.step(100);
+  EXPECT_EQ(seen, (std::vector<std::uint64_t>{25, 50, 75, 100}));
+  EXPECT_NEAR(heights.back(), 0.5 - 0.5 * 9.8 * 0.01 * 0.01, 1e-9);  // free fall for 0.01 s
+}
+
+}  // namespace
+}  // namespace dem
