@@ -147,7 +147,8 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
 }
 
 void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
-                      const std::vector<CarriedShear>& history, std::size_t block) {
+                      const std::uint8_t* keep_all, const std::vector<CarriedShear>& history,
+                      std::size_t block) {
   const std::size_t n = s.size();
   outer_row_.assign(n + 1, 0);
   const std::size_t nb =
@@ -161,10 +162,10 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
               outer_j_.begin() + std::ptrdiff_t(offset_[b]));
   });
   std::partial_sum(outer_row_.begin(), outer_row_.end(), outer_row_.begin());
-  select(s, inner_skin, history, block);
+  select(s, inner_skin, keep_all, history, block);
 }
 
-void SandPairs::select(const ParticleStore& s, double inner_skin,
+void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                        const std::vector<CarriedShear>& history, std::size_t block) {
   const std::size_t n = s.size(), nb = block_count(n, block);
   row_.assign(n + 1, 0);
@@ -174,6 +175,7 @@ void SandPairs::select(const ParticleStore& s, double inner_skin,
     lj.clear();
     for (std::size_t p = p0; p < p1; ++p) {
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
+      const bool all_p = keep_all != nullptr && keep_all[p] != 0;
       const std::size_t start = lj.size();
       lj.resize(start + (outer_row_[p + 1] - outer_row_[p]));
       std::size_t count = start;
@@ -181,7 +183,8 @@ void SandPairs::select(const ParticleStore& s, double inner_skin,
         const std::uint32_t q = outer_j_[k];
         const double dx = s.x[q] - xi, dy = s.y[q] - yi, dz = s.z[q] - zi, reach = ri + s.radius[q];
         lj[count] = q;
-        count += dx * dx + dy * dy + dz * dz < reach * reach;
+        const bool keep = all_p || (keep_all != nullptr && keep_all[q] != 0);
+        count += keep | (dx * dx + dy * dy + dz * dz < reach * reach);
       }
       lj.resize(count);
       row_[p + 1] = std::uint32_t(count - start);

@@ -35,10 +35,12 @@ class SandPairs {
 
   // Rebuilds the outer list from the binned grid (d < ri + rj + skin), then selects the inner.
   void build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
-             const std::vector<CarriedShear>& history, std::size_t block);
-  // Re-selects the inner list from the outer one (d < ri + rj + inner_skin), same order.
-  void select(const ParticleStore& s, double inner_skin, const std::vector<CarriedShear>& history,
-              std::size_t block);
+             const std::uint8_t* keep_all, const std::vector<CarriedShear>& history,
+             std::size_t block);
+  // Re-selects the inner list from the outer one, same order: the pairs with d < ri + rj +
+  // inner_skin, and every outer pair of a particle flagged in keep_all (may be null).
+  void select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+              const std::vector<CarriedShear>& history, std::size_t block);
   std::size_t candidate_count() const { return outer_j_.size(); }
 
   PairArrays arrays();

@@ -409,7 +409,7 @@ void Simulation::kick_drift() {
       drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
       const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
                    iz = s.z[i] - inner_ref_z_[i];
-      inner2 = std::max(inner2, ix * ix + iy * iy + iz * iz);
+      inner2 = std::max(inner2, keep_all_[i] ? 0.0 : ix * ix + iy * iy + iz * iz);
     }
     block_inner_drift2_[b] = inner2;
     block_drift2_[b] = drift2;
@@ -458,6 +458,17 @@ void Simulation::save_inner_reference() {
   inner_drift_ = 0.0;
 }
 
+void Simulation::flag_fast_particles() {
+  const ParticleStore& s = store_;
+  keep_all_.assign(s.size(), 0);
+  const double limit = 0.5 * config_.inner_skin / (16.0 * config_.time_step);  // speed, m/s
+  for_blocks(s.size(), config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t i = p0; i < p1; ++i)
+      keep_all_[i] = s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i] > limit * limit;
+  });
+  for (const std::uint32_t p : body_contacts_.sand) keep_all_[p] = 1;
+}
+
 void Simulation::prune() {
   const bool was_active = pruning_active_;
   if (pruning_active_ && steps_since_selection_ < 4) pruning_active_ = false;
@@ -466,8 +477,9 @@ void Simulation::prune() {
   save_inner_reference();
   if (!pruning_active_ && !was_active) return;  // the inner list is the outer list: nothing to do
   pairs_.carry_history({}, pair_history_);
-  pairs_.select(store_, pruning_active_ ? config_.inner_skin : config_.skin, pair_history_,
-                config_.particle_block);
+  flag_fast_particles();
+  pairs_.select(store_, pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(),
+                pair_history_, config_.particle_block);
   ++prunes_;
 }
 
@@ -519,16 +531,17 @@ void Simulation::rebuild(Ordering ordering) {
     packed_.resize(kPackedStride * n);
     for_blocks(n, config_.particle_block,
                [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
+    sand_drift_ = 0.0;
+    for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
+    body_contacts_.build(grid_, s, max_sand_radius_, bodies_, config_.body_skin, body_history);
+    flag_fast_particles();
     pairs_.build(grid_, s, config_.skin, pruning_active_ ? config_.inner_skin : config_.skin,
-                 pair_history_, config_.particle_block);
+                 keep_all_.data(), pair_history_, config_.particle_block);
     save_inner_reference();
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
     std::copy(s.x.begin(), s.x.end(), ref_x_.begin());
     std::copy(s.y.begin(), s.y.end(), ref_y_.begin());
     std::copy(s.z.begin(), s.z.end(), ref_z_.begin());
-    sand_drift_ = 0.0;
-    for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
-    body_contacts_.build(grid_, s, max_sand_radius_, bodies_, config_.body_skin, body_history);
   }
   ++rebuilds_;
   lists_valid_ = true;

@@ -192,6 +192,12 @@ class Simulation {
   // inner skin asks for (counted also while pruning is off) switches it: off below 4 steps,
   // back on at 16 or more. Depends on the state only, so on no thread count.
   bool pruning_active_ = true;
+  // Particles that keep all their Verlet pairs in the inner list: fast ones (|v| dt 16 steps >
+  // inner_skin / 2) and those in a large body's candidate list. Pairs of two others are pruned
+  // and only those others are watched for the inner skin: exact, and pruning stays useful while
+  // a few grains fly.
+  AlignedVector<std::uint8_t> keep_all_;
+  void flag_fast_particles();
   std::uint64_t steps_since_selection_ = 0;
   // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs
   std::vector<std::uint32_t> new_of_old_, old_of_new_;
