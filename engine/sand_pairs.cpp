@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <numeric>
+#include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
 #include "parallel.hpp"
 
@@ -28,7 +29,7 @@ void SandPairs::resize(std::size_t n) {
   for (auto* a : {&shear_x, &shear_y, &shear_z})
     if (a->capacity() < n) a->reserve(room);
   if (out.capacity() < kOutStride * n) out.reserve(kOutStride * room);
-  out.assign(kOutStride * n, 0.0);
+  out.resize(kOutStride * n);  // no zero fill: the kernel writes every record before it is read
   for (auto* a : {&i, &j}) a->resize(n);
   for (auto* a : {&shear_x, &shear_y, &shear_z}) a->assign(n, 0.0);
 }
@@ -129,8 +130,28 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
         const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p];
         const std::size_t row_start = lj.size();
         lj.resize(row_start + nc);
-        std::size_t count = row_start;
-        for (std::size_t k = 0; k < nc; ++k) {  // branch-free append
+        std::size_t count = row_start, k = 0;
+#if XSIMD_WITH_AVX512F
+        {  // eight candidates at a time; the hits are compress-stored
+          const __m512d px = _mm512_set1_pd(xi), py = _mm512_set1_pd(yi), pz = _mm512_set1_pd(zi);
+          const __m512d pr = _mm512_set1_pd(ri);
+          const __m256i pidx = _mm256_set1_epi32(int(p));
+          for (; k + 8 <= nc; k += 8) {
+            const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(&cx_[k]), px);
+            const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(&cy_[k]), py);
+            const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(&cz_[k]), pz);
+            const __m512d reach = _mm512_add_pd(pr, _mm512_loadu_pd(&cr_[k]));
+            const __m512d d2 = _mm512_add_pd(
+                _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+            const __m256i q = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(&cq[k]));
+            const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ) &
+                                 _mm256_cmpgt_epu32_mask(q, pidx);
+            _mm256_mask_compressstoreu_epi32(&lj[count], hit, q);
+            count += std::size_t(__builtin_popcount(hit));
+          }
+        }
+#endif
+        for (; k < nc; ++k) {  // branch-free append
           const double ddx = cx_[k] - xi, ddy = cy_[k] - yi, ddz = cz_[k] - zi, reach = ri + cr_[k];
           lj[count] = cq[k];
           count += (cq[k] > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
