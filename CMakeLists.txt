@@ -31,9 +31,9 @@ if(DEM_NATIVE)
   target_compile_options(dem_arch INTERFACE -march=native)
 endif()
 if(DEM_SANITIZE)
-  target_compile_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+  target_compile_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-sanitize=vptr -fno-omit-frame-pointer
                                             -fno-sanitize-recover=undefined)
-  target_link_options(dem_arch INTERFACE -fsanitize=address,undefined)
+  target_link_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-sanitize=vptr)
 endif()
 
 add_subdirectory(kernels)
