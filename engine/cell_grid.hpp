@@ -3,6 +3,7 @@
 // only (cell >= largest sand diameter + skin); large bodies never enter it. Coordinates are
 // clamped to the grid: clamping is monotone and 1-Lipschitz per axis, so two particles closer
 // than a cell always land in the same or adjacent cells, even outside the box.
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -33,6 +34,13 @@ class CellGrid {
   bool is_sorted() const { return sorted_; }  // order() is the identity
 
   std::array<int, 3> dims() const { return {nx_, ny_, nz_}; }
+  // Calls f(rank) for the cell c and each of its (up to 26) neighbours inside the grid.
+  template <class F>
+  void for_each_neighbour_cell(const std::array<int, 3>& c, F&& f) const {
+    for (int z = std::max(c[2] - 1, 0); z <= std::min(c[2] + 1, nz_ - 1); ++z)
+      for (int y = std::max(c[1] - 1, 0); y <= std::min(c[1] + 1, ny_ - 1); ++y)
+        for (int x = std::max(c[0] - 1, 0); x <= std::min(c[0] + 1, nx_ - 1); ++x) f(rank(x, y, z));
+  }
   std::array<int, 3> coords_of_rank(std::uint32_t r) const {
     const std::uint32_t l = cell_of_rank_[r];
     return {int(l % std::uint32_t(nx_)), int(l / std::uint32_t(nx_) % std::uint32_t(ny_)),

@@ -9,16 +9,16 @@
 namespace dem {
 
 void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
-                              std::vector<CarriedShear>& out) const {
-  out.clear();
+                              std::vector<CarriedShear>& carried) const {
+  carried.clear();
   for (std::size_t k = 0; k < size(); ++k) {
     if (shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0) continue;
     const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
     const std::uint32_t b = new_of_old.empty() ? j[k] : new_of_old[j[k]];
     if (a < b)
-      out.push_back({a, b, shear_x[k], shear_y[k], shear_z[k]});
+      carried.push_back({a, b, shear_x[k], shear_y[k], shear_z[k]});
     else  // the pair turned round: the spring on the new first particle is the opposite one
-      out.push_back({b, a, -shear_x[k], -shear_y[k], -shear_z[k]});
+      carried.push_back({b, a, -shear_x[k], -shear_y[k], -shear_z[k]});
   }
 }
 
@@ -38,9 +38,7 @@ void SandPairs::resize(std::size_t n) {
 std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                           std::size_t block) {
   const std::size_t n = s.size(), nb = block_count(n, block);
-  const auto dims = grid.dims();
   const auto& order = grid.order();
-  const bool sorted = false;
   if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
@@ -49,36 +47,21 @@ std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleSt
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + skin;
       const auto c = grid.coords(xi, yi, zi);
       const std::size_t row_start = lj.size();
-      for (int dz = -1; dz <= 1; ++dz) {
-        const int cz = c[2] + dz;
-        if (cz < 0 || cz >= dims[2]) continue;
-        for (int dy = -1; dy <= 1; ++dy) {
-          const int cy = c[1] + dy;
-          if (cy < 0 || cy >= dims[1]) continue;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int cx = c[0] + dx;
-            if (cx < 0 || cx >= dims[0]) continue;
-            const std::uint32_t r = grid.rank(cx, cy, cz);
-            // sorted (Morton order): the cell's members are the index range [begin, end), so the
-            // partners q > p are its tail; unsorted: test every member.
-            const std::uint32_t first =
-                sorted ? std::max(grid.begin(r), std::uint32_t(p + 1)) : grid.begin(r);
-            const std::uint32_t last = grid.end(r);
-            if (first >= last) continue;
-            // branch-free append: write every candidate, advance only on a hit
-            std::size_t count = lj.size();
-            lj.resize(count + (last - first));
-            for (std::uint32_t m = first; m < last; ++m) {
-              const std::uint32_t q = sorted ? m : order[m];
-              const double ddx = s.x[q] - xi, ddy = s.y[q] - yi, ddz = s.z[q] - zi;
-              const double reach = ri + s.radius[q];
-              lj[count] = q;
-              count += (q > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
-            }
-            lj.resize(count);
-          }
+      grid.for_each_neighbour_cell(c, [&](std::uint32_t r) {
+        const std::uint32_t first = grid.begin(r), last = grid.end(r);
+        if (first >= last) return;
+        // branch-free append: write every candidate, advance only on a hit
+        std::size_t count = lj.size();
+        lj.resize(count + (last - first));
+        for (std::uint32_t m = first; m < last; ++m) {
+          const std::uint32_t q = order[m];
+          const double ddx = s.x[q] - xi, ddy = s.y[q] - yi, ddz = s.z[q] - zi;
+          const double reach = ri + s.radius[q];
+          lj[count] = q;
+          count += (q > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
         }
-      }
+        lj.resize(count);
+      });
       // the row sorted by j: a fixed order, independent of the cell visiting order (insertion
       // sort: a row holds a handful of entries)
       for (std::size_t a = row_start + 1; a < lj.size(); ++a)
@@ -94,7 +77,6 @@ std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleSt
 // copied once per cell into a contiguous buffer and every member of the cell is tested against
 // it (the candidate q must be > p: the half list).
 std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin) {
-  const auto dims = grid.dims();
   const std::size_t cells = grid.cells(), cell_block = 256;
   const std::size_t nb = block_count(cells, cell_block);
   if (block_j_.size() < nb) block_j_.resize(nb);
@@ -108,23 +90,12 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
       if (p0 == p1) continue;
       const auto c = grid.coords_of_rank(std::uint32_t(r));
       cq.clear(), cx_.clear(), cy_.clear(), cz_.clear(), cr_.clear();
-      for (int dz = -1; dz <= 1; ++dz) {
-        const int z = c[2] + dz;
-        if (z < 0 || z >= dims[2]) continue;
-        for (int dy = -1; dy <= 1; ++dy) {
-          const int y = c[1] + dy;
-          if (y < 0 || y >= dims[1]) continue;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int x = c[0] + dx;
-            if (x < 0 || x >= dims[0]) continue;
-            const std::uint32_t rr = grid.rank(x, y, z);
-            for (std::uint32_t q = std::max(grid.begin(rr), p0 + 1); q < grid.end(rr); ++q) {
-              cq.push_back(q), cx_.push_back(s.x[q]), cy_.push_back(s.y[q]), cz_.push_back(s.z[q]);
-              cr_.push_back(s.radius[q] + skin);
-            }
-          }
+      grid.for_each_neighbour_cell(c, [&](std::uint32_t rr) {
+        for (std::uint32_t q = std::max(grid.begin(rr), p0 + 1); q < grid.end(rr); ++q) {
+          cq.push_back(q), cx_.push_back(s.x[q]), cy_.push_back(s.y[q]), cz_.push_back(s.z[q]);
+          cr_.push_back(s.radius[q] + skin);
         }
-      }
+      });
       const std::size_t nc = cq.size();
       for (std::uint32_t p = p0; p < p1; ++p) {
         const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p];

@@ -31,7 +31,7 @@ class SandPairs {
   // History of every closed-or-open pair with a non-zero spring, mapped to new indices
   // through new_of_old (the inverse of the re-ordering; empty: the order is unchanged).
   void carry_history(const std::vector<std::uint32_t>& new_of_old,
-                     std::vector<CarriedShear>& out) const;
+                     std::vector<CarriedShear>& carried) const;
 
   // Rebuilds the outer list from the binned grid (d < ri + rj + skin), then selects the inner.
   void build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,

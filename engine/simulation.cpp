@@ -773,11 +773,4 @@ OverlapSet Simulation::overlaps() const {
   return o;
 }
 
-std::size_t Simulation::memory_bytes() const {
-  const std::size_t n = store_.size(), np = pairs_.size();
-  return n * (18 * sizeof(double) + sizeof(std::uint16_t) + 2 * sizeof(ParticleId) +
-              3 * sizeof(double)) +
-         np * (2 * 4 + 10 * 8 + 2 * 4) + wall_contacts_.size() * (6 + 9 * 8) + grid_.cells() * 8;
-}
-
 }  // namespace dem

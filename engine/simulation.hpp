@@ -142,7 +142,6 @@ class Simulation {
   OverlapSet overlaps() const;  // touching pairs from the candidate lists
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }
-  std::size_t memory_bytes() const;  // engine arrays, approximate
 
  private:
   struct Graph;
