@@ -3,3 +3,5 @@ add_library(dem_engine STATIC simulation.cpp cell_grid.cpp sand_pairs.cpp walls.
                               lammps_data.cpp)
 target_include_directories(dem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_engine PUBLIC dem_kernels TBB::tbb Eigen3::Eigen dem_arch PRIVATE dem_warnings)
+# GCC 12: false 'uninitialized' warnings from its AVX-512 intrinsic headers (see kernels/).
+set_source_files_properties(sand_pairs.cpp PROPERTIES COMPILE_OPTIONS "-Wno-uninitialized;-Wno-maybe-uninitialized")

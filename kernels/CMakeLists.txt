@@ -1,5 +1,6 @@
 add_library(dem_kernels STATIC pair_kernels.cpp)
 target_include_directories(dem_kernels PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(dem_kernels PUBLIC xsimd dem_arch PRIVATE dem_warnings)
-# GCC 12 reports false 'uninitialized' warnings inside its own AVX-512 intrinsic headers.
-target_compile_options(dem_kernels PRIVATE -Wno-uninitialized)
+# GCC 12 reports false 'uninitialized' warnings inside its own AVX-512 intrinsic headers
+# (_mm512_undefined_* placeholders); only the files that use intrinsics are exempted.
+set_source_files_properties(pair_kernels.cpp PROPERTIES COMPILE_OPTIONS "-Wno-uninitialized;-Wno-maybe-uninitialized")
