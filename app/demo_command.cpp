@@ -1,6 +1,6 @@
 // `dem` / `dem demo`: the default job. Prepares a small sand bed (settled from a lattice) and
 // drops a rock on it, printing the impact force and penetration as it goes. A real run of the
-// engine end to end, small enough for a first look (about half a minute on 2 cores).
+// engine end to end, small enough for a first look (a few seconds on 2 cores).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
