@@ -82,3 +82,32 @@ TEST(BroadPhase, LargeBodyDoesNotInflateTheCells) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+TEST(BroadPhase, BodyHundredTimesAGrainFindsEveryTouchingGrain) {
+  // The upper size ratio: a sphere 100x the largest grain resting in a layer of grains.
+  const double r = 0.01, R = 100 * r;
+  SimulationConfig c;
+  c.domain = {{-1.5, -1.5, 0}, {1.5, 1.5, 0.2}};
+  c.time_step = 1e-4;
+  c.skin = 0.003;
+  c.body_skin = 0.02;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(500.0, 50.0, 0.5));
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(-1.2, 1.2), uz(0.0, 0.2);
+  for (int k = 0; k < 3000; ++k) sim.add_sphere({{u(rng), u(rng), uz(rng)}, {}, {}, r, 2600, 0});
+  sim.add_large_sphere({{0, 0, R + 0.1}, {0, 0, -0.5}, {}, R, 1000.0, 0, true});
+  for (int round = 0; round < 3; ++round) {
+    sim.step(20);
+    const OverlapSet got = sim.overlaps(), want = brute_force(sim);
+    EXPECT_EQ(got.sand_body, want.sand_body) << "round " << round;
+    EXPECT_GT(want.sand_body.size(), 10u);
+  }
+  EXPECT_LT(sim.cell_size(), 0.05);  // the grid still follows the grains
+}
+
+}  // namespace
+}  // namespace dem
