@@ -41,8 +41,9 @@ void CellGrid::configure(const Box& box, double min_cell_size) {
 std::array<int, 3> CellGrid::coords(double x, double y, double z) const {
   auto c = [&](double v, double lo, int nmax) {
     const double f = (v - lo) * inv_cell_;
-    if (!(f >= 0.0)) return 0;  // also catches NaN
-    return std::min(nmax - 1, int(f));
+    if (!(f >= 0.0)) return 0;               // also catches NaN
+    if (f >= double(nmax)) return nmax - 1;  // clamp before the conversion: int(1e300) is undefined
+    return int(f);
   };
   return {c(x, box_.lower.x, nx_), c(y, box_.lower.y, ny_), c(z, box_.lower.z, nz_)};
 }

@@ -366,11 +366,10 @@ void Simulation::notify_observers() {
 }
 
 void Simulation::check_finite() const {
-  // A cheap guard: position, velocity and spin are checked in the gather of every block.
-  for (std::size_t i = 0; i < store_.size(); ++i) {
-    const double s = store_.x[i] + store_.y[i] + store_.z[i] + store_.vx[i] + store_.vy[i] +
-                     store_.vz[i] + store_.wx[i] + store_.wy[i] + store_.wz[i];
-    if (!std::isfinite(s)) {
+  // The gather of every block records its first particle with a non-finite position, velocity
+  // or spin; the first of the blocks (in index order) is reported.
+  for (const std::size_t i : block_first_bad_) {
+    if (i != kNone) {
       std::ostringstream m;
       m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
         << " has a non-finite position or velocity; likely cause: the time step is too large for "
@@ -634,40 +633,48 @@ void Simulation::gather_kick(bool kick) {
   const SandPairs& P = pairs_;
   const WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
-  for_blocks(s.size(), config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    std::size_t we = W.first_entry_of(std::uint32_t(p0)), be = B.first_entry_of(std::uint32_t(p0));
-    for (std::size_t p = p0; p < p1; ++p) {
-      const double r = s.radius[p];
-      Vec3d f{}, t{};
-      for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
-        const double* o = P.out.data() + kOutStride * k;
-        f += Vec3d{o[0], o[1], o[2]};
-        t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-      }
-      for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
-        const std::size_t k = P.col_pair(c);
-        const double* o = P.out.data() + kOutStride * k;
-        f -= Vec3d{o[0], o[1], o[2]};
-        t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-      }
-      for (; we < W.size() && W.particle[we] == p; ++we) {
-        f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
-        t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
-      }
-      for (; be < B.size() && B.sand[be] == p; ++be) {
-        f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
-        t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
-      }
-      f += (1.0 / s.inv_mass[p]) * g;
-      const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
-      if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
-      s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
-      s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
-      const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
-      s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
-      s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
-    }
-  });
+  block_first_bad_.assign(block_count(s.size(), config_.particle_block), kNone);
+  for_blocks(
+      s.size(), config_.particle_block, [&](std::size_t blk, std::size_t p0, std::size_t p1) {
+        std::size_t first_bad = kNone;
+        std::size_t we = W.first_entry_of(std::uint32_t(p0)),
+                    be = B.first_entry_of(std::uint32_t(p0));
+        for (std::size_t p = p0; p < p1; ++p) {
+          const double r = s.radius[p];
+          Vec3d f{}, t{};
+          for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
+            const double* o = P.out.data() + kOutStride * k;
+            f += Vec3d{o[0], o[1], o[2]};
+            t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+          }
+          for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
+            const std::size_t k = P.col_pair(c);
+            const double* o = P.out.data() + kOutStride * k;
+            f -= Vec3d{o[0], o[1], o[2]};
+            t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+          }
+          for (; we < W.size() && W.particle[we] == p; ++we) {
+            f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
+            t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
+          }
+          for (; be < B.size() && B.sand[be] == p; ++be) {
+            f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
+            t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
+          }
+          f += (1.0 / s.inv_mass[p]) * g;
+          const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
+          if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
+          s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
+          s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
+          const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
+          s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
+          s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
+          const double all =
+              s.x[p] + s.y[p] + s.z[p] + s.vx[p] + s.vy[p] + s.vz[p] + s.wx[p] + s.wy[p] + s.wz[p];
+          if (!std::isfinite(all) && first_bad == kNone) first_bad = p;
+        }
+        block_first_bad_[blk] = first_bad;
+      });
   integrate_bodies_second_half(kick);
   times_.gather += seconds_since(t0);
 }

@@ -184,7 +184,9 @@ class Simulation {
   AlignedVector<double> packed_;  // per particle [x y z r | v 1/m | w 0] for the packed kernel
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
   std::vector<double> block_drift2_;             // max squared drift per particle block
-  std::vector<double> block_inner_drift2_;       // ... since the last inner-list selection
+  static constexpr std::size_t kNone = ~std::size_t(0);
+  std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
+  std::vector<double> block_inner_drift2_;    // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;
   // Pruning pays while re-selections are rare. The interval between the re-selections that the
