@@ -244,8 +244,7 @@ void Simulation::set_body_velocity(BodyId id, const Vec3d& v) {
 
 Vec3d Simulation::wall_force(std::size_t wall) const {
   if (wall >= wall_reaction_.size()) throw Error("wall_force: no wall " + std::to_string(wall));
-  Vec3d f = wall_reaction_[wall];
-  return f;
+  return wall_reaction_[wall];
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -443,17 +442,18 @@ void Simulation::neighbours() {
     rebuild(config_.ordering);
   else {
     if (2.0 * inner_drift_ > config_.inner_skin) prune();
-    if (body_lists_stale()) rebuild_body_lists({});
+    if (body_lists_stale()) rebuild_body_lists();
   }
   times_.neighbours += seconds_since(t0);
 }
 
+void Simulation::snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
+                                    AlignedVector<double>& z) const {
+  x = store_.x, y = store_.y, z = store_.z;  // same size after the first time: no reallocation
+}
+
 void Simulation::save_inner_reference() {
-  inner_ref_x_.resize(store_.size()), inner_ref_y_.resize(store_.size()),
-      inner_ref_z_.resize(store_.size());
-  std::copy(store_.x.begin(), store_.x.end(), inner_ref_x_.begin());
-  std::copy(store_.y.begin(), store_.y.end(), inner_ref_y_.begin());
-  std::copy(store_.z.begin(), store_.z.end(), inner_ref_z_.begin());
+  snapshot_positions(inner_ref_x_, inner_ref_y_, inner_ref_z_);
   inner_drift_ = 0.0;
 }
 
@@ -538,16 +538,14 @@ void Simulation::rebuild(Ordering ordering) {
                  keep_all_.data(), pair_history_, config_.particle_block);
     save_inner_reference();
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
-    std::copy(s.x.begin(), s.x.end(), ref_x_.begin());
-    std::copy(s.y.begin(), s.y.end(), ref_y_.begin());
-    std::copy(s.z.begin(), s.z.end(), ref_z_.begin());
+    snapshot_positions(ref_x_, ref_y_, ref_z_);
   }
   ++rebuilds_;
   lists_valid_ = true;
 }
 
-void Simulation::rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old) {
-  const auto history = body_contacts_.carry_history(new_of_old);
+void Simulation::rebuild_body_lists() {
+  const auto history = body_contacts_.carry_history({});  // same sand order: no mapping
   for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = sand_drift_;
   body_contacts_.build(grid_, store_, max_sand_radius_, bodies_, config_.body_skin, history);
   ++body_rebuilds_;

@@ -154,7 +154,9 @@ class Simulation {
   void rebuild(Ordering ordering);
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
-  void rebuild_body_lists(const std::vector<std::uint32_t>& new_of_old);
+  void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
+                          AlignedVector<double>& z) const;
+  void rebuild_body_lists();  // the large bodies' candidate lists only
   bool body_lists_stale() const;
   void sand_sand(double dt);
   void sand_walls(double dt);

@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 add_library(dem_test_support STATIC support.cpp)
-target_link_libraries(dem_test_support PUBLIC dem_engine GTest::gtest)
+target_link_libraries(dem_test_support PUBLIC dem_cases GTest::gtest)
 
 function(dem_test name)
   add_executable(${name} ${name}.cpp)

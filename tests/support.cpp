@@ -29,17 +29,6 @@ std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rm
   return out;
 }
 
-std::uint64_t settle(Simulation& sim, double max_time, double ke_per_particle) {
-  const auto n = std::uint64_t(std::ceil(max_time / sim.config().time_step));
-  std::uint64_t done = 0;
-  while (done < n) {
-    sim.step(200);
-    done += 200;
-    if (sim.energies().kinetic_sand < ke_per_particle * double(sim.particle_count())) break;
-  }
-  return done;
-}
-
 std::vector<double> state_by_id(const Simulation& sim) {
   const ParticleStore& s = sim.particles();
   std::vector<double> out(s.size() * 15);

@@ -11,10 +11,6 @@ namespace dem::test {
 std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rmin, double rmax,
                                         std::uint32_t seed, double density = 2600.0);
 
-// Settles a bed of n spheres under gravity in an open box (strong local damping), returns steps
-// run.
-std::uint64_t settle(Simulation& sim, double max_time, double ke_per_particle);
-
 // Every quantity of the state of every particle, by id: for bitwise comparisons.
 std::vector<double> state_by_id(const Simulation& sim);
 

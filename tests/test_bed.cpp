@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "cases/lib/bed.hpp"
 #include "engine/simulation.hpp"
 #include "support.hpp"
 
@@ -33,10 +34,8 @@ void fill_bed(Simulation& sim, std::size_t n, std::uint32_t seed) {
 TEST(SettledBed, WallsCarryTheWeight) {
   Simulation sim(bed_config(2));
   fill_bed(sim, 1000, 3);
-  sim.set_local_damping(0.5);
-  test::settle(sim, 3.0, 1e-9);
-  sim.set_local_damping(0.0);
-  sim.step(200);  // the reaction of an undamped bed
+  cases::settle(sim, 3.0, 1e-9, 0.5, 200);  // strong local damping while settling, then none
+  sim.step(200);                            // the reaction of an undamped bed
   double weight = 0;
   for (std::size_t i = 0; i < sim.particle_count(); ++i) weight += 9.8 * sim.particles().mass(i);
   Vec3d carried{};
