@@ -1,5 +1,7 @@
 #include "contact_table.hpp"
 
+#include <cmath>
+
 namespace dem {
 
 void ContactTable::resize(int materials) {
@@ -15,6 +17,9 @@ void ContactTable::set(int a, int b, const PairParams& p) {
   if (a < 0 || b < 0 || a >= n_ || b >= n_)
     throw Error("contact table: material pair (" + std::to_string(a) + ", " + std::to_string(b) +
                 ") outside the " + std::to_string(n_) + " materials");
+  for (double v : {p.stiffness.kn0, p.stiffness.ks0, p.stiffness.estar, p.stiffness.inv_kappa,
+                   p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma})
+    if (!std::isfinite(v)) throw Error("contact table: a parameter is not a finite number");
   if (p.stiffness.kn0 < 0 || p.stiffness.ks0 < 0 || p.stiffness.estar < 0 ||
       p.stiffness.inv_kappa < 0)
     throw Error("contact table: stiffness parameters must not be negative");

@@ -18,6 +18,8 @@
 #include <vector>
 
 #include "box.hpp"
+#include "simulation_config.hpp"
+#include "state.hpp"
 #include "cell_grid.hpp"
 #include "contact_table.hpp"
 #include "large_bodies.hpp"
@@ -26,30 +28,6 @@
 #include "walls.hpp"
 
 namespace dem {
-
-// The particle order set at a rebuild. morton: along the Z curve of the cells (the default);
-// none: keep the current order; reversed, shuffled: test and measurement hooks (a pair list
-// turned round; a seeded random order, to measure what the Morton order is worth).
-enum class Ordering { morton, none, reversed, shuffled };
-
-struct SimulationConfig {
-  Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
-  Vec3d gravity{0.0, 0.0, -9.8};
-  double time_step = 1e-5;  // s
-  double skin = 0.02;       // Verlet skin of the sand pair lists, m
-  double inner_skin =
-      0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/10; = skin: no pruning
-  double body_skin = 0.1;                 // skin of the large-body candidate lists, m
-  double local_damping = 0.0;             // alpha for sand (translation and rotation)
-  double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
-  bool allow_unstable_time_step = false;  // ... unless this is set
-  int threads = 1;
-  KernelKind kernel = KernelKind::packed;
-  Ordering ordering = Ordering::morton;
-  int materials = 1;
-  std::size_t particle_block = 2048;  // particles per task
-  std::size_t pair_block = 8192;      // pairs per task
-};
 
 struct SphereSpec {
   Vec3d position, velocity{}, spin{};
@@ -81,7 +59,11 @@ struct OverlapSet {  // for checks against brute force: ids, first < second
 
 class Simulation {
  public:
+  struct Histories;  // contact histories handed to a rebuild (restoring a state)
   explicit Simulation(const SimulationConfig& config);
+  // Continues a captured state exactly (threads > 0 overrides the saved thread count, which the
+  // results do not depend on). Throws dem::Error if the state is inconsistent.
+  explicit Simulation(const SimulationState& state, int threads = 0);
   ~Simulation();
   Simulation(const Simulation&) = delete;
   Simulation& operator=(const Simulation&) = delete;
@@ -108,6 +90,10 @@ class Simulation {
   void rebuild_now(Ordering ordering);  // forced neighbour rebuild (with this ordering)
   using Observer = std::function<void(const Simulation&)>;
   void add_observer(std::uint64_t every, Observer f);
+
+  // The whole state, for a checkpoint. Rebuilds the neighbour lists first (a normal, counted
+  // rebuild), so a simulation restored from it continues bitwise as this one does.
+  SimulationState capture_state();
 
   // --- reading
   const SimulationConfig& config() const { return config_; }
@@ -151,7 +137,8 @@ class Simulation {
   void evaluate_initial_forces();
   void kick_drift();
   void neighbours();
-  void rebuild(Ordering ordering);
+  void rebuild(Ordering ordering, const Histories* given = nullptr);
+  void validate_restored_state(const SimulationState& st) const;
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
   void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,

@@ -1,0 +1,34 @@
+#pragma once
+// The settings of a simulation (domain, time step, skins, damping, threads, kernel, ordering).
+#include <cstddef>
+
+#include "box.hpp"
+#include "kernels/views.hpp"
+
+namespace dem {
+
+// The particle order set at a rebuild. morton: along the Z curve of the cells (the default);
+// none: keep the current order; reversed, shuffled: test and measurement hooks (a pair list
+// turned round; a seeded random order, to measure what the Morton order is worth).
+enum class Ordering { morton, none, reversed, shuffled };
+
+struct SimulationConfig {
+  Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
+  Vec3d gravity{0.0, 0.0, -9.8};
+  double time_step = 1e-5;  // s
+  double skin = 0.02;       // Verlet skin of the sand pair lists, m
+  double inner_skin =
+      0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/10; = skin: no pruning
+  double body_skin = 0.1;                 // skin of the large-body candidate lists, m
+  double local_damping = 0.0;             // alpha for sand (translation and rotation)
+  double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
+  bool allow_unstable_time_step = false;  // ... unless this is set
+  int threads = 1;
+  KernelKind kernel = KernelKind::packed;
+  Ordering ordering = Ordering::morton;
+  int materials = 1;
+  std::size_t particle_block = 2048;  // particles per task
+  std::size_t pair_block = 8192;      // pairs per task
+};
+
+}  // namespace dem

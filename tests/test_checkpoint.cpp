@@ -1,0 +1,166 @@
+// Checkpoints: an exact round trip (save, load, continue == never stopped, shear history
+// included, with a rock in the bed) and refusal of truncated, corrupt and foreign files.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "engine/checkpoint.hpp"
+#include "engine/errors.hpp"
+#include "engine/files.hpp"
+#include "engine/simulation.hpp"
+#include "support.hpp"
+
+namespace dem {
+namespace {
+
+SimulationConfig config(int threads) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
+  c.time_step = 5e-5;
+  c.skin = 0.004;
+  c.threads = threads;
+  c.particle_block = 128;
+  c.pair_block = 256;
+  c.materials = 2;
+  return c;
+}
+
+// A piling bed with a rock falling into it: contacts with shear history of every kind.
+std::unique_ptr<Simulation> piling_bed(int threads) {
+  auto sim = std::make_unique<Simulation>(config(threads));
+  sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+  sim->set_contact(0, 1, PairParams::deformability(3e5, 10, 0.5, 0.05, 0.05));
+  sim->set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
+  sim->add_box_walls(sim->config().domain, true);
+  for (const auto& s : test::lattice_spheres(600, sim->config().domain, 0.01, 0.02, 5))
+    sim->add_sphere(s);
+  sim->set_local_damping(0.3);
+  sim->step(5000);
+  sim->add_large_sphere({{0.15, 0.15, 0.35}, {0.1, 0, -2.0}, {}, 0.05, 1.0, 1, false, 0.0});
+  sim->step(500);
+  return sim;
+}
+
+std::vector<double> full_state(const Simulation& sim) {
+  std::vector<double> v = test::state_by_id(sim);
+  for (const auto& b : sim.bodies())
+    for (const Vec3d& q : {b.position, b.velocity, b.spin, b.force, b.torque})
+      v.insert(v.end(), {q.x, q.y, q.z});
+  return v;
+}
+
+std::size_t first_difference(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return 0;
+  for (std::size_t k = 0; k < a.size(); ++k)
+    if (std::memcmp(&a[k], &b[k], sizeof(double)) != 0) return k;
+  return a.size();
+}
+
+TEST(Checkpoint, RoundTripContinuesBitwise) {
+  for (int threads : {1, 2}) {
+    auto sim = piling_bed(threads);
+    const SimulationState st = sim->capture_state();
+    ASSERT_FALSE(st.pair_history.empty());
+    ASSERT_FALSE(st.wall_history.empty());
+    ASSERT_FALSE(st.body_history.empty()) << "the rock has no shear history yet";
+    const std::string bytes = encode_checkpoint(st, "{\"case\": \"test\"}");
+    const Checkpoint cp = decode_checkpoint(bytes, "memory");
+    EXPECT_EQ(cp.metadata, "{\"case\": \"test\"}");
+    Simulation restored(cp.state, 3 - threads);  // the other thread count, too
+    ASSERT_EQ(full_state(restored), full_state(*sim));
+    sim->step(1500);
+    restored.step(1500);
+    const auto a = full_state(*sim), b = full_state(restored);
+    EXPECT_EQ(first_difference(a, b), a.size()) << "threads " << threads;
+    EXPECT_EQ(restored.steps(), sim->steps());
+    EXPECT_EQ(restored.time(), sim->time());
+    EXPECT_EQ(restored.rebuilds(), sim->rebuilds());
+    EXPECT_GT(sim->rebuilds(), 3u);
+    std::printf("threads %d: %zu pair, %zu wall, %zu body histories; continued 1500 steps, %zu "
+                "values bitwise equal\n",
+                threads, st.pair_history.size(), st.wall_history.size(), st.body_history.size(),
+                a.size());
+  }
+}
+
+TEST(Checkpoint, DroppingTheShearHistoryChangesTheTrajectory) {
+  // The round trip test can fail: without the histories the continuation differs.
+  auto sim = piling_bed(1);
+  SimulationState st = sim->capture_state();
+  st.pair_history.clear();
+  Simulation restored(st);
+  sim->step(200);
+  restored.step(200);
+  EXPECT_NE(full_state(restored), full_state(*sim));
+}
+
+TEST(Checkpoint, FileRoundTripIsAtomicAndExact) {
+  auto sim = piling_bed(2);
+  const auto dir = std::filesystem::temp_directory_path() / "dem_test_checkpoint";
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "a.ckpt").string();
+  write_checkpoint(path, sim->capture_state(), "meta");
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  Simulation restored(read_checkpoint(path).state);
+  sim->step(300);
+  restored.step(300);
+  EXPECT_EQ(full_state(restored), full_state(*sim));
+}
+
+void expect_refused(const std::string& bytes, const std::string& needle) {
+  try {
+    decode_checkpoint(bytes, "bad.ckpt");
+    FAIL() << "accepted a bad checkpoint (expected: " << needle << ")";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("bad.ckpt"), std::string::npos) << m;
+    EXPECT_NE(m.find(needle), std::string::npos) << m;
+  }
+}
+
+TEST(Checkpoint, RefusesTruncatedCorruptAndForeignFiles) {
+  auto sim = piling_bed(1);
+  const std::string good = encode_checkpoint(sim->capture_state(), "meta");
+  expect_refused(good.substr(0, 20), "too short");
+  expect_refused(good.substr(0, good.size() / 2), "truncated");
+  expect_refused(good + "x", "padded");
+  std::string flipped = good;
+  flipped[good.size() / 3] ^= 0x10;
+  expect_refused(flipped, "checksum");
+  std::string version = good;
+  version[8] = 7;
+  expect_refused(version, "format version 7");
+  std::string magic = good;
+  magic[0] = 'X';
+  expect_refused(magic, "not a dem checkpoint");
+  expect_refused("hello, this is a text file and not a checkpoint at all", "not a dem checkpoint");
+  // Past the checksum (as the fuzzer goes): an inconsistent structure is still refused.
+  std::string lying = good;
+  const std::uint64_t huge = ~0ull;
+  std::memcpy(lying.data() + 32, &huge, 8);  // the metadata length
+  try {
+    decode_checkpoint(lying, "bad.ckpt", false);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("runs past the end"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Checkpoint, RestoreRefusesInconsistentState) {
+  auto sim = piling_bed(1);
+  SimulationState st = sim->capture_state();
+  st.store.id[3] = st.store.id[4];
+  EXPECT_THROW(Simulation{st}, Error);
+  st = sim->capture_state();
+  st.pair_history.push_back({5, 100000, 1, 0, 0});
+  EXPECT_THROW(Simulation{st}, Error);
+  st = sim->capture_state();
+  st.store.radius.pop_back();
+  EXPECT_THROW(Simulation{st}, Error);
+}
+
+}  // namespace
+}  // namespace dem
