@@ -1,6 +1,7 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <string>
+#include <vector>
 
 namespace dem::app {
 
@@ -24,5 +25,23 @@ struct BenchOptions {
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);
 int run_bench(const BenchOptions& o);
+
+struct PrepareOptions {
+  std::string file, cache;
+  std::vector<std::string> set;
+  int threads = 2;
+  bool force = false, quiet = false;
+};
+void add_prepare_options(CLI::App& cmd, PrepareOptions& o);
+int run_prepare(const PrepareOptions& o);
+
+struct RunOptions {
+  std::string file, out, bed, cache;
+  std::vector<std::string> set;
+  int threads = 0;
+  bool no_figures = false, quiet = false;
+};
+void add_run_options(CLI::App& cmd, RunOptions& o);
+int run_case_command(const RunOptions& o);
 
 }  // namespace dem::app

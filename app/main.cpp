@@ -24,12 +24,20 @@ int run(int argc, char** argv) {
   auto* bench_cmd =
       app.add_subcommand("bench", "time steps of the 76,801-sphere bed with the peers' model");
   dem::app::add_bench_options(*bench_cmd, bench);
+  dem::app::PrepareOptions prepare;
+  auto* prepare_cmd = app.add_subcommand("prepare", "prepare a bed and save it as a checkpoint");
+  dem::app::add_prepare_options(*prepare_cmd, prepare);
+  dem::app::RunOptions run;
+  auto* run_cmd = app.add_subcommand("run", "run the impact series of a case file");
+  dem::app::add_run_options(*run_cmd, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
   if (*bench_cmd) return dem::app::run_bench(bench);
+  if (*prepare_cmd) return dem::app::run_prepare(prepare);
+  if (*run_cmd) return dem::app::run_case_command(run);
   return dem::app::run_demo(demo);
 }
 

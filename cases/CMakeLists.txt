@@ -1,3 +1,10 @@
-add_library(dem_cases STATIC lib/bed.cpp lib/bench_bed.cpp)
-target_include_directories(dem_cases PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(dem_cases PUBLIC dem_engine PRIVATE dem_warnings)
+file(READ ${CMAKE_CURRENT_SOURCE_DIR}/plot/plot_results.py PLOT_SCRIPT)
+configure_file(plot/plot_script.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/plot_script.hpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS plot/plot_results.py)
+
+add_library(dem_cases STATIC lib/bed.cpp lib/bench_bed.cpp lib/toml_reader.cpp lib/case_file.cpp
+                             lib/prepare.cpp lib/impact.cpp lib/vtk_output.cpp lib/series.cpp)
+target_include_directories(dem_cases PUBLIC ${PROJECT_SOURCE_DIR}
+                                     PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
+target_compile_definitions(dem_cases PRIVATE DEM_VERSION_STRING="${PROJECT_VERSION}")
+target_link_libraries(dem_cases PUBLIC dem_engine tomlplusplus::tomlplusplus PRIVATE dem_warnings)

@@ -909,6 +909,14 @@ Energies Simulation::energies() const {
   return e;
 }
 
+double Simulation::sand_kinetic_energy() const {
+  const ParticleStore& s = store_;
+  double e = 0.0;
+  for (std::size_t i = 0; i < s.size(); ++i)
+    e += 0.5 * (norm2(s.velocity(i)) / s.inv_mass[i] + norm2(s.angular_velocity(i)) / s.inv_inertia[i]);
+  return e;
+}
+
 OverlapSet Simulation::overlaps() const {
   OverlapSet o;
   const ParticleStore& s = store_;

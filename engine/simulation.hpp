@@ -125,6 +125,7 @@ class Simulation {
   std::size_t sand_contacts() const;   // touching sand-sand pairs
   double coordination_number() const;  // mean sand-sand contacts per particle
   Energies energies() const;
+  double sand_kinetic_energy() const;  // translation + rotation of the sand only (cheap)
   OverlapSet overlaps() const;  // touching pairs from the candidate lists
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }

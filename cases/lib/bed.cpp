@@ -27,6 +27,21 @@ std::vector<double> seeded_radii(const BedSpec& spec) {
   return r;
 }
 
+double mean_sphere_volume(const BedSpec& spec) {
+  const double a = spec.rmin, b = spec.rmax;
+  if (spec.distribution == RadiusDistribution::uniform || b == a)
+    return 4.0 / 3.0 * M_PI * (std::pow(b, 4) - std::pow(a, 4)) / (4.0 * std::max(b - a, 1e-300)) +
+           (b == a ? 4.0 / 3.0 * M_PI * a * a * a : 0.0);
+  const double mu = 0.5 * (a + b), sd = (b - a) * spec.sigma_fraction;
+  const int n = 4000;  // midpoint rule on the truncated density
+  double w = 0, m3 = 0;
+  for (int k = 0; k < n; ++k) {
+    const double r = a + (b - a) * (k + 0.5) / n, p = std::exp(-0.5 * std::pow((r - mu) / sd, 2));
+    w += p, m3 += p * r * r * r;
+  }
+  return 4.0 / 3.0 * M_PI * m3 / w;
+}
+
 std::vector<SphereSpec> lattice_bed(const BedSpec& spec) {
   const std::vector<double> radii = seeded_radii(spec);
   const double nn = 2 * spec.rmax + 0.001, h = nn / std::sqrt(2.0);  // FCC: half cell edge

@@ -21,6 +21,9 @@ struct BedSpec {
   double density = 2600.0;
 };
 
+// E[4/3 pi r^3] of the radius distribution (numerical integration of the truncated normal).
+double mean_sphere_volume(const BedSpec& spec);
+
 // Seeded radii: truncated normal (mean at the middle, sd = range * sigma_fraction) or uniform.
 std::vector<double> seeded_radii(const BedSpec& spec);
 

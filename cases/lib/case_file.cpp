@@ -1,0 +1,275 @@
+#include "case_file.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <sstream>
+
+#include "engine/errors.hpp"
+#include "toml_reader.hpp"
+
+namespace dem::cases {
+
+namespace {
+
+constexpr double kBig = 1e30;
+
+std::string relative_to(const std::string& file, const std::string& path) {
+  if (path.empty() || path[0] == '/') return path;
+  return (std::filesystem::path(file).parent_path() / path).lexically_normal().string();
+}
+
+ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
+  ContactModel c = defaults;
+  c.stiffness = t.choice("stiffness", c.stiffness, {"deformability", "given"});
+  c.estar = t.number("estar", c.estar, 0.0, kBig, "Pa", true);
+  c.kappa = t.number("kappa", c.kappa, 0.0, kBig, "(kn/ks)", true);
+  if (c.stiffness == "given") {
+    c.kn_sand = t.required_number("kn_sand", 0.0, kBig, "N/m", true);
+    c.kn_wall = t.required_number("kn_wall", 0.0, kBig, "N/m", true);
+    c.kn_rock = t.required_number("kn_rock", 0.0, kBig, "N/m", true);
+  } else {
+    for (const char* k : {"kn_sand", "kn_wall", "kn_rock"})
+      if (t.has(k)) t.fail(k, "only with stiffness = \"given\"");
+  }
+  c.friction = t.number("friction", c.friction, 0.0, 10.0, "");
+  c.damping = t.choice("damping", c.damping, {"local", "viscous", "none"});
+  c.local_damping = t.number("local_damping", c.local_damping, 0.0, 0.99, "");
+  c.viscous_ratio = t.number("viscous_ratio", c.viscous_ratio, 0.0, 0.99, "");
+  if (c.damping == "viscous" && !t.has("viscous_ratio"))
+    t.fail("viscous_ratio", "damping = \"viscous\" needs the critical damping ratio viscous_ratio");
+  return c;
+}
+
+BedCase read_bed(const TomlDocument& doc, TableReader& root) {
+  BedCase b;
+  b.file = doc.file;
+  TableReader& t = root.table("bed");
+  if (!root.has("bed")) throw Error(doc.file + ": missing the [bed] table");
+  b.name = t.text("name", std::filesystem::path(doc.file).stem().string());
+  const auto box = t.numbers("box", {}, 0.0, 1e4, "m", 3);
+  if (box.size() != 3) t.fail("box", "expected [x, y, z] (m)");
+  for (double v : box)
+    if (!(v > 0.0)) t.fail("box", "every extent must be positive");
+  b.spec.box = {{0, 0, 0}, {box[0], box[1], box[2]}};
+  const auto radius = t.numbers("radius", {}, 0.0, 1e3, "m", 2);
+  if (radius.size() != 2) t.fail("radius", "expected [rmin, rmax] (m)");
+  if (!(radius[0] > 0.0)) t.fail("radius", "the radii must be positive");
+  if (radius[0] > radius[1]) t.fail("radius", "rmin > rmax");
+  b.spec.rmin = radius[0], b.spec.rmax = radius[1];
+  if (2.0 * b.spec.rmax > std::min({box[0], box[1], box[2]}))
+    t.fail("radius", "the largest grain does not fit the box");
+  b.spec.distribution = t.choice("distribution", "gaussian", {"gaussian", "uniform"}) == "gaussian"
+                            ? RadiusDistribution::gaussian
+                            : RadiusDistribution::uniform;
+  b.spec.sigma_fraction = t.number("sigma_fraction", 1.0 / 6.0, 0.0, 10.0, "", true);
+  b.spec.seed = std::uint32_t(t.integer("seed", 12345, 0, 0xffffffffll));
+  b.spec.density = t.number("density", 2600.0, 0.0, 1e5, "kg/m^3", true);
+  b.target_porosity = t.number("target_porosity", 0.35, 0.0, 1.0, "", true);
+  if (b.target_porosity >= 1.0) t.fail("target_porosity", "expected a porosity in (0, 1)");
+  b.porosity_tolerance = t.number("porosity_tolerance", 0.01, 0.0, 1.0, "");
+  b.source = t.choice("source", "lattice", {"lattice", "data"});
+  b.data_file = relative_to(doc.file, t.text("data_file", ""));
+  if (b.source == "data" && b.data_file.empty())
+    t.fail("data_file", "source = \"data\" needs data_file (a LAMMPS data file)");
+  const double volume = box[0] * box[1] * box[2];
+  if (t.has("count")) {
+    b.spec.count = std::size_t(t.integer("count", 0, 1, 50'000'000));
+  } else {
+    t.integer("count", 0, 1, 1);  // mark as known
+    const double n = (1.0 - b.target_porosity) * volume / mean_sphere_volume(b.spec);
+    if (n > 5e7) t.fail("radius", "the porosity and radii give over 5e7 grains");
+    b.spec.count = std::size_t(std::llround(n));
+  }
+  const double solid = double(b.spec.count) * mean_sphere_volume(b.spec);
+  if (b.source == "lattice" && solid > volume * 0.75)
+    t.fail("count", "the grains' volume exceeds 75 % of the box: they cannot fit");
+
+  TableReader& p = root.table("preparation");
+  b.time_step = p.number("time_step", 0.0, 0.0, 1.0, "s");
+  if (p.has("time_step") && !(b.time_step > 0.0))
+    p.fail("time_step", "the time step must be positive (or leave it out for the estimate)");
+  ContactModel prep;
+  prep.damping = "none";
+  b.contact = read_contact(p.table("contact"), prep);
+  b.compaction_friction = p.number("compaction_friction", 0.0, 0.0, 10.0, "");
+  b.settle_damping = p.number("damping", 0.7, 0.0, 0.99, "");
+  b.compaction_time = p.number("compaction_time", 3.0, 0.0, 1e4, "s");
+  b.settle_time = p.number("settle_time", 1.0, 0.0, 1e4, "s");
+  b.ke_per_particle = p.number("ke_per_particle", 1e-6, 0.0, 1e6, "J", true);
+  return b;
+}
+
+std::string fmt(double v) {
+  std::ostringstream m;
+  m.precision(17);
+  m << v;
+  return m.str();
+}
+
+std::string contact_key(const ContactModel& c) {
+  return c.stiffness + "," + fmt(c.estar) + "," + fmt(c.kappa) + "," + fmt(c.kn_sand) + "," +
+         fmt(c.kn_wall) + "," + fmt(c.kn_rock) + "," + fmt(c.friction) + "," + c.damping + "," +
+         fmt(c.local_damping) + "," + fmt(c.viscous_ratio);
+}
+
+ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
+                       const std::vector<std::string>& overrides) {
+  ImpactCase c;
+  c.file = doc.file;
+  c.name = root.text("name", std::filesystem::path(doc.file).stem().string());
+  c.description = root.text("description", "");
+  const std::string bed = root.text("bed", "");
+  if (bed.empty()) root.fail("bed", "missing: the bed file this case starts from");
+  const std::string bed_path = relative_to(doc.file, bed);
+  if (!std::filesystem::exists(bed_path)) root.fail("bed", "no such bed file: " + bed_path);
+  std::vector<std::string> bed_overrides;
+  for (const auto& o : overrides)
+    if (o.rfind("bed.", 0) == 0 || o.rfind("preparation.", 0) == 0) bed_overrides.push_back(o);
+  c.bed = load_bed_case(bed_path, bed_overrides);
+  c.contact = read_contact(root.table("contact"), ContactModel{});
+  TableReader& r = root.table("rock");
+  c.rock.radius = r.required_number("radius", 0.0, 1e3, "m", true);
+  c.rock.density = r.number("density", 2187.0, 0.0, 1e6, "kg/m^3", true);
+  c.rock.mass = r.number("mass", 0.0, 0.0, 1e12, "kg", true);
+  if (r.has("mass") && r.has("density")) r.fail("mass", "give either mass or density, not both");
+  c.rock.gap = r.number("gap", 0.005, 0.0, 1.0, "m");
+  const Vec3d e = c.bed.spec.box.extent();
+  if (2.0 * c.rock.radius >= std::min(e.x, e.y))
+    r.fail("radius", "the rock (diameter " + fmt(2 * c.rock.radius) + " m) does not fit the box");
+
+  TableReader& u = root.table("run");
+  c.run.time_step = u.number("time_step", 0.0, 0.0, 1.0, "s");
+  if (u.has("time_step") && !(c.run.time_step > 0.0))
+    u.fail("time_step", "the time step must be positive (or leave it out for the estimate)");
+  c.run.heights = root.numbers("heights", {50.0}, 0.0, 1e4, "m");
+  for (double h : c.run.heights)
+    if (!(h > 0.0)) root.fail("heights", "drop heights must be positive");
+  c.run.max_time = u.number("max_time", 0.25, 0.0, 100.0, "s", true);
+  c.run.rest_speed = u.number("rest_speed", 0.05, 0.0, 100.0, "m/s");
+  c.run.rest_time = u.number("rest_time", 0.02, 0.0, 100.0, "s");
+  c.run.settle_time = u.number("settle_time", 0.05, 0.0, 100.0, "s");
+  c.run.settle_ke = u.number("settle_ke", 0.0, 0.0, 1e6, "J");
+  c.run.output_interval = u.number("output_interval", 1e-4, 0.0, 1.0, "s", true);
+  c.run.snapshots = u.choice("snapshots", "cut", {"cut", "full", "none"});
+  c.run.threads = int(u.integer("threads", 2, 1, 1024));
+
+  for (TableReader* s : root.array_of_tables("series")) {
+    SeriesSpec spec;
+    spec.name = s->text("name", "");
+    if (spec.name.empty()) s->fail("name", "every series needs a name");
+    for (const auto& p : s->points("points", 2)) {
+      if (std::abs(p[0]) + c.rock.radius > 0.5 * e.x || std::abs(p[1]) + c.rock.radius > 0.5 * e.y)
+        s->fail("points", "the impact point (" + fmt(p[0]) + ", " + fmt(p[1]) +
+                              ") relative to the bed centre puts the rock outside the bed (" +
+                              fmt(e.x) + " x " + fmt(e.y) + " m)");
+      spec.points.push_back({p[0], p[1]});
+    }
+    for (const auto& other : c.series)
+      if (other.name == spec.name) s->fail("name", "two series are called \"" + spec.name + "\"");
+    c.series.push_back(spec);
+  }
+  if (c.series.empty()) root.fail("series", "missing: at least one [[series]] with name and points");
+  return c;
+}
+
+}  // namespace
+
+double RockSpec::rock_mass() const {
+  return mass > 0.0 ? mass : density * 4.0 / 3.0 * M_PI * radius * radius * radius;
+}
+
+std::string BedCase::key() const {
+  std::ostringstream m;
+  m << "bed:" << name << "," << fmt(spec.box.upper.x) << "," << fmt(spec.box.upper.y) << ","
+    << fmt(spec.box.upper.z) << "," << spec.count << "," << fmt(spec.rmin) << "," << fmt(spec.rmax)
+    << "," << int(spec.distribution) << "," << fmt(spec.sigma_fraction) << "," << spec.seed << ","
+    << fmt(spec.density) << "," << source << "," << data_file << "," << fmt(time_step) << ","
+    << contact_key(contact) << "," << fmt(compaction_friction) << "," << fmt(settle_damping) << ","
+    << fmt(compaction_time) << "," << fmt(settle_time) << "," << fmt(ke_per_particle);
+  return m.str();
+}
+
+std::string ImpactCase::settings_key() const {
+  std::ostringstream m;
+  m << bed.key() << "|" << contact_key(contact) << "|" << fmt(rock.radius) << ","
+    << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "|" << fmt(run.time_step) << ","
+    << fmt(run.max_time) << "," << fmt(run.rest_speed) << "," << fmt(run.rest_time) << ","
+    << fmt(run.settle_time) << "," << fmt(run.settle_ke);
+  return m.str();
+}
+
+BedCase load_bed_case(const std::string& path, const std::vector<std::string>& overrides) {
+  TomlDocument doc = parse_toml_file(path);
+  for (const auto& o : overrides) apply_override(doc, o);
+  TableReader root(doc, doc.root, "");
+  BedCase b = read_bed(doc, root);
+  root.finish();
+  return b;
+}
+
+std::vector<ImpactCase> load_impact_case(const std::string& path,
+                                         const std::vector<std::string>& overrides) {
+  TomlDocument base = parse_toml_file(path);
+  std::vector<std::string> own;  // overrides of this file (bed keys go to the bed file)
+  for (const auto& o : overrides)
+    if (!(o.rfind("bed.", 0) == 0 || o.rfind("preparation.", 0) == 0)) own.push_back(o);
+  for (const auto& o : own) apply_override(base, o);
+  // The sweep: lists of values for keys; one case per combination.
+  std::vector<std::pair<std::string, std::vector<std::string>>> sweep;
+  if (const toml::node* s = base.root.get("sweep")) {
+    if (!s->is_table()) throw Error(path + ": [sweep] must be a table of key = [values]");
+    for (const auto& [k, v] : *s->as_table()) {
+      const toml::array* a = v.as_array();
+      if (!a || a->empty())
+        throw Error(path + ": sweep key '" + std::string(k.str()) + "' needs a list of values");
+      std::vector<std::string> values;
+      for (const toml::node& e : *a) {
+        std::ostringstream m;
+        if (e.is_string())
+          m << '"' << *e.value<std::string>() << '"';
+        else if (e.is_floating_point())
+          m << fmt(*e.value<double>());
+        else if (e.is_integer())
+          m << *e.value<std::int64_t>();
+        else if (e.is_boolean())
+          m << (*e.value<bool>() ? "true" : "false");
+        else
+          throw Error(path + ": sweep key '" + std::string(k.str()) +
+                      "': values must be numbers, strings or booleans");
+        values.push_back(m.str());
+      }
+      sweep.emplace_back(std::string(k.str()), values);
+    }
+    base.root.erase("sweep");
+  }
+  std::vector<ImpactCase> out;
+  std::vector<std::size_t> idx(sweep.size(), 0);
+  for (;;) {
+    TomlDocument doc = base;
+    std::string variant;
+    std::vector<std::string> all = overrides;
+    for (std::size_t k = 0; k < sweep.size(); ++k) {
+      const std::string a = sweep[k].first + "=" + sweep[k].second[idx[k]];
+      if (!(a.rfind("bed.", 0) == 0 || a.rfind("preparation.", 0) == 0)) apply_override(doc, a);
+      all.push_back(a);
+      variant += (variant.empty() ? "" : " ") + a;
+    }
+    TableReader root(doc, doc.root, "");
+    try {
+      ImpactCase c = read_impact(doc, root, all);
+      root.finish();
+      c.variant = variant;
+      out.push_back(std::move(c));
+    } catch (const Error& e) {
+      if (variant.empty()) throw;
+      throw Error(std::string(e.what()) + " [in the sweep combination " + variant + "]");
+    }
+    std::size_t k = 0;
+    while (k < sweep.size() && ++idx[k] == sweep[k].second.size()) idx[k++] = 0;
+    if (k == sweep.size()) break;
+  }
+  return out;
+}
+
+}  // namespace dem::cases

@@ -1,0 +1,87 @@
+#pragma once
+// Case files (TOML): a bed to prepare, and an impact case (contact model, rock, run settings,
+// impact series) that starts from a prepared bed. Everything is checked before any work starts.
+// The keys are documented in docs/CASES.md.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "bed.hpp"
+
+namespace dem::cases {
+
+// The contact law of a stage, for the three materials: sand (0), walls (1), rock (2).
+struct ContactModel {
+  std::string stiffness = "deformability";  // "deformability" (PFC rule) or "given"
+  double estar = 30e6;                      // Pa (deformability)
+  double kappa = 10.0;                      // kn / ks
+  double kn_sand = 0, kn_wall = 0, kn_rock = 0;  // N/m (given): sand-sand, sand-wall, sand-rock
+  double friction = 0.5;
+  std::string damping = "local";  // "local" (alpha on the sand) or "viscous" (dashpot ratio)
+  double local_damping = 0.01;    // alpha
+  double viscous_ratio = 0.0;     // critical damping ratio of the dashpots (normal and shear)
+};
+
+struct BedCase {
+  std::string file;   // where it was read from
+  std::string name;
+  BedSpec spec;
+  std::string source = "lattice";  // "lattice" (settled here) or "data" (a LAMMPS data file)
+  std::string data_file;           // for source = "data", relative to the case file
+  double target_porosity = 0.35, porosity_tolerance = 0.01;
+  // preparation: frictionless compaction, then settling with the real friction
+  double time_step = 0.0;  // s; 0: 0.25 x the critical estimate
+  ContactModel contact;
+  double compaction_friction = 0.0;
+  double settle_damping = 0.7;      // local damping while settling
+  double compaction_time = 3.0;     // s, at most
+  double settle_time = 1.0;         // s, at most (with the real friction)
+  double ke_per_particle = 1e-6;    // J: settled when the mean kinetic energy is below this
+  std::string key() const;          // identifies the prepared state (spec and preparation)
+};
+
+struct RockSpec {
+  double radius = 0.5;  // m
+  double mass = 0.0;    // kg (0: from density)
+  double density = 2187.0;
+  double gap = 0.005;   // m between the rock's lowest point and the first grain below it
+  double rock_mass() const;
+};
+
+struct RunSettings {
+  double time_step = 0.0;  // s; 0: 0.25 x the critical estimate
+  std::vector<double> heights{50.0};  // m
+  double max_time = 0.25;             // s after the first contact
+  double rest_speed = 0.05;           // m/s: at rest below this ...
+  double rest_time = 0.02;            // ... for this long, without contact force change
+  double settle_time = 0.05;          // s of settling after each impact (rock deleted)
+  double settle_ke = 0.0;             // J per particle: stop settling earlier below this
+  double output_interval = 1e-4;      // s between CSV rows
+  std::string snapshots = "cut";      // "cut" (a slab through the impact point), "full", "none"
+  int threads = 2;
+};
+
+struct SeriesSpec {
+  std::string name;
+  std::vector<std::array<double, 2>> points;  // impact points (x, y) relative to the bed centre
+};
+
+struct ImpactCase {
+  std::string file, name, description, variant;  // variant: "friction=0.3" in a sweep
+  BedCase bed;
+  ContactModel contact;
+  RockSpec rock;
+  RunSettings run;
+  std::vector<SeriesSpec> series;
+  std::string settings_key() const;  // everything but the series, heights and output
+};
+
+// Reads a bed file (the [bed] and [preparation] tables).
+BedCase load_bed_case(const std::string& path, const std::vector<std::string>& overrides = {});
+// Reads an impact case; a [sweep] table gives lists of values for keys, and one case is
+// returned per combination (all checked before any runs). `overrides` are --set key=value.
+std::vector<ImpactCase> load_impact_case(const std::string& path,
+                                         const std::vector<std::string>& overrides = {});
+
+}  // namespace dem::cases

@@ -1,0 +1,200 @@
+#include "impact.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "engine/errors.hpp"
+#include "prepare.hpp"
+#include "toml_reader.hpp"
+
+namespace dem::cases {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+constexpr double kG = 9.8;
+}  // namespace
+
+void apply_impact_stage(Simulation& sim, const ImpactCase& c) {
+  sim.set_contact_table(contact_table(c.contact));
+  sim.set_local_damping(c.contact.damping == "local" ? c.contact.local_damping : 0.0);
+  sim.set_gravity({0, 0, -kG});
+  if (c.run.time_step > 0.0) {
+    sim.set_time_step(c.run.time_step);
+  } else {
+    sim.set_time_step(1e-12);  // the estimate needs a valid state only
+    sim.set_time_step(0.25 * sim.critical_time_step());
+  }
+}
+
+double rock_start_height(const Simulation& sim, double x, double y, double radius, double gap) {
+  const ParticleStore& s = sim.particles();
+  double top = -INFINITY;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double reach = radius + s.radius[i];
+    const double d2 = (s.x[i] - x) * (s.x[i] - x) + (s.y[i] - y) * (s.y[i] - y);
+    if (d2 < reach * reach) top = std::max(top, s.z[i] + std::sqrt(reach * reach - d2));
+  }
+  if (!std::isfinite(top)) throw Error("impact: no sand under the impact point");
+  return top + gap;
+}
+
+ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, double height,
+                        double x, double y, std::vector<ImpactSample>& samples) {
+  const ImpactCase& c = *ctx.c;
+  const auto w0 = Clock::now();
+  const std::uint64_t s0 = sim.steps();
+  ImpactResult r;
+  r.index = index, r.x_m = x, r.y_m = y, r.height_m = height;
+  r.v0 = std::sqrt(2.0 * kG * height);
+  const double R = c.rock.radius, M = c.rock.rock_mass();
+  const double z0 = rock_start_height(sim, x, y, R, c.rock.gap);
+  const BodyId rock =
+      sim.add_large_sphere({{x, y, z0}, {0, 0, -r.v0}, {}, R, M, kRock, false, 0.0});
+  samples.clear();
+  const double dt = sim.config().time_step;
+  double t_contact = -1, next_sample = 0, still_since = -1, last_progress = 0;
+  bool fell_below_weight = false;
+  auto penetration = [&](const LargeBody& b) { return ctx.surface - (b.position.z - R); };
+  for (;;) {
+    if (ctx.stop && ctx.stop->load()) throw Interrupted();
+    sim.step(1);
+    const LargeBody& b = sim.body(rock);
+    const double t_abs = sim.time();
+    if (t_contact < 0) {
+      if (b.sand_contacts == 0) {
+        if (b.position.z - R < -1.0) throw Error("impact: the rock fell through the bed");
+        continue;
+      }
+      t_contact = t_abs - dt;  // the contact began during this step
+    }
+    const double t = t_abs - t_contact;
+    const double fz = b.contact_force.z, fm = std::sqrt(norm2(b.contact_force));
+    const double pen = penetration(b);
+    if (fz > r.peak_force_kN * 1e3) {
+      r.peak_force_kN = fz / 1e3, r.peak_time_s = t;
+      fell_below_weight = false;
+    }
+    r.peak_force_magnitude_kN = std::max(r.peak_force_magnitude_kN, fm / 1e3);
+    if (!fell_below_weight && r.peak_force_kN > 0 && fz < M * kG) {
+      fell_below_weight = true;
+      r.contact_duration_s = t;
+    }
+    if (pen > r.max_penetration_m) r.max_penetration_m = pen, r.max_penetration_time_s = t;
+    if (std::isnan(r.penetration_50ms_m) && t >= 0.05) r.penetration_50ms_m = pen;
+    if (std::isnan(r.penetration_100ms_m) && t >= 0.1) r.penetration_100ms_m = pen;
+    if (t >= next_sample - 1e-12) {
+      samples.push_back({t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z,
+                         sim.sand_kinetic_energy()});
+      next_sample += c.run.output_interval;
+    }
+    // end criteria
+    const double speed = std::sqrt(norm2(b.velocity));
+    const bool left = b.sand_contacts == 0 && b.velocity.z > 0.0;
+    if (speed < c.run.rest_speed || left) {
+      if (still_since < 0) still_since = t;
+    } else {
+      still_since = -1;
+    }
+    std::string end;
+    if (still_since >= 0 && t - still_since >= c.run.rest_time) end = left ? "left the bed" : "rest";
+    if (t >= c.run.max_time) end = "max_time";
+    if (ctx.progress) {
+      const double wall = std::chrono::duration<double>(Clock::now() - w0).count();
+      if (wall - last_progress > 0.5) ctx.progress(t, r), last_progress = wall;
+    }
+    if (!end.empty()) {
+      r.ended_by = end;
+      r.end_time_s = t;
+      r.end_speed_m_s = speed;
+      r.residual_penetration_m = pen;
+      break;
+    }
+  }
+  if (!fell_below_weight) r.duration_complete = false, r.contact_duration_s = r.end_time_s;
+  r.rock = rock;
+  r.steps = sim.steps() - s0;
+  r.wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+  return r;
+}
+
+void settle_after_impact(Simulation& sim, const ImpactContext& ctx) {
+  const RunSettings& run = ctx.c->run;
+  const double t0 = sim.time();
+  const std::uint64_t chunk = 100;
+  while (sim.time() - t0 < run.settle_time - 1e-12) {
+    if (ctx.stop && ctx.stop->load()) throw Interrupted();
+    const auto left = std::uint64_t(std::ceil((run.settle_time - (sim.time() - t0)) /
+                                              sim.config().time_step - 1e-9));
+    sim.step(std::min(chunk, std::max<std::uint64_t>(left, 1)));
+    if (run.settle_ke > 0.0 &&
+        sim.sand_kinetic_energy() < run.settle_ke * double(sim.particle_count()))
+      break;
+  }
+}
+
+std::string impact_result_toml(const ImpactResult& r) {
+  std::ostringstream m;
+  m.precision(17);
+  auto num = [&](const char* k, double v) {
+    m << k << " = ";
+    if (std::isnan(v)) m << "nan";
+    else m << v;
+    m << "\n";
+  };
+  m << "kind = \"impact\"\nindex = " << r.index << "\n";
+  num("x_m", r.x_m), num("y_m", r.y_m), num("height_m", r.height_m), num("v0_m_s", r.v0);
+  num("peak_force_kN", r.peak_force_kN), num("peak_force_magnitude_kN", r.peak_force_magnitude_kN);
+  num("peak_time_s", r.peak_time_s), num("contact_duration_s", r.contact_duration_s);
+  m << "duration_complete = " << (r.duration_complete ? "true" : "false") << "\n";
+  num("max_penetration_m", r.max_penetration_m), num("max_penetration_time_s", r.max_penetration_time_s);
+  num("residual_penetration_m", r.residual_penetration_m);
+  num("penetration_50ms_m", r.penetration_50ms_m), num("penetration_100ms_m", r.penetration_100ms_m);
+  m << "ended_by = \"" << r.ended_by << "\"\n";
+  num("end_time_s", r.end_time_s), num("end_speed_m_s", r.end_speed_m_s);
+  m << "steps = " << r.steps << "\n";
+  num("wall_s", r.wall_s);
+  return m.str();
+}
+
+ImpactResult impact_result_from_toml(const std::string& text, const std::string& source) {
+  TomlDocument doc = parse_toml_text(text, source);
+  TableReader t(doc, doc.root, "");
+  if (t.text("kind", "") != "impact") throw Error(source + ": not an impact result");
+  ImpactResult r;
+  auto num = [&](const char* k) {
+    const toml::node* n = doc.root.get(k);
+    if (n && n->is_floating_point() && std::isnan(*n->value<double>())) {
+      t.text(k, "");  // mark as read
+      return double(NAN);
+    }
+    return t.required_number(k, -1e300, 1e300, "");
+  };
+  r.index = int(t.integer("index", 0, 0, 1 << 30));
+  r.x_m = num("x_m"), r.y_m = num("y_m"), r.height_m = num("height_m"), r.v0 = num("v0_m_s");
+  r.peak_force_kN = num("peak_force_kN"), r.peak_force_magnitude_kN = num("peak_force_magnitude_kN");
+  r.peak_time_s = num("peak_time_s"), r.contact_duration_s = num("contact_duration_s");
+  r.duration_complete = t.boolean("duration_complete", true);
+  r.max_penetration_m = num("max_penetration_m"), r.max_penetration_time_s = num("max_penetration_time_s");
+  r.residual_penetration_m = num("residual_penetration_m");
+  r.penetration_50ms_m = num("penetration_50ms_m"), r.penetration_100ms_m = num("penetration_100ms_m");
+  r.ended_by = t.text("ended_by", "");
+  r.end_time_s = num("end_time_s"), r.end_speed_m_s = num("end_speed_m_s");
+  r.steps = std::uint64_t(t.integer("steps", 0, 0, 1ll << 62));
+  r.wall_s = num("wall_s");
+  t.finish();
+  return r;
+}
+
+std::string impact_csv(const std::vector<ImpactSample>& samples) {
+  std::string out = std::string(kImpactCsvHeader) + "\n";
+  char line[256];
+  for (const auto& s : samples) {
+    std::snprintf(line, sizeof line, "%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", s.t, s.force_z,
+                  s.force, s.penetration, s.rock_z, s.rock_vz, s.bed_kinetic);
+    out += line;
+  }
+  return out;
+}
+
+}  // namespace dem::cases

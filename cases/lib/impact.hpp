@@ -1,0 +1,67 @@
+#pragma once
+// One rockfall impact (spec section 5): the rock is created just above the sand under the
+// impact point, moving down at sqrt(2 g H); time zero is its first contact; force, penetration,
+// rock motion and bed kinetic energy are recorded every step; the impact ends at rest, when the
+// rock has left the bed, or at the case's maximum time. Then the rock is deleted and the bed
+// settles.
+#include <atomic>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "case_file.hpp"
+#include "engine/simulation.hpp"
+
+namespace dem::cases {
+
+struct ImpactSample {
+  double t, force_z, force, penetration, rock_z, rock_vz, bed_kinetic;
+};
+
+struct ImpactResult {
+  int index = 0;            // 1, 2, ... in the series
+  double x_m = 0, y_m = 0;  // impact point, box coordinates
+  double height_m = 0, v0 = 0;
+  double peak_force_kN = 0, peak_force_magnitude_kN = 0, peak_time_s = 0;
+  double contact_duration_s = 0;  // first contact until the force falls below the rock's weight
+  bool duration_complete = true;  // false: the force never fell below the weight
+  double max_penetration_m = 0, max_penetration_time_s = 0, residual_penetration_m = 0;
+  double penetration_50ms_m = NAN, penetration_100ms_m = NAN;
+  std::string ended_by;  // "rest", "left the bed", "max_time"
+  double end_time_s = 0, end_speed_m_s = 0;
+  std::uint64_t steps = 0;
+  double wall_s = 0;
+  BodyId rock = 0;  // still in the simulation when run_impact returns (not saved)
+};
+
+class Interrupted : public std::runtime_error {
+ public:
+  Interrupted() : std::runtime_error("interrupted") {}
+};
+
+struct ImpactContext {
+  const ImpactCase* c = nullptr;
+  double surface = 0;  // the series' initial top surface (m above the floor)
+  const std::atomic<bool>* stop = nullptr;
+  std::function<void(double t, const ImpactResult& so_far)> progress;  // every ~0.5 s wall
+};
+
+// Applies the impact stage's contact law, damping and time step to the simulation.
+void apply_impact_stage(Simulation& sim, const ImpactCase& c);
+// Height of the rock's centre that puts its lowest point `gap` above the first grain it would
+// touch falling straight down at (x, y).
+double rock_start_height(const Simulation& sim, double x, double y, double radius, double gap);
+
+ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, double height,
+                        double x, double y, std::vector<ImpactSample>& samples);
+// The rock is left in the simulation (for a snapshot); remove it with remove_large_body(r.rock).
+// Lets the bed settle after the rock was removed.
+void settle_after_impact(Simulation& sim, const ImpactContext& ctx);
+
+std::string impact_result_toml(const ImpactResult& r);
+ImpactResult impact_result_from_toml(const std::string& text, const std::string& source);
+std::string impact_csv(const std::vector<ImpactSample>& samples);
+inline constexpr const char* kImpactCsvHeader =
+    "time_s,force_z_kN,force_kN,penetration_m,rock_z_m,rock_vz_m_s,bed_kinetic_J";
+
+}  // namespace dem::cases

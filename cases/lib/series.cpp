@@ -1,0 +1,342 @@
+#include "series.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <sstream>
+
+#include <toml++/toml.h>
+
+#include "engine/checkpoint.hpp"
+#include "engine/errors.hpp"
+#include "engine/files.hpp"
+#include "plot_script.hpp"
+#include "vtk_output.hpp"
+
+namespace dem::cases {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string hex(std::uint64_t h) {
+  char b[17];
+  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
+  return b;
+}
+
+std::string slug(const std::string& s) {
+  std::string o;
+  for (char ch : s) {
+    if (std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '-')
+      o += ch;
+    else if (!o.empty() && o.back() != '_')
+      o += '_';
+  }
+  while (!o.empty() && o.back() == '_') o.pop_back();
+  return o.empty() ? "x" : o;
+}
+
+std::string fmt(double v) {
+  std::ostringstream m;
+  m.precision(17);
+  m << v;
+  return m.str();
+}
+
+std::string short_num(double v) {
+  std::ostringstream m;
+  m << v;
+  return m.str();
+}
+
+std::vector<double> z_by_id(const SimulationState& st) {
+  std::vector<double> z(st.next_particle_id, 0.0);
+  for (std::size_t i = 0; i < st.store.size(); ++i) z[st.store.id[i]] = st.store.z[i];
+  return z;
+}
+
+std::string eta_text(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0) return "?";
+  char b[64];
+  const long s = long(seconds);
+  if (s >= 3600)
+    std::snprintf(b, sizeof b, "%ldh%02ldm", s / 3600, (s / 60) % 60);
+  else
+    std::snprintf(b, sizeof b, "%ldm%02lds", s / 60, s % 60);
+  return b;
+}
+
+void copy_into(const fs::path& from, const fs::path& to) {
+  if (fs::exists(from)) write_file_atomically(to.string(), read_file(from.string()));
+}
+
+}  // namespace
+
+std::string default_cache_dir() {
+  const char* env = std::getenv("DEM_CACHE");
+  return env && *env ? env : "dem-cache";
+}
+
+CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o) {
+  if (variants.empty()) throw Error("run: no case to run");
+  const auto w0 = Clock::now();
+  const ImpactCase& first = variants.front();
+  CaseResult res;
+  res.name = first.name, res.file = first.file, res.version = DEM_VERSION_STRING;
+  res.variants = variants;
+  res.threads = o.threads > 0 ? o.threads : first.run.threads;
+  fs::create_directories(o.out_dir);
+  const std::string store = o.store_dir.empty() ? o.out_dir + "/impacts" : o.store_dir;
+  fs::create_directories(store);
+  auto say = [&](const std::string& line) {
+    if (!o.quiet) std::fprintf(stderr, "%s\n", line.c_str());
+  };
+
+  // The prepared bed (the same for every variant: the sweep may not change the bed).
+  for (const auto& v : variants)
+    if (v.bed.key() != first.bed.key())
+      throw Error(first.file + ": a sweep may not change the bed (bed.* or preparation.* keys)");
+  PreparedBed bed = o.bed_file.empty()
+                        ? load_or_prepare_bed(first.bed, res.threads,
+                                              o.cache_dir.empty() ? default_cache_dir() : o.cache_dir,
+                                              say)
+                        : load_bed_file(o.bed_file, first.bed, res.threads);
+  const std::string bed_identity =
+      o.bed_file.empty() ? first.bed.key() : "file:" + hex(fnv1a64(read_file(o.bed_file)));
+  say(std::string(bed.reused ? "bed: reused " : "bed: prepared ") + bed.checkpoint + " (" +
+      std::to_string(bed.report.particles) + " grains, porosity " + short_num(bed.report.porosity) +
+      ", surface " + short_num(bed.report.surface_m) + " m)");
+  res.bed = bed.report;
+  res.bed_checkpoint = bed.checkpoint;
+  const std::vector<double> z0 = z_by_id(bed.state);
+  const Box box{bed.state.config.domain.lower,
+                {bed.state.config.domain.upper.x, bed.state.config.domain.upper.y,
+                 bed.state.config.domain.lower.z + bed.report.surface_m}};
+  double rmax = 0;
+  for (double r : bed.state.store.radius) rmax = std::max(rmax, r);
+
+  // Plan: every (variant, series, height) and the simulated time it may take, for the ETA.
+  struct Job {
+    const ImpactCase* c;
+    const SeriesSpec* s;
+    double h;
+  };
+  std::vector<Job> jobs;
+  for (const auto& v : variants)
+    for (const auto& s : v.series)
+      for (double h : v.run.heights) jobs.push_back({&v, &s, h});
+  std::size_t total_impacts = 0;
+  for (const auto& j : jobs) total_impacts += j.s->points.size();
+  double planned = 0;  // simulated seconds still to run (upper bound)
+  for (const auto& j : jobs)
+    planned += double(j.s->points.size()) * (j.c->run.max_time + j.c->run.settle_time);
+  double simulated = 0;
+  const auto run_start = Clock::now();
+  std::size_t done_impacts = 0;
+
+  for (const Job& job : jobs) {
+    const ImpactCase& c = *job.c;
+    SeriesResult sr;
+    sr.name = job.s->name, sr.variant = c.variant, sr.c = &c, sr.height_m = job.h;
+    sr.dir = (c.variant.empty() ? "" : slug(c.variant) + "/") + slug(job.s->name) + "-H" +
+             short_num(job.h);
+    const fs::path dir = fs::path(o.out_dir) / sr.dir;
+    fs::create_directories(dir);
+    std::string key = c.settings_key() + "|" + bed_identity + "|H=" + fmt(job.h);
+    std::string last_state;  // checkpoint of the last finished impact ("" : the bed)
+    std::unique_ptr<Simulation> sim;
+    std::vector<std::pair<double, std::string>> snapshots;
+    const double cx = 0.5 * (box.lower.x + box.upper.x), cy = 0.5 * (box.lower.y + box.upper.y);
+    int index = 0;
+    for (const auto& p : job.s->points) {
+      ++index;
+      key += "|" + fmt(p[0]) + "," + fmt(p[1]);
+      const fs::path item = fs::path(store) / hex(fnv1a64(key));
+      const fs::path ckpt = item / "state.ckpt";
+      const std::string tag = "impact_" + std::to_string(index);
+      ImpactResult r;
+      if (fs::exists(ckpt)) {  // finished before (this run, an earlier one, or another series)
+        Checkpoint cp = read_checkpoint(ckpt.string());
+        r = impact_result_from_toml(cp.metadata, ckpt.string());
+        sim.reset();
+        last_state = ckpt.string();
+        ++res.impacts_reused;
+        say("  " + sr.dir + " " + tag + ": finished earlier, reused (" + item.string() + ")");
+      } else {
+        if (!sim) {
+          if (last_state.empty())
+            sim = std::make_unique<Simulation>(bed.state, res.threads);
+          else
+            sim = std::make_unique<Simulation>(read_checkpoint(last_state).state, res.threads);
+        }
+        apply_impact_stage(*sim, c);
+        res.dt = sim->config().time_step;
+        ImpactContext ctx;
+        ctx.c = &c;
+        ctx.surface = bed.report.surface_m;
+        ctx.stop = o.stop;
+        const auto impact_start = Clock::now();
+        const double sim_t0 = sim->time();
+        ctx.progress = [&](double t, const ImpactResult& so_far) {
+          if (o.quiet) return;
+          const double wall = std::chrono::duration<double>(Clock::now() - run_start).count();
+          const double now_sim = simulated + (sim->time() - sim_t0);
+          const double rate = now_sim / std::max(wall, 1e-9);
+          const double steps_s =
+              double(sim->steps()) / std::max(1e-9, std::chrono::duration<double>(Clock::now() - impact_start).count());
+          (void)steps_s;
+          char line[400];
+          std::snprintf(line, sizeof line,
+                        "  [%zu/%zu] %s %s: t = %.4f s, peak %.1f kN, penetration %.3f m | %.2f "
+                        "sim-s/min | ETA %s",
+                        done_impacts + 1, total_impacts, sr.dir.c_str(), tag.c_str(), t,
+                        so_far.peak_force_kN, so_far.max_penetration_m, 60.0 * rate,
+                        eta_text((planned - now_sim) / std::max(rate, 1e-12)).c_str());
+          std::fprintf(stderr, "%s\n", line);
+        };
+        std::vector<ImpactSample> samples;
+        const std::uint64_t steps0 = sim->steps();
+        r = run_impact(*sim, ctx, index, job.h, cx + p[0], cy + p[1], samples);
+        fs::create_directories(item);
+        write_file_atomically((item / "impact.csv").string(), impact_csv(samples));
+        if (c.run.snapshots != "none") {
+          const SnapshotSelection sel{c.run.snapshots == "cut", cy + p[1], 2.0 * rmax};
+          write_file_atomically((item / "snapshot.vtp").string(), vtp_snapshot(*sim, z0, sel));
+          write_file_atomically((item / "cut.csv").string(),
+                                cut_csv(*sim, z0, {true, cy + p[1], 2.0 * rmax}));
+        }
+        sim->remove_large_body(r.rock);
+        settle_after_impact(*sim, ctx);
+        res.steps += sim->steps() - steps0;
+        res.particle_steps += (sim->steps() - steps0) * sim->particle_count();
+        simulated += sim->time() - sim_t0;
+        // The state last: its presence marks the impact finished. The run continues from the
+        // stored state, exactly as a resumed run would.
+        SimulationState st = sim->capture_state();
+        write_checkpoint(ckpt.string(), st, impact_result_toml(r));
+        sim = std::make_unique<Simulation>(st, res.threads);
+        last_state = ckpt.string();
+        ++res.impacts_run;
+        char line[300];
+        std::snprintf(line, sizeof line,
+                      "  %s %s: peak %.1f kN at %.4f s, max penetration %.3f m, residual %.3f m "
+                      "(ended by %s at %.3f s, rock speed %.3f m/s; %.1f s wall)",
+                      sr.dir.c_str(), tag.c_str(), r.peak_force_kN, r.peak_time_s,
+                      r.max_penetration_m, r.residual_penetration_m, r.ended_by.c_str(),
+                      r.end_time_s, r.end_speed_m_s, r.wall_s);
+        say(line);
+      }
+      ++done_impacts;
+      planned -= c.run.max_time + c.run.settle_time;
+      planned = std::max(planned, simulated);
+      copy_into(item / "impact.csv", dir / (tag + ".csv"));
+      copy_into(item / "snapshot.vtp", dir / (tag + ".vtp"));
+      copy_into(item / "cut.csv", dir / (tag + "_cut.csv"));
+      write_file_atomically((dir / (tag + ".toml")).string(), impact_result_toml(r));
+      if (fs::exists(item / "snapshot.vtp")) snapshots.emplace_back(index, tag + ".vtp");
+      sr.impacts.push_back(r);
+    }
+    if (!snapshots.empty())
+      write_file_atomically((dir / "snapshots.pvd").string(), pvd_collection(snapshots));
+    res.series.push_back(std::move(sr));
+  }
+  res.wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+  if (res.dt == 0.0) {  // everything reused: the time step the case asks for
+    Simulation probe(bed.state, 1);
+    apply_impact_stage(probe, first);
+    res.dt = probe.config().time_step;
+  }
+  write_file_atomically(o.out_dir + "/summary.json", summary_json(res));
+  return res;
+}
+
+std::string summary_json(const CaseResult& r) {
+  toml::table root;
+  root.insert("case", r.name);
+  root.insert("file", r.file);
+  root.insert("version", r.version);
+  root.insert("bed", toml::table{{"particles", std::int64_t(r.bed.particles)},
+                                 {"porosity", r.bed.porosity},
+                                 {"depth_m", r.bed.surface_m},
+                                 {"coordination", r.bed.coordination},
+                                 {"checkpoint", r.bed_checkpoint}});
+  auto contact = [](const ContactModel& m) {
+    toml::table t{{"stiffness", m.stiffness}, {"kappa", m.kappa}, {"friction", m.friction},
+                  {"damping", m.damping}};
+    if (m.stiffness == "deformability") t.insert("estar_Pa", m.estar);
+    else
+      t.insert("kn_sand_N_m", m.kn_sand), t.insert("kn_wall_N_m", m.kn_wall),
+          t.insert("kn_rock_N_m", m.kn_rock);
+    if (m.damping == "local") t.insert("local_damping", m.local_damping);
+    if (m.damping == "viscous") t.insert("viscous_ratio", m.viscous_ratio);
+    return t;
+  };
+  root.insert("contact", contact(r.variants.front().contact));
+  const RockSpec& rock = r.variants.front().rock;
+  root.insert("rock", toml::table{{"radius_m", rock.radius}, {"mass_kg", rock.rock_mass()}});
+  root.insert("dt_s", r.dt);
+  root.insert("threads", r.threads);
+  toml::array series;
+  for (const auto& s : r.series) {
+    toml::array impacts;
+    for (const auto& i : s.impacts) {
+      toml::table t{{"index", i.index},
+                    {"x_m", i.x_m},
+                    {"y_m", i.y_m},
+                    {"peak_force_kN", i.peak_force_kN},
+                    {"peak_time_s", i.peak_time_s},
+                    {"contact_duration_s", i.contact_duration_s},
+                    {"max_penetration_m", i.max_penetration_m},
+                    {"residual_penetration_m", i.residual_penetration_m},
+                    {"peak_force_magnitude_kN", i.peak_force_magnitude_kN},
+                    {"max_penetration_time_s", i.max_penetration_time_s},
+                    {"duration_complete", i.duration_complete},
+                    {"ended_by", i.ended_by},
+                    {"end_time_s", i.end_time_s},
+                    {"end_speed_m_s", i.end_speed_m_s},
+                    {"csv", s.dir + "/impact_" + std::to_string(i.index) + ".csv"}};
+      if (std::isfinite(i.penetration_50ms_m)) t.insert("penetration_50ms_m", i.penetration_50ms_m);
+      if (std::isfinite(i.penetration_100ms_m))
+        t.insert("penetration_100ms_m", i.penetration_100ms_m);
+      impacts.push_back(std::move(t));
+    }
+    toml::table st{{"name", s.name}, {"height_m", s.height_m}, {"dir", s.dir},
+                   {"impacts", std::move(impacts)}};
+    if (!s.variant.empty()) {
+      st.insert("variant", s.variant);
+      st.insert("contact", contact(s.c->contact));
+    }
+    series.push_back(std::move(st));
+  }
+  root.insert("series", std::move(series));
+  root.insert("timing", toml::table{{"wall_s", r.wall_s},
+                                    {"steps", std::int64_t(r.steps)},
+                                    {"particle_steps_per_s",
+                                     r.wall_s > 0 ? double(r.particle_steps) / r.wall_s : 0.0},
+                                    {"impacts_run", std::int64_t(r.impacts_run)},
+                                    {"impacts_reused", std::int64_t(r.impacts_reused)}});
+  std::ostringstream m;
+  m << toml::json_formatter{root} << "\n";
+  return m.str();
+}
+
+std::string make_figures(const std::string& out_dir, const std::string& mode, bool quiet) {
+  const std::string script = out_dir + "/plot_results.py";
+  write_file_atomically(script, kPlotScript);
+  const std::string python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  const std::string cmd = python + " '" + script + "' '" + out_dir + "' " + mode +
+                          (quiet ? " > /dev/null 2>&1" : " 2>&1");
+  const int rc = std::system(cmd.c_str());
+  if (rc != 0)
+    return "figures: not made (python3 with matplotlib is needed: apt-get install "
+           "python3-matplotlib; then run " + python + " " + script + " " + out_dir + " " + mode +
+           ")";
+  return "figures: written by " + script;
+}
+
+}  // namespace dem::cases
