@@ -7,6 +7,7 @@
 #include "cases/lib/case_file.hpp"
 #include "cases/lib/prepare.hpp"
 #include "cases/lib/series.hpp"
+#include "cases/lib/study.hpp"
 #include "commands.hpp"
 #include "engine/errors.hpp"
 #include "signals.hpp"
@@ -110,6 +111,52 @@ int run_case_command(const RunOptions& o) {
                   i.peak_force_kN, i.peak_time_s, i.max_penetration_m, i.residual_penetration_m,
                   i.ended_by.c_str(), i.end_speed_m_s);
   return 0;
+}
+
+}  // namespace dem::app
+
+namespace dem::app {
+
+void add_study_options(CLI::App& cmd, StudyOptions& o) {
+  cmd.add_option("dir", o.dir, "a study directory holding study.toml (cases/paper)")->required();
+  cmd.add_option("--out", o.out, "output directory (default results/<study name>)");
+  cmd.add_option("--set", o.set, "override a key in every case: --set heights=[10]");
+  cmd.add_option("--cache", o.cache, "directory of prepared beds (default $DEM_CACHE or dem-cache)");
+  cmd.add_option("--threads", o.threads, "worker threads (default: the cases')")
+      ->check(CLI::PositiveNumber);
+  cmd.add_flag("--no-figures", o.no_figures, "skip the PNG figures");
+  cmd.add_flag("--quiet", o.quiet, "no progress lines");
+}
+
+int run_study_command(const StudyOptions& o) {
+  cases::StudyOptions so;
+  so.dir = o.dir, so.out_dir = o.out, so.cache_dir = o.cache, so.threads = o.threads;
+  so.quiet = o.quiet, so.figures = !o.no_figures, so.set = o.set;
+  StopOnSignal stop;
+  so.stop = stop.flag();
+  try {
+    const std::string report = cases::run_study(so);
+    std::printf("study report: %s\n", report.c_str());
+  } catch (const cases::Interrupted&) {
+    std::fprintf(stderr,
+                 "dem: stopped by signal %d; every finished impact is saved. Run the same command "
+                 "again to continue.\n",
+                 stop.signal());
+    return 130;
+  }
+  return 0;
+}
+
+std::string default_case_path() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  for (const fs::path& base : {ec ? fs::path() : exe.parent_path().parent_path().parent_path(),
+                               fs::path(DEM_SOURCE_DIR), fs::current_path()}) {
+    const fs::path p = base / "cases" / "paper" / "centre.toml";
+    if (!base.empty() && fs::exists(p)) return p.string();
+  }
+  throw Error("the default case cases/paper/centre.toml was not found next to the program or in "
+              "the current directory; give a case: dem run CASE.toml");
 }
 
 }  // namespace dem::app

@@ -44,4 +44,14 @@ struct RunOptions {
 void add_run_options(CLI::App& cmd, RunOptions& o);
 int run_case_command(const RunOptions& o);
 
+struct StudyOptions {
+  std::string dir, out, cache;
+  std::vector<std::string> set;
+  int threads = 0;
+  bool no_figures = false, quiet = false;
+};
+void add_study_options(CLI::App& cmd, StudyOptions& o);
+int run_study_command(const StudyOptions& o);
+std::string default_case_path();  // cases/paper/centre.toml next to the program
+
 }  // namespace dem::app

@@ -1,5 +1,9 @@
 // The `dem` command line. Subcommands:
-//   dem                 the default job (a rock dropped on a small prepared bed)
+//   dem                 the default case: cases/paper/centre.toml at H = 10 m
+//   dem demo            a rock dropped on a small bed (seconds)
+//   dem prepare BED     prepare a bed and save it as a checkpoint
+//   dem run CASE        run the impact series of a case file
+//   dem study DIR       run a whole study (cases/paper) and write its report
 //   dem bench ...       time steps of the large bed (the peers' model), per-phase breakdown
 #include <malloc.h>
 
@@ -30,6 +34,9 @@ int run(int argc, char** argv) {
   dem::app::RunOptions run;
   auto* run_cmd = app.add_subcommand("run", "run the impact series of a case file");
   dem::app::add_run_options(*run_cmd, run);
+  dem::app::StudyOptions study;
+  auto* study_cmd = app.add_subcommand("study", "run a whole study and write its report");
+  dem::app::add_study_options(*study_cmd, study);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -38,7 +45,18 @@ int run(int argc, char** argv) {
   if (*bench_cmd) return dem::app::run_bench(bench);
   if (*prepare_cmd) return dem::app::run_prepare(prepare);
   if (*run_cmd) return dem::app::run_case_command(run);
-  return dem::app::run_demo(demo);
+  if (*study_cmd) return dem::app::run_study_command(study);
+  if (*demo_cmd) return dem::app::run_demo(demo);
+  // No subcommand: the default case, the centre series at one height.
+  dem::app::RunOptions def;
+  def.file = dem::app::default_case_path();
+  def.set = {"heights=[10]"};
+  def.out = "results/default";
+  std::fprintf(stderr,
+               "dem: the default case: %s at H = 10 m (prepares the 76,801-grain bed once, then four "
+               "impacts; see `dem --help` for the other commands)\n",
+               def.file.c_str());
+  return dem::app::run_case_command(def);
 }
 
 }  // namespace

@@ -92,7 +92,7 @@ Vec3d get_vec3(Reader& r) {
 void put_config(Writer& w, const SimulationConfig& c) {
   put_vec3(w, c.domain.lower), put_vec3(w, c.domain.upper), put_vec3(w, c.gravity);
   for (double v : {c.time_step, c.skin, c.inner_skin, c.body_skin, c.local_damping,
-                   c.time_step_safety})
+                   c.time_step_safety, c.max_overlap_fraction})
     w.put(v);
   w.put<std::uint8_t>(c.allow_unstable_time_step);
   w.put<std::int32_t>(c.threads);
@@ -106,7 +106,7 @@ SimulationConfig get_config(Reader& r) {
   SimulationConfig c;
   c.domain.lower = get_vec3(r), c.domain.upper = get_vec3(r), c.gravity = get_vec3(r);
   for (double* v : {&c.time_step, &c.skin, &c.inner_skin, &c.body_skin, &c.local_damping,
-                    &c.time_step_safety})
+                    &c.time_step_safety, &c.max_overlap_fraction})
     *v = r.get<double>();
   c.allow_unstable_time_step = r.get<std::uint8_t>() != 0;
   c.threads = r.get<std::int32_t>();

@@ -521,6 +521,31 @@ void Simulation::check_finite() const {
       throw Error(m.str());
     }
   }
+  const auto cause = [&] {
+    std::ostringstream m;
+    m << "; likely cause: the time step is too large for the contact stiffness (critical estimate "
+      << critical_time_step() << " s, step " << config_.time_step
+      << " s), a contact too soft for the load, or particles created overlapping";
+    return m.str();
+  };
+  for (const std::size_t i : block_first_out_) {
+    if (i != kNone) {
+      std::ostringstream m;
+      m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
+        << " left the domain through its floor or sides at (" << store_.x[i] << ", " << store_.y[i]
+        << ", " << store_.z[i] << ")" << cause();
+      throw Error(m.str());
+    }
+  }
+  for (const auto& [ratio, i] : block_max_overlap_) {
+    if (i != kNone && ratio > config_.max_overlap_fraction) {
+      std::ostringstream m;
+      m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
+        << " overlaps a neighbour by " << ratio << " of its radius (limit "
+        << config_.max_overlap_fraction << ")" << cause();
+      throw Error(m.str());
+    }
+  }
   for (const auto& b : bodies_)
     if (!std::isfinite(b.position.x + b.position.y + b.position.z + b.velocity.x + b.velocity.y +
                        b.velocity.z))
@@ -783,25 +808,34 @@ void Simulation::gather_kick(bool kick) {
   const WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
   block_first_bad_.assign(block_count(s.size(), config_.particle_block), kNone);
+  block_first_out_.assign(block_first_bad_.size(), kNone);
+  block_max_overlap_.assign(block_first_bad_.size(), {0.0, kNone});
+  const Box& dom = config_.domain;
+  const double margin = 2.0 * max_sand_radius_;
   for_blocks(
       s.size(), config_.particle_block, [&](std::size_t blk, std::size_t p0, std::size_t p1) {
-        std::size_t first_bad = kNone;
+        std::size_t first_bad = kNone, first_out = kNone;
+        std::pair<double, std::size_t> worst{0.0, kNone};
         std::size_t we = W.first_entry_of(std::uint32_t(p0)),
                     be = B.first_entry_of(std::uint32_t(p0));
         for (std::size_t p = p0; p < p1; ++p) {
           const double r = s.radius[p];
           Vec3d f{}, t{};
+          double half_overlap = 0.0;
           for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
             const double* o = P.out.data() + kOutStride * k;
             f += Vec3d{o[0], o[1], o[2]};
             t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+            half_overlap = std::max(half_overlap, o[3]);
           }
           for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
             const std::size_t k = P.col_pair(c);
             const double* o = P.out.data() + kOutStride * k;
             f -= Vec3d{o[0], o[1], o[2]};
             t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+            half_overlap = std::max(half_overlap, o[3]);
           }
+          if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
           for (; we < W.size() && W.particle[we] == p; ++we) {
             f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
             t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
@@ -821,8 +855,14 @@ void Simulation::gather_kick(bool kick) {
           const double all =
               s.x[p] + s.y[p] + s.z[p] + s.vx[p] + s.vy[p] + s.vz[p] + s.wx[p] + s.wy[p] + s.wz[p];
           if (!std::isfinite(all) && first_bad == kNone) first_bad = p;
+          const bool out = s.x[p] < dom.lower.x - margin || s.x[p] > dom.upper.x + margin ||
+                           s.y[p] < dom.lower.y - margin || s.y[p] > dom.upper.y + margin ||
+                           s.z[p] < dom.lower.z - margin;
+          if (out && first_out == kNone) first_out = p;
         }
         block_first_bad_[blk] = first_bad;
+        block_first_out_[blk] = first_out;
+        block_max_overlap_[blk] = worst;
       });
   integrate_bodies_second_half(kick);
   times_.gather += seconds_since(t0);

@@ -79,6 +79,7 @@ class Simulation {
   void set_kernel(KernelKind k) { config_.kernel = k; }
   void set_time_step(double dt);
   void set_local_damping(double alpha) { config_.local_damping = alpha; }
+  void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
   void set_gravity(const Vec3d& g) {
     config_.gravity = g;
     invalidate_forces();
@@ -176,6 +177,8 @@ class Simulation {
   std::vector<double> block_drift2_;             // max squared drift per particle block
   static constexpr std::size_t kNone = ~std::size_t(0);
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
+  std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
+  std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
   std::vector<double> block_inner_drift2_;    // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;

@@ -23,6 +23,9 @@ struct SimulationConfig {
   double local_damping = 0.0;             // alpha for sand (translation and rotation)
   double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
   bool allow_unstable_time_step = false;  // ... unless this is set
+  // Instability guard: a run stops when a sand-sand overlap exceeds this fraction of a grain's
+  // radius, or a grain leaves the domain through its floor or sides (the top is open).
+  double max_overlap_fraction = 0.5;
   int threads = 1;
   KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;

@@ -20,3 +20,7 @@ dem_test(test_kernels)
 dem_test(test_time_step)
 dem_test(test_data_file)
 dem_test(test_checkpoint)
+dem_test(test_case_layer)
+target_compile_definitions(test_case_layer PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
+                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases")
+add_dependencies(test_case_layer dem)

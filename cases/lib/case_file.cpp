@@ -153,6 +153,7 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.run.output_interval = u.number("output_interval", 1e-4, 0.0, 1.0, "s", true);
   c.run.snapshots = u.choice("snapshots", "cut", {"cut", "full", "none"});
   c.run.threads = int(u.integer("threads", 2, 1, 1024));
+  c.run.max_overlap = u.number("max_overlap", 0.5, 0.0, 2.0, "(of the radius)", true);
 
   for (TableReader* s : root.array_of_tables("series")) {
     SeriesSpec spec;

@@ -60,6 +60,7 @@ struct RunSettings {
   double output_interval = 1e-4;      // s between CSV rows
   std::string snapshots = "cut";      // "cut" (a slab through the impact point), "full", "none"
   int threads = 2;
+  double max_overlap = 0.5;           // instability guard: sand-sand overlap / radius
 };
 
 struct SeriesSpec {

@@ -19,6 +19,7 @@ void apply_impact_stage(Simulation& sim, const ImpactCase& c) {
   sim.set_contact_table(contact_table(c.contact));
   sim.set_local_damping(c.contact.damping == "local" ? c.contact.local_damping : 0.0);
   sim.set_gravity({0, 0, -kG});
+  sim.set_max_overlap_fraction(c.run.max_overlap);
   if (c.run.time_step > 0.0) {
     sim.set_time_step(c.run.time_step);
   } else {
@@ -101,7 +102,7 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     if (t >= c.run.max_time) end = "max_time";
     if (ctx.progress) {
       const double wall = std::chrono::duration<double>(Clock::now() - w0).count();
-      if (wall - last_progress > 0.5) ctx.progress(t, r), last_progress = wall;
+      if (wall - last_progress > 3.0) ctx.progress(t, r), last_progress = wall;
     }
     if (!end.empty()) {
       r.ended_by = end;
@@ -165,7 +166,7 @@ ImpactResult impact_result_from_toml(const std::string& text, const std::string&
   auto num = [&](const char* k) {
     const toml::node* n = doc.root.get(k);
     if (n && n->is_floating_point() && std::isnan(*n->value<double>())) {
-      t.text(k, "");  // mark as read
+      t.touch(k);
       return double(NAN);
     }
     return t.required_number(k, -1e300, 1e300, "");

@@ -75,6 +75,10 @@ void copy_into(const fs::path& from, const fs::path& to) {
   if (fs::exists(from)) write_file_atomically(to.string(), read_file(from.string()));
 }
 
+void write_impact_csv_partial(const fs::path& item, const std::vector<ImpactSample>& samples) {
+  write_file_atomically((item / "failed_impact.csv").string(), impact_csv(samples));
+}
+
 }  // namespace
 
 std::string default_cache_dir() {
@@ -201,7 +205,21 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
         };
         std::vector<ImpactSample> samples;
         const std::uint64_t steps0 = sim->steps();
-        r = run_impact(*sim, ctx, index, job.h, cx + p[0], cy + p[1], samples);
+        try {
+          r = run_impact(*sim, ctx, index, job.h, cx + p[0], cy + p[1], samples);
+        } catch (const Error& e) {  // unstable: keep the state for inspection, results stay valid
+          fs::create_directories(item);
+          const std::string last = (item / "failed.ckpt").string();
+          std::string where = "; the last state is in " + last;
+          try {
+            write_checkpoint(last, sim->capture_state(), "kind = \"failed impact\"\n");
+          } catch (const std::exception& e2) {
+            where = "; the last state could not be saved: " + std::string(e2.what());
+          }
+          write_impact_csv_partial(item, samples);
+          throw Error(sr.dir + " " + tag + ": " + e.what() + where +
+                      "; the results of the impacts finished before are kept");
+        }
         fs::create_directories(item);
         write_file_atomically((item / "impact.csv").string(), impact_csv(samples));
         if (c.run.snapshots != "none") {

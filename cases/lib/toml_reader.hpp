@@ -33,6 +33,7 @@ class TableReader {
   ~TableReader() = default;
 
   bool has(const std::string& key) const;
+  void touch(const std::string& key) { used_.insert(key); }  // read by other means
   double number(const std::string& key, double fallback, double lo, double hi,
                 const char* unit, bool lo_open = false);
   double required_number(const std::string& key, double lo, double hi, const char* unit,

@@ -1,0 +1,227 @@
+// The case layer end to end on a tiny bed: prepare, three impacts at one point, the outputs
+// (summary.json, CSV columns, PNG, VTP read by VTK), determinism (twice, 1 and 2 threads), and
+// resuming a run killed with SIGKILL or stopped with SIGINT.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <thread>
+
+#include "cases/lib/impact.hpp"
+#include "engine/files.hpp"
+
+namespace fs = std::filesystem;
+
+namespace dem {
+namespace {
+
+const std::string kDem = DEM_BINARY;
+const std::string kCases = DEM_TEST_CASES;
+
+fs::path scratch(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("dem_case_layer_" + std::to_string(::getpid())) / name;
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+fs::path cache() {
+  static const fs::path c = [] {
+    const fs::path p = fs::temp_directory_path() / ("dem_case_layer_cache_" + std::to_string(::getpid()));
+    fs::create_directories(p);
+    return p;
+  }();
+  return c;
+}
+
+int run(const std::string& args, std::string* output = nullptr) {
+  const std::string log = (fs::temp_directory_path() / ("dem_cmd_" + std::to_string(::getpid()) + ".log")).string();
+  const int rc = std::system((kDem + " " + args + " > " + log + " 2>&1").c_str());
+  if (output) *output = read_file(log);
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+std::string tiny_run(const fs::path& out, const std::string& extra = "") {
+  return "run " + kCases + "/tiny_impacts.toml --quiet --cache " + cache().string() + " --out " +
+         out.string() + " " + extra;
+}
+
+// Impact results without the wall-clock fields, and the CSV histories, by file name.
+std::map<std::string, std::string> results_of(const fs::path& out) {
+  std::map<std::string, std::string> r;
+  for (const auto& e : fs::recursive_directory_iterator(out)) {
+    const std::string name = e.path().filename().string();
+    if (e.path().parent_path().filename() == "impacts" || e.path().string().find("/impacts/") != std::string::npos) continue;
+    if (name.rfind("impact_", 0) != 0) continue;
+    std::string text = read_file(e.path().string());
+    if (e.path().extension() == ".toml") {
+      std::istringstream in(text);
+      std::string line, kept;
+      while (std::getline(in, line))
+        if (line.rfind("wall_s", 0) != 0) kept += line + "\n";
+      text = kept;
+    }
+    r[fs::relative(e.path(), out).string()] = text;
+  }
+  return r;
+}
+
+double number_in(const std::string& toml_text, const std::string& key) {
+  std::istringstream in(toml_text);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key + " = ", 0) == 0) return std::stod(line.substr(key.size() + 3));
+  return NAN;
+}
+
+bool python_has(const std::string& module) {
+  return std::system(("/usr/bin/python3 -c 'import " + module + "' > /dev/null 2>&1").c_str()) == 0;
+}
+
+TEST(CaseLayer, TinyBedThreeImpacts) {
+  const fs::path out = scratch("three");
+  std::string log;
+  ASSERT_EQ(run(tiny_run(out), &log), 0) << log;
+  // summary.json parses and has the documented keys
+  const std::string check =
+      "/usr/bin/python3 -c \"import json,sys; s=json.load(open('" + (out / "summary.json").string() +
+      "')); assert all(k in s for k in ('case','version','bed','contact','dt_s','threads','series','timing')); "
+      "i=s['series'][0]['impacts']; assert len(i)==3; "
+      "assert all(k in i[0] for k in ('index','x_m','y_m','peak_force_kN','peak_time_s','contact_duration_s','max_penetration_m','residual_penetration_m')); "
+      "assert all(k in s['bed'] for k in ('particles','porosity','depth_m','coordination'))\"";
+  EXPECT_EQ(std::system(check.c_str()), 0) << "summary.json does not parse or lacks keys";
+  const fs::path dir = out / "centre-H2";
+  const double first = number_in(read_file((dir / "impact_1.toml").string()), "residual_penetration_m");
+  const double third = number_in(read_file((dir / "impact_3.toml").string()), "residual_penetration_m");
+  std::printf("residual penetration: after impact 1 %.4f m, after impact 3 %.4f m\n", first, third);
+  EXPECT_GT(third, first);
+  for (int k = 1; k <= 3; ++k) {
+    std::ifstream csv(dir / ("impact_" + std::to_string(k) + ".csv"));
+    std::string header, row;
+    std::getline(csv, header);
+    EXPECT_EQ(header, cases::kImpactCsvHeader);
+    int rows = 0;
+    while (std::getline(csv, row)) ++rows;
+    EXPECT_GT(rows, 50);
+  }
+  if (python_has("matplotlib")) {
+    int pngs = 0;
+    for (const auto& e : fs::directory_iterator(out / "figures")) {
+      const std::string b = read_file(e.path().string());
+      ASSERT_GT(b.size(), 1000u) << e.path();
+      EXPECT_EQ(b.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << e.path();
+      ++pngs;
+    }
+    EXPECT_GE(pngs, 4);
+  } else {
+    EXPECT_NE(log.find("figures: not made"), std::string::npos) << log;
+  }
+}
+
+TEST(CaseLayer, VtpOpensInVtk) {
+  if (!python_has("vtk")) GTEST_SKIP() << "python3-vtk9 is not installed";
+  const fs::path out = scratch("vtp");
+  ASSERT_EQ(run(tiny_run(out, "--no-figures --set heights=[1.5]")), 0);
+  const fs::path vtp = out / "centre-H1.5" / "impact_1.vtp";
+  // the cut CSV holds the same selection: one row per point
+  std::ifstream cut(out / "centre-H1.5" / "impact_1_cut.csv");
+  std::string line;
+  int points = -1;
+  while (std::getline(cut, line)) ++points;
+  const std::string probe = out.string() + "/probe.txt";
+  const std::string cmd =
+      "/usr/bin/python3 -c \"import vtk; r=vtk.vtkXMLPolyDataReader(); r.SetFileName('" +
+      vtp.string() + "'); r.Update(); o=r.GetOutput(); d=o.GetPointData(); "
+      "print(o.GetNumberOfPoints(), d.GetNumberOfArrays(), ' '.join(d.GetArrayName(k) for k in range(d.GetNumberOfArrays())))\" > " + probe;
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  std::istringstream in(read_file(probe));
+  int n = 0, arrays = 0;
+  in >> n >> arrays;
+  std::string names;
+  std::getline(in, names);
+  EXPECT_EQ(n, points);
+  EXPECT_GT(n, 100);
+  EXPECT_EQ(arrays, 5) << names;
+  EXPECT_NE(names.find("displacement_z"), std::string::npos) << names;
+  EXPECT_NE(names.find("velocity"), std::string::npos) << names;
+}
+
+TEST(CaseLayer, SameSummaryTwiceAndForOneAndTwoThreads) {
+  const fs::path a = scratch("twice_a"), b = scratch("twice_b"), c = scratch("one_thread");
+  ASSERT_EQ(run(tiny_run(a, "--no-figures")), 0);
+  ASSERT_EQ(run(tiny_run(b, "--no-figures")), 0);
+  ASSERT_EQ(run(tiny_run(c, "--no-figures --threads 1")), 0);
+  const auto ra = results_of(a);
+  EXPECT_GE(ra.size(), 6u);
+  EXPECT_EQ(ra, results_of(b));
+  EXPECT_EQ(ra, results_of(c));
+}
+
+pid_t spawn(const std::string& args) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const std::string cmd = "exec " + kDem + " " + args + " > /dev/null 2>&1";
+    ::execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  return pid;
+}
+
+bool wait_for_files(const fs::path& dir, const std::string& name, int count, double seconds) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < seconds) {
+    int n = 0;
+    if (fs::exists(dir))
+      for (const auto& e : fs::recursive_directory_iterator(dir)) n += e.path().filename() == name;
+    if (n >= count) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+TEST(CaseLayer, ResumesAfterSigkillWithTheSameResults) {
+  const fs::path ref = scratch("uninterrupted"), out = scratch("killed");
+  ASSERT_EQ(run(tiny_run(ref, "--no-figures")), 0);
+  // Make sure the bed is prepared (cached) so the kill lands inside the impacts.
+  const pid_t pid = spawn(tiny_run(out, "--no-figures"));
+  ASSERT_TRUE(wait_for_files(out / "impacts", "state.ckpt", 1, 120)) << "no impact finished";
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the kill";
+  int finished = 0;
+  for (const auto& e : fs::recursive_directory_iterator(out / "impacts"))
+    finished += e.path().filename() == "state.ckpt";
+  std::printf("killed with %d of 3 impacts finished\n", finished);
+  EXPECT_LT(finished, 3);
+  std::string log;
+  ASSERT_EQ(run(tiny_run(out, "--no-figures"), &log), 0) << log;
+  EXPECT_EQ(results_of(out), results_of(ref));
+}
+
+TEST(CaseLayer, SigintStopsCleanlyAndTheRunContinues) {
+  const fs::path ref = scratch("uninterrupted2"), out = scratch("interrupted");
+  ASSERT_EQ(run(tiny_run(ref, "--no-figures")), 0);
+  const pid_t pid = spawn(tiny_run(out, "--no-figures"));
+  ASSERT_TRUE(wait_for_files(out / "impacts", "state.ckpt", 1, 120));
+  ASSERT_EQ(::kill(pid, SIGINT), 0);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  const int rc = WEXITSTATUS(status);
+  EXPECT_TRUE(rc == 130 || rc == 0) << rc;  // 0: it had already finished
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+  ASSERT_EQ(run(tiny_run(out, "--no-figures")), 0);
+  EXPECT_EQ(results_of(out), results_of(ref));
+}
+
+}  // namespace
+}  // namespace dem
