@@ -107,6 +107,16 @@ std::string fmt(double v) {
   return m.str();
 }
 
+std::string shortest(double v) {  // the shortest text that reads back as the same double
+  for (int p = 1; p <= 17; ++p) {
+    std::ostringstream m;
+    m.precision(p);
+    m << v;
+    if (std::stod(m.str()) == v) return m.str();
+  }
+  return fmt(v);
+}
+
 std::string contact_key(const ContactModel& c) {
   return c.stiffness + "," + fmt(c.estar) + "," + fmt(c.kappa) + "," + fmt(c.kn_sand) + "," +
          fmt(c.kn_wall) + "," + fmt(c.kn_rock) + "," + fmt(c.friction) + "," + c.damping + "," +
@@ -230,7 +240,7 @@ std::vector<ImpactCase> load_impact_case(const std::string& path,
         if (e.is_string())
           m << '"' << *e.value<std::string>() << '"';
         else if (e.is_floating_point())
-          m << fmt(*e.value<double>());
+          m << shortest(*e.value<double>());
         else if (e.is_integer())
           m << *e.value<std::int64_t>();
         else if (e.is_boolean())
@@ -247,12 +257,16 @@ std::vector<ImpactCase> load_impact_case(const std::string& path,
   std::vector<ImpactCase> out;
   std::vector<std::size_t> idx(sweep.size(), 0);
   for (;;) {
-    TomlDocument doc = base;
+    // Parsed again for each combination: a copied table loses the source lines of its keys.
+    TomlDocument doc = parse_toml_file(path);
+    doc.root.erase("sweep");
+    for (const auto& o : own) apply_override(doc, o);
     std::string variant;
     std::vector<std::string> all = overrides;
     for (std::size_t k = 0; k < sweep.size(); ++k) {
       const std::string a = sweep[k].first + "=" + sweep[k].second[idx[k]];
-      if (!(a.rfind("bed.", 0) == 0 || a.rfind("preparation.", 0) == 0)) apply_override(doc, a);
+      if (!(a.rfind("bed.", 0) == 0 || a.rfind("preparation.", 0) == 0))
+        apply_override(doc, a, "sweep");
       all.push_back(a);
       variant += (variant.empty() ? "" : " ") + a;
     }

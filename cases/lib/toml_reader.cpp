@@ -54,10 +54,10 @@ TomlDocument parse_toml_file(const std::string& path) {
   return d;
 }
 
-void apply_override(TomlDocument& doc, const std::string& assignment) {
+void apply_override(TomlDocument& doc, const std::string& assignment, const std::string& origin) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
-    throw Error("--set " + assignment + ": expected key=value (for instance heights=[50])");
+    throw Error(origin + " " + assignment + ": expected key=value (for instance heights=[50])");
   std::string key = assignment.substr(0, eq), value = assignment.substr(eq + 1);
   while (!key.empty() && key.back() == ' ') key.pop_back();
   toml::table parsed;
@@ -67,7 +67,7 @@ void apply_override(TomlDocument& doc, const std::string& assignment) {
     try {  // a bare word: a string
       parsed = toml::parse("v = \"" + value + "\"");
     } catch (const toml::parse_error& e) {
-      throw Error("--set " + key + ": cannot read the value '" + value +
+      throw Error(origin + " " + key + ": cannot read the value '" + value +
                   "' (TOML syntax: 0.5, [10, 50], \"local\")");
     }
   }
@@ -76,7 +76,7 @@ void apply_override(TomlDocument& doc, const std::string& assignment) {
   for (;;) {
     const auto dot = key.find('.', start);
     const std::string part = key.substr(start, dot == std::string::npos ? dot : dot - start);
-    if (part.empty()) throw Error("--set " + key + ": empty key component");
+    if (part.empty()) throw Error(origin + " " + key + ": empty key component");
     if (dot == std::string::npos) {
       t->insert_or_assign(part, *parsed.get("v"));
       break;
@@ -87,11 +87,11 @@ void apply_override(TomlDocument& doc, const std::string& assignment) {
       next = t->get(part);
     }
     if (!next->is_table())
-      throw Error("--set " + key + ": '" + part + "' is not a table in " + doc.file);
+      throw Error(origin + " " + key + ": '" + part + "' is not a table in " + doc.file);
     t = next->as_table();
     start = dot + 1;
   }
-  doc.overridden.insert(key);
+  doc.overridden[key] = origin;
 }
 
 TableReader::TableReader(const TomlDocument& doc, const toml::table& table, std::string prefix)
@@ -102,7 +102,8 @@ TableReader::TableReader(const TomlDocument& doc, std::string prefix)
 
 std::string TableReader::where(const std::string& key) const {
   const std::string full = prefix_.empty() ? key : prefix_ + "." + key;
-  if (doc_.overridden.count(full)) return "--set " + full + " (for " + doc_.file + ")";
+  if (const auto o = doc_.overridden.find(full); o != doc_.overridden.end())
+    return o->second + " " + full + " (for " + doc_.file + ")";
   const toml::node* n = table_.get(key);
   const toml::source_region r = n ? n->source() : table_.source();
   return located(doc_.file, r) + ": key '" + full + "'";

@@ -5,6 +5,7 @@
 #include <toml++/toml.h>
 
 #include <memory>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -15,14 +16,15 @@ namespace dem::cases {
 struct TomlDocument {
   std::string file;
   toml::table root;
-  std::set<std::string> overridden;  // dotted keys set from the command line
+  std::map<std::string, std::string> overridden;  // dotted key -> "--set" or "sweep"
 };
 
 // Parses `path` (throws dem::Error "file:line:column: ..." on a syntax error).
 TomlDocument parse_toml_file(const std::string& path);
 TomlDocument parse_toml_text(const std::string& text, const std::string& name);
 // Applies "key=value" (the value in TOML syntax; a bare word is taken as a string).
-void apply_override(TomlDocument& doc, const std::string& assignment);
+void apply_override(TomlDocument& doc, const std::string& assignment,
+                    const std::string& origin = "--set");
 
 class TableReader {
  public:

@@ -1,0 +1,192 @@
+// Case files: every kind of bad input is refused before any work, with the file, the key, the
+// line and what was expected; --set overrides are checked the same way; a refused run leaves
+// the results already in its output directory untouched.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+#include "cases/lib/case_file.hpp"
+#include "engine/errors.hpp"
+#include "engine/files.hpp"
+
+namespace fs = std::filesystem;
+
+namespace dem::cases {
+namespace {
+
+const std::string kCases = DEM_TEST_CASES;
+
+fs::path dir() {
+  static const fs::path d = [] {
+    const fs::path p = fs::temp_directory_path() / ("dem_case_files_" + std::to_string(::getpid()));
+    fs::create_directories(p);
+    fs::copy_file(kCases + "/tiny_bed.toml", p / "tiny_bed.toml", fs::copy_options::overwrite_existing);
+    return p;
+  }();
+  return d;
+}
+
+std::string write(const std::string& name, const std::string& text) {
+  const fs::path p = dir() / name;
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+std::string base_case() { return read_file(kCases + "/tiny_impacts.toml"); }
+
+std::string replaced(std::string s, const std::string& from, const std::string& to) {
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return at == std::string::npos ? s : s.replace(at, from.size(), to);
+}
+
+// Expects load_impact_case to refuse the text, with every one of `needles` in the message.
+void expect_refused(const std::string& text, const std::vector<std::string>& needles,
+                    const std::vector<std::string>& set = {}) {
+  const std::string path = write("case.toml", text);
+  try {
+    load_impact_case(path, set);
+    FAIL() << "accepted; expected: " << needles.front();
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    for (const auto& n : needles) EXPECT_NE(m.find(n), std::string::npos) << "'" << n << "' not in: " << m;
+  }
+}
+
+TEST(CaseFiles, TheExampleCaseLoads) {
+  const auto cases = load_impact_case(write("case.toml", base_case()));
+  ASSERT_EQ(cases.size(), 1u);
+  EXPECT_EQ(cases[0].series.size(), 1u);
+  EXPECT_EQ(cases[0].series[0].points.size(), 3u);
+  EXPECT_EQ(cases[0].bed.spec.count, 1800u);
+}
+
+TEST(CaseFiles, UnknownKeyNamesFileLineAndKey) {
+  expect_refused(replaced(base_case(), "friction = 0.5", "friction = 0.5\nfrction = 0.4"),
+                 {"case.toml:12:", "'contact.frction'", "unknown key"});
+}
+
+TEST(CaseFiles, WrongType) {
+  expect_refused(replaced(base_case(), "local_damping = 0.01", "local_damping = \"low\""),
+                 {"case.toml:", "'contact.local_damping'", "expected a number", "got a string"});
+}
+
+TEST(CaseFiles, MissingRequiredValue) {
+  expect_refused(replaced(base_case(), "radius = 0.06\n", ""), {"missing required key 'rock.radius'"});
+}
+
+TEST(CaseFiles, ImpossibleValues) {
+  expect_refused(replaced(base_case(), "local_damping = 0.01", "local_damping = -0.2"),
+                 {"'contact.local_damping'", "expected a number in [0"});
+  expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = 0"),
+                 {"'run.time_step'", "must be positive"});
+  expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = -1e-5"), {"'run.time_step'"});
+  expect_refused(replaced(base_case(), "radius = 0.06", "radius = 0.3"),
+                 {"'rock.radius'", "does not fit the box"});
+  expect_refused(replaced(base_case(), "points = [[0, 0], [0, 0], [0, 0]]", "points = [[0.3, 0]]"),
+                 {"'series[0].points'", "outside the bed"});
+  expect_refused(replaced(base_case(), "heights = [2.0]", "heights = [-5]"), {"'heights'"});
+  expect_refused(replaced(base_case(), "damping = \"local\"", "damping = \"sticky\""),
+                 {"'contact.damping'", "expected one of \"local\", \"viscous\", \"none\""});
+}
+
+TEST(CaseFiles, BedFileErrorsNameTheBedFile) {
+  const std::string bed = read_file(kCases + "/tiny_bed.toml");
+  auto refused_bed = [&](const std::string& text, const std::vector<std::string>& needles) {
+    write("bad_bed.toml", text);
+    expect_refused(replaced(base_case(), "tiny_bed.toml", "bad_bed.toml"), needles);
+  };
+  refused_bed(replaced(bed, "radius = [0.012, 0.018]", "radius = [-0.01, 0.018]"),
+              {"bad_bed.toml:", "'bed.radius'"});
+  refused_bed(replaced(bed, "radius = [0.012, 0.018]", "radius = [0.02, 0.018]"),
+              {"bad_bed.toml:", "rmin > rmax"});
+  refused_bed(replaced(bed, "target_porosity = 0.35", "target_porosity = 1.2"),
+              {"'bed.target_porosity'"});
+  refused_bed(replaced(bed, "target_porosity = 0.35", "target_porosity = 0"),
+              {"'bed.target_porosity'"});
+  refused_bed(replaced(bed, "count = 1800", "count = 180000"), {"'bed.count'", "cannot fit"});
+  refused_bed(replaced(bed, "[bed]", "[bed]\ncolour = \"red\""), {"'bed.colour'", "unknown key"});
+}
+
+TEST(CaseFiles, SyntaxErrorHasLineAndColumn) {
+  expect_refused(replaced(base_case(), "friction = 0.5", "friction = = 0.5"), {"case.toml:11:"});
+}
+
+TEST(CaseFiles, SetOverridesAreCheckedTheSameWay) {
+  const std::string text = base_case();
+  const auto ok = load_impact_case(write("case.toml", text), {"heights=[1, 3]", "contact.friction=0.3"});
+  EXPECT_EQ(ok[0].run.heights, (std::vector<double>{1, 3}));
+  EXPECT_EQ(ok[0].contact.friction, 0.3);
+  expect_refused(text, {"--set contact.frction", "unknown key"}, {"contact.frction=0.3"});
+  expect_refused(text, {"--set run.time_step", "must be positive"}, {"run.time_step=0"});
+  expect_refused(text, {"--set heights", "expected a list of numbers"}, {"heights=50"});
+  expect_refused(text, {"--set bed.count"}, {"bed.count=-4"});
+  expect_refused(text, {"expected key=value"}, {"heights"});
+}
+
+TEST(CaseFiles, SweepGivesOneCasePerCombinationEachChecked) {
+  const std::string text =
+      base_case() + "\n[sweep]\n\"contact.friction\" = [0.3, 0.5]\n\"contact.damping\" = [\"local\", \"none\"]\n";
+  const auto cases = load_impact_case(write("case.toml", text));
+  ASSERT_EQ(cases.size(), 4u);
+  int seen = 0;
+  for (const auto& c : cases) {
+    const std::string want = "contact.damping=\"" + c.contact.damping + "\"";
+    EXPECT_NE(c.variant.find(want), std::string::npos) << c.variant;
+    EXPECT_NE(c.variant.find(c.contact.friction == 0.3 ? "contact.friction=0.3" : "contact.friction=0.5"),
+              std::string::npos) << c.variant;
+    seen |= (c.contact.friction == 0.3 ? 1 : 2) << (c.contact.damping == "local" ? 0 : 2);
+  }
+  EXPECT_EQ(seen, 15);
+  expect_refused(base_case() + "\n[sweep]\n\"contact.friction\" = [0.3, -1]\n",
+                 {"sweep contact.friction", "sweep combination contact.friction=-1"});
+}
+
+TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
+  const fs::path out = dir() / "out";
+  const std::string dem = DEM_BINARY;
+  const std::string common = " --quiet --no-figures --cache " + (dir() / "cache").string() +
+                             " --out " + out.string() + " > /dev/null 2>&1";
+  const std::string path = write("good.toml", replaced(base_case(), "tiny_bed.toml", "tiny_bed.toml"));
+  ASSERT_EQ(std::system((dem + " run " + path + " --set heights=[1]" + common).c_str()), 0);
+  std::map<std::string, std::pair<std::string, fs::file_time_type>> before;
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    if (e.is_regular_file()) before[e.path().string()] = {read_file(e.path().string()), e.last_write_time()};
+  ASSERT_GT(before.size(), 5u);
+  for (const std::string bad : {" --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
+                                " --bed /nonexistent.ckpt"}) {
+    const int rc = std::system((dem + " run " + path + bad + common).c_str());
+    EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
+  }
+  write("broken.toml", "name = \"x\"\nbed = \"tiny_bed.toml\"\n[contact]\nestar = \"big\"\n");
+  EXPECT_EQ(WEXITSTATUS(std::system((dem + " run " + (dir() / "broken.toml").string() + common).c_str())), 2);
+  std::size_t after = 0;
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    if (e.is_regular_file()) {
+      ++after;
+      const auto it = before.find(e.path().string());
+      ASSERT_NE(it, before.end()) << "new file " << e.path();
+      EXPECT_EQ(read_file(e.path().string()), it->second.first) << e.path();
+      EXPECT_EQ(e.last_write_time(), it->second.second) << e.path();
+    }
+  EXPECT_EQ(after, before.size());
+}
+
+TEST(CaseFiles, CorruptCheckpointGivenAsBedIsRefused) {
+  const std::string bad = write("bad.ckpt", "DEMCKPT\nthis is not a checkpoint at all, just text padding");
+  const std::string dem = DEM_BINARY;
+  const std::string log = (dir() / "log.txt").string();
+  const int rc = std::system((dem + " run " + write("c.toml", base_case()) + " --quiet --bed " + bad +
+                              " --out " + (dir() / "o2").string() + " > " + log + " 2>&1").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  const std::string m = read_file(log);
+  EXPECT_NE(m.find("bad.ckpt"), std::string::npos) << m;
+  EXPECT_NE(m.find("checkpoint"), std::string::npos) << m;
+}
+
+}  // namespace
+}  // namespace dem::cases
