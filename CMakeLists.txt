@@ -15,6 +15,8 @@ option(DEM_NATIVE "Optimise for the build machine (-march=native)" ON)
 option(DEM_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(DEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(DEM_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
+option(DEM_TSAN "Build with ThreadSanitizer" OFF)
+option(DEM_FUZZ "Build the libFuzzer targets (clang)" OFF)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(xtl REQUIRED)       # Debian's xsimd 8 target links xtl: find it first
@@ -36,11 +38,25 @@ if(DEM_SANITIZE)
   target_link_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-sanitize=vptr)
 endif()
 
+if(DEM_TSAN)
+  target_compile_options(dem_arch INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(dem_arch INTERFACE -fsanitize=thread)
+endif()
+if(DEM_FUZZ)
+  # everything instrumented for coverage; the fuzz targets link libFuzzer's main
+  target_compile_options(dem_arch INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                                            -fno-sanitize=vptr -fno-omit-frame-pointer)
+  target_link_options(dem_arch INTERFACE -fsanitize=address,undefined -fno-sanitize=vptr)
+endif()
+
 add_subdirectory(kernels)
 add_subdirectory(engine)
 add_subdirectory(cases)
 add_subdirectory(app)
 
+if(DEM_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 if(DEM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

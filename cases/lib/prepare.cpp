@@ -44,8 +44,7 @@ double interior_porosity(const Simulation& sim, const Box& box, double rmax, dou
   const double m = 3.0 * rmax;
   const Vec3d lo = box.lower + Vec3d{m, m, m};
   const Vec3d hi{box.upper.x - m, box.upper.y - m, box.lower.z + surface - m};
-  if (!(hi.x > lo.x && hi.y > lo.y && hi.z > lo.z))
-    throw Error("porosity: the bed is too small for an interior region 3 rmax from its faces");
+  if (!(hi.x > lo.x && hi.y > lo.y && hi.z > lo.z)) return NAN;  // no interior: too small
   double solid = 0;
   for (std::size_t i = 0; i < s.size(); ++i)
     if (s.x[i] > lo.x && s.x[i] < hi.x && s.y[i] > lo.y && s.y[i] < hi.y && s.z[i] > lo.z &&
@@ -93,7 +92,10 @@ std::string bed_report_toml(const BedReport& r, const std::string& key) {
   m.precision(17);
   m << "kind = \"prepared bed\"\nkey = " << toml::value<std::string>(key) << "\n"
     << "particles = " << r.particles << "\nsurface_m = " << r.surface_m
-    << "\nporosity = " << r.porosity << "\ncoordination = " << r.coordination
+    << "\nporosity = ";
+  if (std::isnan(r.porosity)) m << "nan";
+  else m << r.porosity;
+  m << "\ncoordination = " << r.coordination
     << "\nkinetic_energy_J = " << r.kinetic_energy << "\nsimulated_s = " << r.simulated_s
     << "\nwall_s = " << r.wall_s << "\n";
   return m.str();
@@ -110,7 +112,12 @@ BedReport bed_report_from_toml(const std::string& text, const std::string& sourc
   else t.text("key", "");
   r.particles = std::size_t(t.integer("particles", 0, 0, 1ll << 40));
   r.surface_m = t.number("surface_m", 0, -1e9, 1e9, "m");
-  r.porosity = t.number("porosity", 0, -1, 2, "");
+  if (const toml::node* n = doc.root.get("porosity"); n && n->is_floating_point() && std::isnan(*n->value<double>())) {
+    t.touch("porosity");
+    r.porosity = NAN;
+  } else {
+    r.porosity = t.number("porosity", 0, -1, 2, "");
+  }
   r.coordination = t.number("coordination", 0, 0, 1e3, "");
   r.kinetic_energy = t.number("kinetic_energy_J", 0, 0, 1e300, "J");
   r.simulated_s = t.number("simulated_s", 0, 0, 1e300, "s");
@@ -196,7 +203,7 @@ PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& chec
   }
   out.report.wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
   if (bed.porosity_tolerance < 1.0 &&
-      std::abs(out.report.porosity - bed.target_porosity) > bed.porosity_tolerance) {
+      !(std::abs(out.report.porosity - bed.target_porosity) <= bed.porosity_tolerance)) {
     const std::string rejected = checkpoint_path + ".rejected";
     std::filesystem::create_directories(std::filesystem::path(checkpoint_path).parent_path());
     write_checkpoint(rejected, out.state, bed_report_toml(out.report, bed.key()));

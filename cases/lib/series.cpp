@@ -278,11 +278,12 @@ std::string summary_json(const CaseResult& r) {
   root.insert("case", r.name);
   root.insert("file", r.file);
   root.insert("version", r.version);
-  root.insert("bed", toml::table{{"particles", std::int64_t(r.bed.particles)},
-                                 {"porosity", r.bed.porosity},
-                                 {"depth_m", r.bed.surface_m},
-                                 {"coordination", r.bed.coordination},
-                                 {"checkpoint", r.bed_checkpoint}});
+  toml::table bed{{"particles", std::int64_t(r.bed.particles)},
+                  {"depth_m", r.bed.surface_m},
+                  {"coordination", r.bed.coordination},
+                  {"checkpoint", r.bed_checkpoint}};
+  if (std::isfinite(r.bed.porosity)) bed.insert("porosity", r.bed.porosity);  // else: too small
+  root.insert("bed", std::move(bed));
   auto contact = [](const ContactModel& m) {
     toml::table t{{"stiffness", m.stiffness}, {"kappa", m.kappa}, {"friction", m.friction},
                   {"damping", m.damping}};
