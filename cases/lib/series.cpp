@@ -185,6 +185,7 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
         ctx.surface = bed.report.surface_m;
         ctx.stop = o.stop;
         const auto impact_start = Clock::now();
+        const std::uint64_t impact_steps0 = sim->steps();
         const double sim_t0 = sim->time();
         ctx.progress = [&](double t, const ImpactResult& so_far) {
           if (o.quiet) return;
@@ -192,14 +193,14 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
           const double now_sim = simulated + (sim->time() - sim_t0);
           const double rate = now_sim / std::max(wall, 1e-9);
           const double steps_s =
-              double(sim->steps()) / std::max(1e-9, std::chrono::duration<double>(Clock::now() - impact_start).count());
-          (void)steps_s;
+              double(sim->steps() - impact_steps0) /
+              std::max(1e-9, std::chrono::duration<double>(Clock::now() - impact_start).count());
           char line[400];
           std::snprintf(line, sizeof line,
-                        "  [%zu/%zu] %s %s: t = %.4f s, peak %.1f kN, penetration %.3f m | %.2f "
-                        "sim-s/min | ETA %s",
+                        "  [%zu/%zu] %s %s: t = %.4f s, peak %.1f kN, penetration %.3f m | %.0f "
+                        "steps/s | ETA %s",
                         done_impacts + 1, total_impacts, sr.dir.c_str(), tag.c_str(), t,
-                        so_far.peak_force_kN, so_far.max_penetration_m, 60.0 * rate,
+                        so_far.peak_force_kN, so_far.max_penetration_m, steps_s,
                         eta_text((planned - now_sim) / std::max(rate, 1e-12)).c_str());
           std::fprintf(stderr, "%s\n", line);
         };
