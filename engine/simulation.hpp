@@ -80,6 +80,10 @@ class Simulation {
   void set_time_step(double dt);
   void set_local_damping(double alpha) { config_.local_damping = alpha; }
   void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
+  void set_allow_unstable_time_step(bool allow) {
+    config_.allow_unstable_time_step = allow;
+    step_checked_ = false;
+  }
   void set_gravity(const Vec3d& g) {
     config_.gravity = g;
     invalidate_forces();

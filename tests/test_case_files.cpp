@@ -85,6 +85,10 @@ TEST(CaseFiles, ImpossibleValues) {
   expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = 0"),
                  {"'run.time_step'", "must be positive"});
   expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = -1e-5"), {"'run.time_step'"});
+  expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = 1e-3"),
+                 {"'run.time_step'", "above the stability limit", "force_time_step"});
+  EXPECT_NO_THROW(load_impact_case(
+      write("case.toml", replaced(base_case(), "[run]", "[run]\ntime_step = 1e-3\nforce_time_step = true"))));
   expect_refused(replaced(base_case(), "radius = 0.06", "radius = 0.3"),
                  {"'rock.radius'", "does not fit the box"});
   expect_refused(replaced(base_case(), "points = [[0, 0], [0, 0], [0, 0]]", "points = [[0.3, 0]]"),
@@ -158,6 +162,8 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
     if (e.is_regular_file()) before[e.path().string()] = {read_file(e.path().string()), e.last_write_time()};
   ASSERT_GT(before.size(), 5u);
   for (const std::string bad : {" --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
+                                " --set run.time_step=1e-3", " --set bed.radius=[0.02,0.01]",
+                                " --set rock.radius=0.4", " --set series.0.points=[[1,0]]",
                                 " --bed /nonexistent.ckpt"}) {
     const int rc = std::system((dem + " run " + path + bad + common).c_str());
     EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
@@ -174,6 +180,36 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
       EXPECT_EQ(e.last_write_time(), it->second.second) << e.path();
     }
   EXPECT_EQ(after, before.size());
+}
+
+TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
+  // A forced time step far above the limit: the guard stops the run with the step, the particle
+  // and the cause, writes the last state, and the results finished before stay as they were.
+  const fs::path out = dir() / "unstable";
+  const std::string dem = DEM_BINARY;
+  const std::string common = " --quiet --no-figures --cache " + (dir() / "cache").string() +
+                             " --out " + out.string();
+  const std::string path = write("unstable.toml", base_case());
+  ASSERT_EQ(std::system((dem + " run " + path + " --set heights=[1]" + common + " > /dev/null 2>&1").c_str()), 0);
+  std::map<std::string, std::string> before;
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    if (e.is_regular_file()) before[e.path().string()] = read_file(e.path().string());
+  const std::string log = (dir() / "unstable.log").string();
+  const int rc = std::system((dem + " run " + path +
+                              " --set heights=[2] --set run.time_step=2e-3 --set run.force_time_step=true" +
+                              common + " > " + log + " 2>&1").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  const std::string m = read_file(log);
+  EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
+  EXPECT_NE(m.find("particle id"), std::string::npos) << m;
+  EXPECT_NE(m.find("likely cause"), std::string::npos) << m;
+  EXPECT_NE(m.find("failed.ckpt"), std::string::npos) << m;
+  const auto at = m.find("the last state is in ");
+  ASSERT_NE(at, std::string::npos) << m;
+  const std::string ckpt = m.substr(at + 21, m.find(';', at) - at - 21);
+  EXPECT_TRUE(fs::exists(ckpt)) << ckpt;
+  EXPECT_GT(fs::file_size(ckpt), 1000u);
+  for (const auto& [file, text] : before) EXPECT_EQ(read_file(file), text) << file;
 }
 
 TEST(CaseFiles, CorruptCheckpointGivenAsBedIsRefused) {

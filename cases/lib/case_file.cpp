@@ -164,6 +164,16 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.run.snapshots = u.choice("snapshots", "cut", {"cut", "full", "none"});
   c.run.threads = int(u.integer("threads", 2, 1, 1024));
   c.run.max_overlap = u.number("max_overlap", 0.5, 0.0, 2.0, "(of the radius)", true);
+  c.run.force_time_step = u.boolean("force_time_step", false);
+  if (c.run.time_step > 0.0 && c.bed.source == "lattice") {
+    const double crit = critical_time_step_estimate(c);
+    if (c.run.time_step > kTimeStepSafety * crit && !c.run.force_time_step)
+      u.fail("time_step", "time step " + fmt(c.run.time_step) +
+                              " s is above the stability limit " + fmt(kTimeStepSafety * crit) +
+                              " s (0.3 x sqrt(m/k) = " + fmt(crit) +
+                              " s for the lightest grain against its stiffest contact); lower it, "
+                              "or set run.force_time_step = true to run it anyway");
+  }
 
   for (TableReader* s : root.array_of_tables("series")) {
     SeriesSpec spec;
@@ -185,6 +195,18 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
 }
 
 }  // namespace
+
+double critical_time_step_estimate(const ImpactCase& c) {
+  const double r = c.bed.spec.rmin, R = c.rock.radius;
+  const double m = c.bed.spec.density * 4.0 / 3.0 * M_PI * r * r * r;
+  const ContactModel& k = c.contact;
+  const double kn = k.stiffness == "given"
+                        ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
+                        : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar,
+                                    M_PI * r * r * k.estar / (r + R)});
+  const double stiffest = std::max(kn, 2.5 * kn / k.kappa);
+  return std::sqrt(m / stiffest);
+}
 
 double RockSpec::rock_mass() const {
   return mass > 0.0 ? mass : density * 4.0 / 3.0 * M_PI * radius * radius * radius;

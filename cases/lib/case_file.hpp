@@ -61,6 +61,7 @@ struct RunSettings {
   std::string snapshots = "cut";      // "cut" (a slab through the impact point), "full", "none"
   int threads = 2;
   double max_overlap = 0.5;           // instability guard: sand-sand overlap / radius
+  bool force_time_step = false;       // run a time step above the stability limit anyway
 };
 
 struct SeriesSpec {
@@ -77,6 +78,11 @@ struct ImpactCase {
   std::vector<SeriesSpec> series;
   std::string settings_key() const;  // everything but the series, heights and output
 };
+
+// sqrt(m/k) of the lightest grain of the bed spec against its stiffest contact (the engine's
+// estimate, before any bed exists): for checking a case's time step before any work.
+double critical_time_step_estimate(const ImpactCase& c);
+inline constexpr double kTimeStepSafety = 0.3;  // as SimulationConfig::time_step_safety
 
 // Reads a bed file (the [bed] and [preparation] tables).
 BedCase load_bed_case(const std::string& path, const std::vector<std::string>& overrides = {});

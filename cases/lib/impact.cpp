@@ -20,10 +20,10 @@ void apply_impact_stage(Simulation& sim, const ImpactCase& c) {
   sim.set_local_damping(c.contact.damping == "local" ? c.contact.local_damping : 0.0);
   sim.set_gravity({0, 0, -kG});
   sim.set_max_overlap_fraction(c.run.max_overlap);
+  sim.set_allow_unstable_time_step(c.run.force_time_step);
   if (c.run.time_step > 0.0) {
     sim.set_time_step(c.run.time_step);
   } else {
-    sim.set_time_step(1e-12);  // the estimate needs a valid state only
     sim.set_time_step(0.25 * sim.critical_time_step());
   }
 }
