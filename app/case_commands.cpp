@@ -19,7 +19,8 @@ namespace fs = std::filesystem;
 void add_prepare_options(CLI::App& cmd, PrepareOptions& o) {
   cmd.add_option("bed", o.file, "a bed file (cases/beds/*.toml) or a case file that names one")
       ->required();
-  cmd.add_option("--cache", o.cache, "directory of prepared beds (default $DEM_CACHE or dem-cache)");
+  cmd.add_option("--cache", o.cache,
+                 "directory of prepared beds (default $DEM_CACHE or dem-cache)");
   cmd.add_option("--set", o.set, "override a key: --set bed.seed=7 (TOML value syntax)");
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
   cmd.add_flag("--force", o.force, "prepare again even if a checkpoint exists");
@@ -31,7 +32,8 @@ void add_run_options(CLI::App& cmd, RunOptions& o) {
   cmd.add_option("--out", o.out, "output directory (default results/<case name>)");
   cmd.add_option("--bed", o.bed, "start from this bed: a checkpoint (.ckpt) or LAMMPS data file");
   cmd.add_option("--set", o.set, "override a key: --set heights=[50] (TOML value syntax)");
-  cmd.add_option("--cache", o.cache, "directory of prepared beds (default $DEM_CACHE or dem-cache)");
+  cmd.add_option("--cache", o.cache,
+                 "directory of prepared beds (default $DEM_CACHE or dem-cache)");
   cmd.add_option("--threads", o.threads, "worker threads (default: the case's)")
       ->check(CLI::PositiveNumber);
   cmd.add_flag("--no-figures", o.no_figures, "skip the PNG figures");
@@ -68,11 +70,13 @@ int run_prepare(const PrepareOptions& o) {
   const auto& r = p.report;
   std::printf("bed '%s': %s %s\n", bed.name.c_str(), p.reused ? "reused" : "prepared",
               p.checkpoint.c_str());
-  std::printf("  grains %zu, interior porosity %.4f (target %.3f +- %.3f), depth (mean top surface) "
-              "%.4f m\n",
-              r.particles, r.porosity, bed.target_porosity, bed.porosity_tolerance, r.surface_m);
+  std::printf(
+      "  grains %zu, interior porosity %.4f (target %.3f +- %.3f), depth (mean top surface) "
+      "%.4f m\n",
+      r.particles, r.porosity, bed.target_porosity, bed.porosity_tolerance, r.surface_m);
   std::printf("  coordination %.3f, residual kinetic energy %.3e J (%.2e J per grain)\n",
-              r.coordination, r.kinetic_energy, r.kinetic_energy / double(std::max<std::size_t>(1, r.particles)));
+              r.coordination, r.kinetic_energy,
+              r.kinetic_energy / double(std::max<std::size_t>(1, r.particles)));
   std::printf("  preparation: %.3f s simulated, %.1f s wall%s\n", r.simulated_s, r.wall_s,
               p.reused ? " (when it was prepared)" : "");
   return 0;
@@ -99,7 +103,8 @@ int run_case_command(const RunOptions& o) {
                  stop.signal(), ro.out_dir.c_str());
     return 130;
   }
-  if (!o.no_figures) std::fprintf(stderr, "%s\n", cases::make_figures(ro.out_dir, "run", o.quiet).c_str());
+  if (!o.no_figures)
+    std::fprintf(stderr, "%s\n", cases::make_figures(ro.out_dir, "run", o.quiet).c_str());
   std::printf("%s: %zu series, %zu impacts run, %zu reused, %.1f s wall; %s/summary.json\n",
               r.name.c_str(), r.series.size(), r.impacts_run, r.impacts_reused, r.wall_s,
               ro.out_dir.c_str());
@@ -121,7 +126,8 @@ void add_study_options(CLI::App& cmd, StudyOptions& o) {
   cmd.add_option("dir", o.dir, "a study directory holding study.toml (cases/paper)")->required();
   cmd.add_option("--out", o.out, "output directory (default results/<study name>)");
   cmd.add_option("--set", o.set, "override a key in every case: --set heights=[10]");
-  cmd.add_option("--cache", o.cache, "directory of prepared beds (default $DEM_CACHE or dem-cache)");
+  cmd.add_option("--cache", o.cache,
+                 "directory of prepared beds (default $DEM_CACHE or dem-cache)");
   cmd.add_option("--threads", o.threads, "worker threads (default: the cases')")
       ->check(CLI::PositiveNumber);
   cmd.add_flag("--no-figures", o.no_figures, "skip the PNG figures");
@@ -155,8 +161,9 @@ std::string default_case_path() {
     const fs::path p = base / "cases" / "paper" / "centre.toml";
     if (!base.empty() && fs::exists(p)) return p.string();
   }
-  throw Error("the default case cases/paper/centre.toml was not found next to the program or in "
-              "the current directory; give a case: dem run CASE.toml");
+  throw Error(
+      "the default case cases/paper/centre.toml was not found next to the program or in "
+      "the current directory; give a case: dem run CASE.toml");
 }
 
 }  // namespace dem::app

@@ -52,10 +52,11 @@ int run(int argc, char** argv) {
   def.file = dem::app::default_case_path();
   def.set = {"heights=[10]"};
   def.out = "results/default";
-  std::fprintf(stderr,
-               "dem: the default case: %s at H = 10 m (prepares the 76,801-grain bed once, then four "
-               "impacts; see `dem --help` for the other commands)\n",
-               def.file.c_str());
+  std::fprintf(
+      stderr,
+      "dem: the default case: %s at H = 10 m (prepares the 76,801-grain bed once, then four "
+      "impacts; see `dem --help` for the other commands)\n",
+      def.file.c_str());
   return dem::app::run_case_command(def);
 }
 

@@ -22,7 +22,11 @@ StopOnSignal::~StopOnSignal() {
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
 }
-const std::atomic<bool>* StopOnSignal::flag() const { return &g_stop; }
-int StopOnSignal::signal() const { return g_signal.load(); }
+const std::atomic<bool>* StopOnSignal::flag() const {
+  return &g_stop;
+}
+int StopOnSignal::signal() const {
+  return g_signal.load();
+}
 
 }  // namespace dem::app

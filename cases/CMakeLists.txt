@@ -4,7 +4,7 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS plot/plot_results
 
 add_library(dem_cases STATIC lib/bed.cpp lib/bench_bed.cpp lib/toml_reader.cpp lib/case_file.cpp
                              lib/prepare.cpp lib/impact.cpp lib/vtk_output.cpp lib/series.cpp
-                             lib/labiouse.cpp lib/study.cpp)
+                             lib/labiouse.cpp lib/study.cpp lib/plate.cpp)
 target_include_directories(dem_cases PUBLIC ${PROJECT_SOURCE_DIR}
                                      PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_compile_definitions(dem_cases PRIVATE DEM_VERSION_STRING="${PROJECT_VERSION}")

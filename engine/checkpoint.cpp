@@ -23,8 +23,7 @@ class Writer {
   template <class V>
   void put_array(const V& a) {
     put<std::uint64_t>(a.size());
-    if (!a.empty())
-      out_.append(reinterpret_cast<const char*>(a.data()), a.size() * sizeof(a[0]));
+    if (!a.empty()) out_.append(reinterpret_cast<const char*>(a.data()), a.size() * sizeof(a[0]));
   }
   void put_string(std::string_view s) {
     put<std::uint64_t>(s.size());
@@ -83,7 +82,9 @@ class Reader {
   std::string section_ = "the header";
 };
 
-void put_vec3(Writer& w, const Vec3d& v) { w.put(v.x), w.put(v.y), w.put(v.z); }
+void put_vec3(Writer& w, const Vec3d& v) {
+  w.put(v.x), w.put(v.y), w.put(v.z);
+}
 Vec3d get_vec3(Reader& r) {
   const double x = r.get<double>(), y = r.get<double>(), z = r.get<double>();
   return {x, y, z};
@@ -137,8 +138,8 @@ void put_body(Writer& w, const LargeBody& b) {
 LargeBody get_body(Reader& r) {
   LargeBody b;
   b.id = r.get<BodyId>();
-  for (Vec3d* v : {&b.position, &b.velocity, &b.spin, &b.contact_force, &b.contact_torque,
-                   &b.force, &b.torque, &b.listed_at})
+  for (Vec3d* v : {&b.position, &b.velocity, &b.spin, &b.contact_force, &b.contact_torque, &b.force,
+                   &b.torque, &b.listed_at})
     *v = get_vec3(r);
   for (double* v : {&b.radius, &b.mass, &b.inertia, &b.local_damping, &b.sand_drift_at_listing})
     *v = r.get<double>();
@@ -173,13 +174,16 @@ std::string encode_checkpoint(const SimulationState& st, std::string_view metada
   store.for_each_field([&](const auto& a) { w.put_array(a); });
   w.put(st.next_particle_id), w.put(st.next_body_id);
   w.put<std::uint64_t>(st.planes.size());
-  for (const Plane& p : st.planes) put_vec3(w, p.point), put_vec3(w, p.normal), w.put<std::int32_t>(p.material);
+  for (const Plane& p : st.planes)
+    put_vec3(w, p.point), put_vec3(w, p.normal), w.put<std::int32_t>(p.material), w.put(p.radius),
+        put_vec3(w, p.velocity);
   w.put<std::uint64_t>(st.wall_reaction.size());
   for (const Vec3d& f : st.wall_reaction) put_vec3(w, f);
   w.put<std::uint64_t>(st.bodies.size());
   for (const LargeBody& b : st.bodies) put_body(w, b);
   w.put<std::uint64_t>(st.body_pair_shear.size());
-  for (const auto& [ids, s] : st.body_pair_shear) w.put(ids.first), w.put(ids.second), put_vec3(w, s);
+  for (const auto& [ids, s] : st.body_pair_shear)
+    w.put(ids.first), w.put(ids.second), put_vec3(w, s);
   w.put_array(st.pair_history);
   w.put<std::uint64_t>(st.wall_history.size());
   for (const WallShear& s : st.wall_history) w.put(s.particle), w.put(s.wall), put_vec3(w, s.shear);
@@ -206,7 +210,8 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   auto fail = [&](const std::string& what) -> void {
     throw Error("checkpoint " + source + ": " + what);
   };
-  if (bytes.size() < kHeader) fail("too short to be a checkpoint (" + std::to_string(bytes.size()) + " bytes)");
+  if (bytes.size() < kHeader)
+    fail("too short to be a checkpoint (" + std::to_string(bytes.size()) + " bytes)");
   if (std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
     fail("not a dem checkpoint (wrong magic bytes)");
   std::uint32_t version;
@@ -214,9 +219,9 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   std::memcpy(&version, bytes.data() + 8, 4);
   std::memcpy(&size, bytes.data() + 16, 8);
   std::memcpy(&sum, bytes.data() + 24, 8);
-  if (version != kCheckpointVersion)
-    fail("format version " + std::to_string(version) + ", this build reads version " +
-         std::to_string(kCheckpointVersion));
+  if (version < kOldestCheckpointVersion || version > kCheckpointVersion)
+    fail("format version " + std::to_string(version) + ", this build reads versions " +
+         std::to_string(kOldestCheckpointVersion) + " to " + std::to_string(kCheckpointVersion));
   const std::string_view payload = bytes.substr(kHeader);
   if (payload.size() != size)
     fail("truncated or padded: the header announces " + std::to_string(size) +
@@ -250,8 +255,12 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   st.next_particle_id = r.get<ParticleId>();
   st.next_body_id = r.get<BodyId>();
   r.section("the walls");
-  st.planes.resize(r.count(6 * sizeof(double) + 4));
-  for (Plane& p : st.planes) p.point = get_vec3(r), p.normal = get_vec3(r), p.material = r.get<std::int32_t>();
+  st.planes.resize(r.count((version >= 2 ? 10 : 6) * sizeof(double) + 4));
+  for (Plane& p : st.planes) {
+    p.point = get_vec3(r), p.normal = get_vec3(r), p.material = r.get<std::int32_t>();
+    if (version >= 2) p.radius = r.get<double>(), p.velocity = get_vec3(r);
+    if (!(p.radius >= 0.0)) r.fail("a wall has a negative radius");
+  }
   st.wall_reaction.resize(r.count(3 * sizeof(double)));
   for (Vec3d& f : st.wall_reaction) f = get_vec3(r);
   r.section("the large bodies");

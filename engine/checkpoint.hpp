@@ -12,7 +12,9 @@
 
 namespace dem {
 
-inline constexpr std::uint32_t kCheckpointVersion = 1;
+// Written: version 2 (walls may be moving discs). Read: 1 and 2.
+inline constexpr std::uint32_t kCheckpointVersion = 2;
+inline constexpr std::uint32_t kOldestCheckpointVersion = 1;
 
 struct Checkpoint {
   SimulationState state;

@@ -18,7 +18,9 @@ std::string directory_of(const std::string& path) {
   const auto slash = path.find_last_of('/');
   return slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
 }
-std::string reason() { return std::strerror(errno); }
+std::string reason() {
+  return std::strerror(errno);
+}
 }  // namespace
 
 void write_file_atomically(const std::string& path, std::string_view bytes) {

@@ -179,7 +179,8 @@ void Simulation::validate_restored_state(const SimulationState& st) const {
     if (!(w.particle < n && w.wall < st.planes.size()))
       bad("a sand-wall history entry is out of range");
   for (const auto& b : st.body_history)
-    if (!(b.sand < n && b.body < st.bodies.size())) bad("a sand-body history entry is out of range");
+    if (!(b.sand < n && b.body < st.bodies.size()))
+      bad("a sand-body history entry is out of range");
   if (!(st.time >= 0.0)) bad("negative time");
 }
 
@@ -202,7 +203,8 @@ Simulation::Simulation(const SimulationState& st, int threads)
   body_pair_shear_ = BodyPairShear(st.body_pair_shear.begin(), st.body_pair_shear.end());
   for (std::size_t i = 0; i < store_.size(); ++i)
     max_sand_radius_ = std::max(max_sand_radius_, store_.radius[i]);
-  if (max_sand_radius_ > 0.0) grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+  if (max_sand_radius_ > 0.0)
+    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
   snapshot_positions(ref_x_, ref_y_, ref_z_);
   time_ = st.time;
   steps_ = st.steps;
@@ -322,6 +324,7 @@ void Simulation::remove_large_body(BodyId id) {
 std::size_t Simulation::add_plane(const Plane& p) {
   const double len = std::sqrt(norm2(p.normal));
   if (!(len > 0.0)) throw Error("add_plane: the normal has zero length");
+  if (!(p.radius >= 0.0)) throw Error("add_plane: a disc radius must not be negative");
   if (p.material < 0 || p.material >= table_.materials())
     throw Error("add_plane: unknown material index");
   Plane q = p;
@@ -382,6 +385,21 @@ void Simulation::set_body_velocity(BodyId id, const Vec3d& v) {
       return;
     }
   throw Error("no large body with id " + std::to_string(id));
+}
+
+void Simulation::set_wall_velocity(std::size_t wall, const Vec3d& v) {
+  if (wall >= planes_.size()) throw Error("set_wall_velocity: no wall " + std::to_string(wall));
+  planes_[wall].velocity = v;
+  invalidate_forces();
+}
+
+void Simulation::remove_last_wall() {
+  if (planes_.empty()) throw Error("remove_last_wall: there are no walls");
+  planes_.pop_back();
+  wall_reaction_.pop_back();
+  for (auto& b : bodies_) b.wall_shear.resize(planes_.size());
+  lists_valid_ = false;
+  invalidate_forces();
 }
 
 Vec3d Simulation::wall_force(std::size_t wall) const {
@@ -579,6 +597,7 @@ void Simulation::kick_drift() {
     block_inner_drift2_[b] = inner2;
     block_drift2_[b] = drift2;
   });
+  for (auto& p : planes_) p.point += dt * p.velocity;  // moving walls (loading plates)
   for (auto& b : bodies_) {
     if (!b.kinematic) {
       b.velocity += (half / b.mass) * b.force;
@@ -605,7 +624,10 @@ void Simulation::neighbours() {
   sand_drift_ = std::sqrt(largest(block_drift2_));
   inner_drift_ = std::sqrt(largest(block_inner_drift2_));
   ++steps_since_selection_;
-  if (2.0 * sand_drift_ > config_.skin)
+  double wall_drift = 0.0;  // moving walls since the last rebuild
+  for (std::size_t w = 0; w < planes_.size() && w < planes_at_rebuild_.size(); ++w)
+    wall_drift = std::max(wall_drift, std::sqrt(norm2(planes_[w].point - planes_at_rebuild_[w])));
+  if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin)
     rebuild(config_.ordering);
   else {
     if (2.0 * inner_drift_ > config_.inner_skin) prune();
@@ -648,7 +670,6 @@ void Simulation::prune() {
                 pair_history_, config_.particle_block);
   ++prunes_;
 }
-
 
 void Simulation::rebuild(Ordering ordering, const Histories* given) {
   ParticleStore& s = store_;
@@ -714,6 +735,8 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
                  keep_all_.data(), pair_history_, config_.particle_block);
     save_inner_reference();
     wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
+    planes_at_rebuild_.clear();
+    for (const Plane& p : planes_) planes_at_rebuild_.push_back(p.point);
     snapshot_positions(ref_x_, ref_y_, ref_z_);
   }
   ++rebuilds_;
@@ -770,9 +793,11 @@ void Simulation::body_contacts(double dt) {
     const SphereState<double> a{b.position, b.velocity, b.spin, b.radius,
                                 b.kinematic ? 1e-300 : 1.0 / b.mass};
     for (std::size_t w = 0; w < planes_.size(); ++w) {
-      const Plane& pl = planes_[w];
-      const PairOutput<double> out = sphere_plane_contact(
-          a, pl.point, pl.normal, params_of(table_(b.material, pl.material)), b.wall_shear[w], dt);
+      double gap;
+      const Plane pl = planes_[w].seen_from(b.position, gap);
+      const PairOutput<double> out =
+          sphere_plane_contact(a, pl.point, pl.normal, params_of(table_(b.material, pl.material)),
+                               b.wall_shear[w], dt, pl.velocity);
       b.contact_force += out.force;
       b.contact_torque += (b.radius - out.half_overlap) * out.moment;
       wall_reaction_[w] -= out.force;
@@ -928,7 +953,9 @@ Energies Simulation::energies() const {
   for (std::size_t w = 0; w < wall_contacts_.size(); ++w) {
     const std::size_t i = wall_contacts_.particle[w];
     const Plane& pl = planes_[wall_contacts_.wall[w]];
-    const double r = s.radius[i], g_ = r - dot(s.position(i) - pl.point, pl.normal);
+    double gap;
+    pl.seen_from(s.position(i), gap);
+    const double r = s.radius[i], g_ = r - gap;
     double kn, ks;
     pair_stiffness(table_(s.material[i], pl.material).stiffness, r, r, kn, ks);
     e.elastic += spring_energy(
@@ -953,7 +980,8 @@ double Simulation::sand_kinetic_energy() const {
   const ParticleStore& s = store_;
   double e = 0.0;
   for (std::size_t i = 0; i < s.size(); ++i)
-    e += 0.5 * (norm2(s.velocity(i)) / s.inv_mass[i] + norm2(s.angular_velocity(i)) / s.inv_inertia[i]);
+    e += 0.5 *
+         (norm2(s.velocity(i)) / s.inv_mass[i] + norm2(s.angular_velocity(i)) / s.inv_inertia[i]);
   return e;
 }
 

@@ -18,13 +18,13 @@
 #include <vector>
 
 #include "box.hpp"
-#include "simulation_config.hpp"
-#include "state.hpp"
 #include "cell_grid.hpp"
 #include "contact_table.hpp"
 #include "large_bodies.hpp"
 #include "particle_store.hpp"
 #include "sand_pairs.hpp"
+#include "simulation_config.hpp"
+#include "state.hpp"
 #include "walls.hpp"
 
 namespace dem {
@@ -73,7 +73,9 @@ class Simulation {
   ParticleId add_sphere(const SphereSpec& s);
   BodyId add_large_sphere(const LargeSphereSpec& s);
   void remove_large_body(BodyId id);
-  std::size_t add_plane(const Plane& p);  // returns the wall index
+  std::size_t add_plane(const Plane& p);  // returns the wall index (a disc: Plane::radius > 0)
+  void set_wall_velocity(std::size_t wall, const Vec3d& v);  // a kinematic wall or plate
+  void remove_last_wall();
   void add_box_walls(const Box& box, bool open_top, int material = 0);
   void set_threads(int threads);
   void set_kernel(KernelKind k) { config_.kernel = k; }
@@ -131,7 +133,7 @@ class Simulation {
   double coordination_number() const;  // mean sand-sand contacts per particle
   Energies energies() const;
   double sand_kinetic_energy() const;  // translation + rotation of the sand only (cheap)
-  OverlapSet overlaps() const;  // touching pairs from the candidate lists
+  OverlapSet overlaps() const;         // touching pairs from the candidate lists
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }
 
@@ -175,6 +177,7 @@ class Simulation {
   BodyPairShear body_pair_shear_;
   std::vector<Plane> planes_;
   std::vector<Vec3d> wall_reaction_;
+  std::vector<Vec3d> planes_at_rebuild_;  // wall positions at the last rebuild (moving walls)
   std::vector<LargeBody> bodies_;
   AlignedVector<double> packed_;  // per particle [x y z r | v 1/m | w 0] for the packed kernel
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
@@ -183,7 +186,7 @@ class Simulation {
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
-  std::vector<double> block_inner_drift2_;    // ... since the last inner-list selection
+  std::vector<double> block_inner_drift2_;  // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;
   // Pruning pays while re-selections are rare. The interval between the re-selections that the

@@ -36,8 +36,9 @@ void WallContacts::build(const ParticleStore& s, const std::vector<Plane>& plane
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     for (std::size_t p = p0; p < p1; ++p)
       for (std::size_t w = 0; w < planes.size(); ++w) {
-        const double dist = dot(s.position(p) - planes[w].point, planes[w].normal);
-        if (dist < s.radius[p] + skin) local[b].push_back({std::uint32_t(p), std::uint16_t(w)});
+        double gap;
+        planes[w].seen_from(s.position(p), gap);
+        if (gap < s.radius[p] + skin) local[b].push_back({std::uint32_t(p), std::uint16_t(w)});
       }
   });
   std::size_t total = 0;
@@ -76,7 +77,10 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
                                   s.inv_mass[p]};
       const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
       Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-      const PairOutput<double> out = sphere_plane_contact(a, w.point, w.normal, q, shear, dt);
+      double gap;
+      const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
+      const PairOutput<double> out =
+          sphere_plane_contact(a, seen.point, seen.normal, q, shear, dt, w.velocity);
       shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
       force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
       const double arm = s.radius[p] - out.half_overlap;

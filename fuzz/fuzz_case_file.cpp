@@ -13,12 +13,15 @@
 
 namespace {
 const std::filesystem::path& dir() {
-  static const std::filesystem::path d = [] {
-    const auto p = std::filesystem::temp_directory_path() / ("dem_fuzz_case_" + std::to_string(::getpid()));
-    std::filesystem::create_directories(p);
-    std::ofstream(p / "bed.toml") << "[bed]\nbox = [0.5, 0.5, 0.3]\nradius = [0.012, 0.018]\ncount = 100\n";
-    return p;
-  }();
+  static const std::filesystem::path d =
+      [] {
+        const auto p = std::filesystem::temp_directory_path() /
+                       ("dem_fuzz_case_" + std::to_string(::getpid()));
+        std::filesystem::create_directories(p);
+        std::ofstream(p / "bed.toml")
+            << "[bed]\nbox = [0.5, 0.5, 0.3]\nradius = [0.012, 0.018]\ncount = 100\n";
+        return p;
+      }();
   return d;
 }
 }  // namespace

@@ -59,7 +59,8 @@ inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a, const Sphere
 template <class T>
 inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>& plane_point,
                                           const Vec3<T>& plane_normal, const ParamsOf<T>& p,
-                                          Vec3<T>& shear_spring, const T& dt) {
+                                          Vec3<T>& shear_spring, const T& dt,
+                                          const Vec3<T>& plane_velocity = {}) {
   const T distance = dot(a.position - plane_point, plane_normal);
   const T overlap = a.radius - distance;  // g = r - signed distance
   const T half = T(0.5) * overlap;
@@ -72,7 +73,8 @@ inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>
   const ContactCoefficients<T> k{
       kn, ks, p.friction, dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
       dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
-  const ContactForce<T> f = linear_contact(ContactPoint<T>{n, overlap, -va}, k, shear_spring, dt);
+  const ContactForce<T> f =
+      linear_contact(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};
 }
 

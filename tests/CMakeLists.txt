@@ -29,3 +29,4 @@ target_compile_definitions(test_case_files PRIVATE DEM_BINARY="$<TARGET_FILE:dem
                                                    DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases")
 add_dependencies(test_case_files dem)
 dem_test(test_labiouse)
+dem_test(test_plate)

@@ -24,7 +24,8 @@ fs::path dir() {
   static const fs::path d = [] {
     const fs::path p = fs::temp_directory_path() / ("dem_case_files_" + std::to_string(::getpid()));
     fs::create_directories(p);
-    fs::copy_file(kCases + "/tiny_bed.toml", p / "tiny_bed.toml", fs::copy_options::overwrite_existing);
+    fs::copy_file(kCases + "/tiny_bed.toml", p / "tiny_bed.toml",
+                  fs::copy_options::overwrite_existing);
     return p;
   }();
   return d;
@@ -36,7 +37,9 @@ std::string write(const std::string& name, const std::string& text) {
   return p.string();
 }
 
-std::string base_case() { return read_file(kCases + "/tiny_impacts.toml"); }
+std::string base_case() {
+  return read_file(kCases + "/tiny_impacts.toml");
+}
 
 std::string replaced(std::string s, const std::string& from, const std::string& to) {
   const auto at = s.find(from);
@@ -53,7 +56,8 @@ void expect_refused(const std::string& text, const std::vector<std::string>& nee
     FAIL() << "accepted; expected: " << needles.front();
   } catch (const Error& e) {
     const std::string m = e.what();
-    for (const auto& n : needles) EXPECT_NE(m.find(n), std::string::npos) << "'" << n << "' not in: " << m;
+    for (const auto& n : needles)
+      EXPECT_NE(m.find(n), std::string::npos) << "'" << n << "' not in: " << m;
   }
 }
 
@@ -76,7 +80,8 @@ TEST(CaseFiles, WrongType) {
 }
 
 TEST(CaseFiles, MissingRequiredValue) {
-  expect_refused(replaced(base_case(), "radius = 0.06\n", ""), {"missing required key 'rock.radius'"});
+  expect_refused(replaced(base_case(), "radius = 0.06\n", ""),
+                 {"missing required key 'rock.radius'"});
 }
 
 TEST(CaseFiles, ImpossibleValues) {
@@ -88,7 +93,8 @@ TEST(CaseFiles, ImpossibleValues) {
   expect_refused(replaced(base_case(), "[run]", "[run]\ntime_step = 1e-3"),
                  {"'run.time_step'", "above the stability limit", "force_time_step"});
   EXPECT_NO_THROW(load_impact_case(
-      write("case.toml", replaced(base_case(), "[run]", "[run]\ntime_step = 1e-3\nforce_time_step = true"))));
+      write("case.toml",
+            replaced(base_case(), "[run]", "[run]\ntime_step = 1e-3\nforce_time_step = true"))));
   expect_refused(replaced(base_case(), "radius = 0.06", "radius = 0.3"),
                  {"'rock.radius'", "does not fit the box"});
   expect_refused(replaced(base_case(), "points = [[0, 0], [0, 0], [0, 0]]", "points = [[0.3, 0]]"),
@@ -122,7 +128,8 @@ TEST(CaseFiles, SyntaxErrorHasLineAndColumn) {
 
 TEST(CaseFiles, SetOverridesAreCheckedTheSameWay) {
   const std::string text = base_case();
-  const auto ok = load_impact_case(write("case.toml", text), {"heights=[1, 3]", "contact.friction=0.3"});
+  const auto ok =
+      load_impact_case(write("case.toml", text), {"heights=[1, 3]", "contact.friction=0.3"});
   EXPECT_EQ(ok[0].run.heights, (std::vector<double>{1, 3}));
   EXPECT_EQ(ok[0].contact.friction, 0.3);
   expect_refused(text, {"--set contact.frction", "unknown key"}, {"contact.frction=0.3"});
@@ -134,15 +141,18 @@ TEST(CaseFiles, SetOverridesAreCheckedTheSameWay) {
 
 TEST(CaseFiles, SweepGivesOneCasePerCombinationEachChecked) {
   const std::string text =
-      base_case() + "\n[sweep]\n\"contact.friction\" = [0.3, 0.5]\n\"contact.damping\" = [\"local\", \"none\"]\n";
+      base_case() +
+      "\n[sweep]\n\"contact.friction\" = [0.3, 0.5]\n\"contact.damping\" = [\"local\", \"none\"]\n";
   const auto cases = load_impact_case(write("case.toml", text));
   ASSERT_EQ(cases.size(), 4u);
   int seen = 0;
   for (const auto& c : cases) {
     const std::string want = "contact.damping=\"" + c.contact.damping + "\"";
     EXPECT_NE(c.variant.find(want), std::string::npos) << c.variant;
-    EXPECT_NE(c.variant.find(c.contact.friction == 0.3 ? "contact.friction=0.3" : "contact.friction=0.5"),
-              std::string::npos) << c.variant;
+    EXPECT_NE(
+        c.variant.find(c.contact.friction == 0.3 ? "contact.friction=0.3" : "contact.friction=0.5"),
+        std::string::npos)
+        << c.variant;
     seen |= (c.contact.friction == 0.3 ? 1 : 2) << (c.contact.damping == "local" ? 0 : 2);
   }
   EXPECT_EQ(seen, 15);
@@ -155,21 +165,25 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
   const std::string dem = DEM_BINARY;
   const std::string common = " --quiet --no-figures --cache " + (dir() / "cache").string() +
                              " --out " + out.string() + " > /dev/null 2>&1";
-  const std::string path = write("good.toml", replaced(base_case(), "tiny_bed.toml", "tiny_bed.toml"));
+  const std::string path =
+      write("good.toml", replaced(base_case(), "tiny_bed.toml", "tiny_bed.toml"));
   ASSERT_EQ(std::system((dem + " run " + path + " --set heights=[1]" + common).c_str()), 0);
   std::map<std::string, std::pair<std::string, fs::file_time_type>> before;
   for (const auto& e : fs::recursive_directory_iterator(out))
-    if (e.is_regular_file()) before[e.path().string()] = {read_file(e.path().string()), e.last_write_time()};
+    if (e.is_regular_file())
+      before[e.path().string()] = {read_file(e.path().string()), e.last_write_time()};
   ASSERT_GT(before.size(), 5u);
-  for (const std::string bad : {" --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
-                                " --set run.time_step=1e-3", " --set bed.radius=[0.02,0.01]",
-                                " --set rock.radius=0.4", " --set series.0.points=[[1,0]]",
-                                " --bed /nonexistent.ckpt"}) {
+  for (const std::string bad :
+       {" --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
+        " --set run.time_step=1e-3", " --set bed.radius=[0.02,0.01]", " --set rock.radius=0.4",
+        " --set series.0.points=[[1,0]]", " --bed /nonexistent.ckpt"}) {
     const int rc = std::system((dem + " run " + path + bad + common).c_str());
     EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
   }
   write("broken.toml", "name = \"x\"\nbed = \"tiny_bed.toml\"\n[contact]\nestar = \"big\"\n");
-  EXPECT_EQ(WEXITSTATUS(std::system((dem + " run " + (dir() / "broken.toml").string() + common).c_str())), 2);
+  EXPECT_EQ(
+      WEXITSTATUS(std::system((dem + " run " + (dir() / "broken.toml").string() + common).c_str())),
+      2);
   std::size_t after = 0;
   for (const auto& e : fs::recursive_directory_iterator(out))
     if (e.is_regular_file()) {
@@ -187,17 +201,22 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
   // and the cause, writes the last state, and the results finished before stay as they were.
   const fs::path out = dir() / "unstable";
   const std::string dem = DEM_BINARY;
-  const std::string common = " --quiet --no-figures --cache " + (dir() / "cache").string() +
-                             " --out " + out.string();
+  const std::string common =
+      " --quiet --no-figures --cache " + (dir() / "cache").string() + " --out " + out.string();
   const std::string path = write("unstable.toml", base_case());
-  ASSERT_EQ(std::system((dem + " run " + path + " --set heights=[1]" + common + " > /dev/null 2>&1").c_str()), 0);
+  ASSERT_EQ(
+      std::system(
+          (dem + " run " + path + " --set heights=[1]" + common + " > /dev/null 2>&1").c_str()),
+      0);
   std::map<std::string, std::string> before;
   for (const auto& e : fs::recursive_directory_iterator(out))
     if (e.is_regular_file()) before[e.path().string()] = read_file(e.path().string());
   const std::string log = (dir() / "unstable.log").string();
-  const int rc = std::system((dem + " run " + path +
-                              " --set heights=[2] --set run.time_step=2e-3 --set run.force_time_step=true" +
-                              common + " > " + log + " 2>&1").c_str());
+  const int rc =
+      std::system((dem + " run " + path +
+                   " --set heights=[2] --set run.time_step=2e-3 --set run.force_time_step=true" +
+                   common + " > " + log + " 2>&1")
+                      .c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 2);
   const std::string m = read_file(log);
   EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
@@ -213,11 +232,13 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
 }
 
 TEST(CaseFiles, CorruptCheckpointGivenAsBedIsRefused) {
-  const std::string bad = write("bad.ckpt", "DEMCKPT\nthis is not a checkpoint at all, just text padding");
+  const std::string bad =
+      write("bad.ckpt", "DEMCKPT\nthis is not a checkpoint at all, just text padding");
   const std::string dem = DEM_BINARY;
   const std::string log = (dir() / "log.txt").string();
-  const int rc = std::system((dem + " run " + write("c.toml", base_case()) + " --quiet --bed " + bad +
-                              " --out " + (dir() / "o2").string() + " > " + log + " 2>&1").c_str());
+  const int rc = std::system((dem + " run " + write("c.toml", base_case()) + " --quiet --bed " +
+                              bad + " --out " + (dir() / "o2").string() + " > " + log + " 2>&1")
+                                 .c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 2);
   const std::string m = read_file(log);
   EXPECT_NE(m.find("bad.ckpt"), std::string::npos) << m;

@@ -26,7 +26,8 @@ const std::string kDem = DEM_BINARY;
 const std::string kCases = DEM_TEST_CASES;
 
 fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("dem_case_layer_" + std::to_string(::getpid())) / name;
+  const fs::path p =
+      fs::temp_directory_path() / ("dem_case_layer_" + std::to_string(::getpid())) / name;
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -34,7 +35,8 @@ fs::path scratch(const std::string& name) {
 
 fs::path cache() {
   static const fs::path c = [] {
-    const fs::path p = fs::temp_directory_path() / ("dem_case_layer_cache_" + std::to_string(::getpid()));
+    const fs::path p =
+        fs::temp_directory_path() / ("dem_case_layer_cache_" + std::to_string(::getpid()));
     fs::create_directories(p);
     return p;
   }();
@@ -42,7 +44,8 @@ fs::path cache() {
 }
 
 int run(const std::string& args, std::string* output = nullptr) {
-  const std::string log = (fs::temp_directory_path() / ("dem_cmd_" + std::to_string(::getpid()) + ".log")).string();
+  const std::string log =
+      (fs::temp_directory_path() / ("dem_cmd_" + std::to_string(::getpid()) + ".log")).string();
   const int rc = std::system((kDem + " " + args + " > " + log + " 2>&1").c_str());
   if (output) *output = read_file(log);
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
@@ -58,7 +61,9 @@ std::map<std::string, std::string> results_of(const fs::path& out) {
   std::map<std::string, std::string> r;
   for (const auto& e : fs::recursive_directory_iterator(out)) {
     const std::string name = e.path().filename().string();
-    if (e.path().parent_path().filename() == "impacts" || e.path().string().find("/impacts/") != std::string::npos) continue;
+    if (e.path().parent_path().filename() == "impacts" ||
+        e.path().string().find("/impacts/") != std::string::npos)
+      continue;
     if (name.rfind("impact_", 0) != 0) continue;
     std::string text = read_file(e.path().string());
     if (e.path().extension() == ".toml") {
@@ -91,15 +96,21 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
   ASSERT_EQ(run(tiny_run(out), &log), 0) << log;
   // summary.json parses and has the documented keys
   const std::string check =
-      "/usr/bin/python3 -c \"import json,sys; s=json.load(open('" + (out / "summary.json").string() +
-      "')); assert all(k in s for k in ('case','version','bed','contact','dt_s','threads','series','timing')); "
+      "/usr/bin/python3 -c \"import json,sys; s=json.load(open('" +
+      (out / "summary.json").string() +
+      "')); assert all(k in s for k in "
+      "('case','version','bed','contact','dt_s','threads','series','timing')); "
       "i=s['series'][0]['impacts']; assert len(i)==3; "
-      "assert all(k in i[0] for k in ('index','x_m','y_m','peak_force_kN','peak_time_s','contact_duration_s','max_penetration_m','residual_penetration_m')); "
+      "assert all(k in i[0] for k in "
+      "('index','x_m','y_m','peak_force_kN','peak_time_s','contact_duration_s','max_penetration_m',"
+      "'residual_penetration_m')); "
       "assert all(k in s['bed'] for k in ('particles','porosity','depth_m','coordination'))\"";
   EXPECT_EQ(std::system(check.c_str()), 0) << "summary.json does not parse or lacks keys";
   const fs::path dir = out / "centre-H2";
-  const double first = number_in(read_file((dir / "impact_1.toml").string()), "residual_penetration_m");
-  const double third = number_in(read_file((dir / "impact_3.toml").string()), "residual_penetration_m");
+  const double first =
+      number_in(read_file((dir / "impact_1.toml").string()), "residual_penetration_m");
+  const double third =
+      number_in(read_file((dir / "impact_3.toml").string()), "residual_penetration_m");
   std::printf("residual penetration: after impact 1 %.4f m, after impact 3 %.4f m\n", first, third);
   EXPECT_GT(third, first);
   for (int k = 1; k <= 3; ++k) {
@@ -138,8 +149,11 @@ TEST(CaseLayer, VtpOpensInVtk) {
   const std::string probe = out.string() + "/probe.txt";
   const std::string cmd =
       "/usr/bin/python3 -c \"import vtk; r=vtk.vtkXMLPolyDataReader(); r.SetFileName('" +
-      vtp.string() + "'); r.Update(); o=r.GetOutput(); d=o.GetPointData(); "
-      "print(o.GetNumberOfPoints(), d.GetNumberOfArrays(), ' '.join(d.GetArrayName(k) for k in range(d.GetNumberOfArrays())))\" > " + probe;
+      vtp.string() +
+      "'); r.Update(); o=r.GetOutput(); d=o.GetPointData(); "
+      "print(o.GetNumberOfPoints(), d.GetNumberOfArrays(), ' '.join(d.GetArrayName(k) for k in "
+      "range(d.GetNumberOfArrays())))\" > " +
+      probe;
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   std::istringstream in(read_file(probe));
   int n = 0, arrays = 0;

@@ -78,10 +78,10 @@ TEST(Checkpoint, RoundTripContinuesBitwise) {
     EXPECT_EQ(restored.time(), sim->time());
     EXPECT_EQ(restored.rebuilds(), sim->rebuilds());
     EXPECT_GT(sim->rebuilds(), 3u);
-    std::printf("threads %d: %zu pair, %zu wall, %zu body histories; continued 1500 steps, %zu "
-                "values bitwise equal\n",
-                threads, st.pair_history.size(), st.wall_history.size(), st.body_history.size(),
-                a.size());
+    std::printf(
+        "threads %d: %zu pair, %zu wall, %zu body histories; continued 1500 steps, %zu "
+        "values bitwise equal\n",
+        threads, st.pair_history.size(), st.wall_history.size(), st.body_history.size(), a.size());
   }
 }
 
@@ -132,7 +132,7 @@ TEST(Checkpoint, RefusesTruncatedCorruptAndForeignFiles) {
   expect_refused(flipped, "checksum");
   std::string version = good;
   version[8] = 7;
-  expect_refused(version, "format version 7");
+  expect_refused(version, "format version 7, this build reads versions 1 to 2");
   std::string magic = good;
   magic[0] = 'X';
   expect_refused(magic, "not a dem checkpoint");

@@ -15,8 +15,9 @@ TEST(Labiouse, HandComputedValues) {
   // 112^0.6 = exp(0.6 ln 112) = exp(2.83110) = 16.9641  ->  1.765 * 30.6479 * 0.870551 * 16.9641
   EXPECT_NEAR(labiouse_peak_force_kN(5200, 0.5, 11.2, 10), 798.86, 0.05);
   // scaling: (W H)^0.6, so 5x the height gives 5^0.6 = 2.62653 x the force
-  EXPECT_NEAR(labiouse_peak_force_kN(5200, 0.5, 11.2, 50) / labiouse_peak_force_kN(5200, 0.5, 11.2, 10),
-              std::pow(5.0, 0.6), 1e-12);
+  EXPECT_NEAR(
+      labiouse_peak_force_kN(5200, 0.5, 11.2, 50) / labiouse_peak_force_kN(5200, 0.5, 11.2, 10),
+      std::pow(5.0, 0.6), 1e-12);
   EXPECT_NEAR(labiouse_peak_force_kN(1, 1, 1, 1), 1.765, 1e-12);
   EXPECT_THROW(labiouse_peak_force_kN(0, 0.5, 11.2, 10), Error);
 }
@@ -38,7 +39,8 @@ TEST(AlphaFit, NoisyDataGivesResidualsAndClosePrameters) {
   const double a = 1.3, b = 0.5, c = 0.6;
   std::vector<double> t, y;
   const double noise[] = {0.004, -0.003, 0.002, -0.004, 0.001, 0.003, -0.002, 0.0, -0.001, 0.002};
-  for (int k = 0; k < 10; ++k) t.push_back(1 + k % 5), y.push_back(a - b * std::pow(c, 1 + k % 5) + noise[k]);
+  for (int k = 0; k < 10; ++k)
+    t.push_back(1 + k % 5), y.push_back(a - b * std::pow(c, 1 + k % 5) + noise[k]);
   const AlphaFit f = fit_alpha(t, y);
   EXPECT_NEAR(f.a, a, 0.03);
   EXPECT_NEAR(f.c, c, 0.1);

@@ -168,9 +168,8 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   if (c.run.time_step > 0.0 && c.bed.source == "lattice") {
     const double crit = critical_time_step_estimate(c);
     if (c.run.time_step > kTimeStepSafety * crit && !c.run.force_time_step)
-      u.fail("time_step", "time step " + fmt(c.run.time_step) +
-                              " s is above the stability limit " + fmt(kTimeStepSafety * crit) +
-                              " s (0.3 x sqrt(m/k) = " + fmt(crit) +
+      u.fail("time_step", "time step " + fmt(c.run.time_step) + " s is above the stability limit " +
+                              fmt(kTimeStepSafety * crit) + " s (0.3 x sqrt(m/k) = " + fmt(crit) +
                               " s for the lightest grain against its stiffest contact); lower it, "
                               "or set run.force_time_step = true to run it anyway");
   }
@@ -190,7 +189,8 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
       if (other.name == spec.name) s->fail("name", "two series are called \"" + spec.name + "\"");
     c.series.push_back(spec);
   }
-  if (c.series.empty()) root.fail("series", "missing: at least one [[series]] with name and points");
+  if (c.series.empty())
+    root.fail("series", "missing: at least one [[series]] with name and points");
   return c;
 }
 
@@ -200,10 +200,9 @@ double critical_time_step_estimate(const ImpactCase& c) {
   const double r = c.bed.spec.rmin, R = c.rock.radius;
   const double m = c.bed.spec.density * 4.0 / 3.0 * M_PI * r * r * r;
   const ContactModel& k = c.contact;
-  const double kn = k.stiffness == "given"
-                        ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
-                        : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar,
-                                    M_PI * r * r * k.estar / (r + R)});
+  const double kn = k.stiffness == "given" ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
+                                           : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar,
+                                                       M_PI * r * r * k.estar / (r + R)});
   const double stiffest = std::max(kn, 2.5 * kn / k.kappa);
   return std::sqrt(m / stiffest);
 }

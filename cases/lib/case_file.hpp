@@ -13,9 +13,9 @@ namespace dem::cases {
 
 // The contact law of a stage, for the three materials: sand (0), walls (1), rock (2).
 struct ContactModel {
-  std::string stiffness = "deformability";  // "deformability" (PFC rule) or "given"
-  double estar = 30e6;                      // Pa (deformability)
-  double kappa = 10.0;                      // kn / ks
+  std::string stiffness = "deformability";       // "deformability" (PFC rule) or "given"
+  double estar = 30e6;                           // Pa (deformability)
+  double kappa = 10.0;                           // kn / ks
   double kn_sand = 0, kn_wall = 0, kn_rock = 0;  // N/m (given): sand-sand, sand-wall, sand-rock
   double friction = 0.5;
   std::string damping = "local";  // "local" (alpha on the sand) or "viscous" (dashpot ratio)
@@ -24,7 +24,7 @@ struct ContactModel {
 };
 
 struct BedCase {
-  std::string file;   // where it was read from
+  std::string file;  // where it was read from
   std::string name;
   BedSpec spec;
   std::string source = "lattice";  // "lattice" (settled here) or "data" (a LAMMPS data file)
@@ -34,23 +34,23 @@ struct BedCase {
   double time_step = 0.0;  // s; 0: 0.25 x the critical estimate
   ContactModel contact;
   double compaction_friction = 0.0;
-  double settle_damping = 0.7;      // local damping while settling
-  double compaction_time = 3.0;     // s, at most
-  double settle_time = 1.0;         // s, at most (with the real friction)
-  double ke_per_particle = 1e-6;    // J: settled when the mean kinetic energy is below this
-  std::string key() const;          // identifies the prepared state (spec and preparation)
+  double settle_damping = 0.7;    // local damping while settling
+  double compaction_time = 3.0;   // s, at most
+  double settle_time = 1.0;       // s, at most (with the real friction)
+  double ke_per_particle = 1e-6;  // J: settled when the mean kinetic energy is below this
+  std::string key() const;        // identifies the prepared state (spec and preparation)
 };
 
 struct RockSpec {
   double radius = 0.5;  // m
   double mass = 0.0;    // kg (0: from density)
   double density = 2187.0;
-  double gap = 0.005;   // m between the rock's lowest point and the first grain below it
+  double gap = 0.005;  // m between the rock's lowest point and the first grain below it
   double rock_mass() const;
 };
 
 struct RunSettings {
-  double time_step = 0.0;  // s; 0: 0.25 x the critical estimate
+  double time_step = 0.0;             // s; 0: 0.25 x the critical estimate
   std::vector<double> heights{50.0};  // m
   double max_time = 0.25;             // s after the first contact
   double rest_speed = 0.05;           // m/s: at rest below this ...
@@ -60,8 +60,8 @@ struct RunSettings {
   double output_interval = 1e-4;      // s between CSV rows
   std::string snapshots = "cut";      // "cut" (a slab through the impact point), "full", "none"
   int threads = 2;
-  double max_overlap = 0.5;           // instability guard: sand-sand overlap / radius
-  bool force_time_step = false;       // run a time step above the stability limit anyway
+  double max_overlap = 0.5;      // instability guard: sand-sand overlap / radius
+  bool force_time_step = false;  // run a time step above the stability limit anyway
 };
 
 struct SeriesSpec {

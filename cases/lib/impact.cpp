@@ -85,8 +85,8 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     if (std::isnan(r.penetration_50ms_m) && t >= 0.05) r.penetration_50ms_m = pen;
     if (std::isnan(r.penetration_100ms_m) && t >= 0.1) r.penetration_100ms_m = pen;
     if (t >= next_sample - 1e-12) {
-      samples.push_back({t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z,
-                         sim.sand_kinetic_energy()});
+      samples.push_back(
+          {t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z, sim.sand_kinetic_energy()});
       next_sample += c.run.output_interval;
     }
     // end criteria
@@ -98,7 +98,8 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
       still_since = -1;
     }
     std::string end;
-    if (still_since >= 0 && t - still_since >= c.run.rest_time) end = left ? "left the bed" : "rest";
+    if (still_since >= 0 && t - still_since >= c.run.rest_time)
+      end = left ? "left the bed" : "rest";
     if (t >= c.run.max_time) end = "max_time";
     if (ctx.progress) {
       const double wall = std::chrono::duration<double>(Clock::now() - w0).count();
@@ -125,8 +126,8 @@ void settle_after_impact(Simulation& sim, const ImpactContext& ctx) {
   const std::uint64_t chunk = 100;
   while (sim.time() - t0 < run.settle_time - 1e-12) {
     if (ctx.stop && ctx.stop->load()) throw Interrupted();
-    const auto left = std::uint64_t(std::ceil((run.settle_time - (sim.time() - t0)) /
-                                              sim.config().time_step - 1e-9));
+    const auto left = std::uint64_t(
+        std::ceil((run.settle_time - (sim.time() - t0)) / sim.config().time_step - 1e-9));
     sim.step(std::min(chunk, std::max<std::uint64_t>(left, 1)));
     if (run.settle_ke > 0.0 &&
         sim.sand_kinetic_energy() < run.settle_ke * double(sim.particle_count()))
@@ -139,8 +140,10 @@ std::string impact_result_toml(const ImpactResult& r) {
   m.precision(17);
   auto num = [&](const char* k, double v) {
     m << k << " = ";
-    if (std::isnan(v)) m << "nan";
-    else m << v;
+    if (std::isnan(v))
+      m << "nan";
+    else
+      m << v;
     m << "\n";
   };
   m << "kind = \"impact\"\nindex = " << r.index << "\n";
@@ -148,9 +151,11 @@ std::string impact_result_toml(const ImpactResult& r) {
   num("peak_force_kN", r.peak_force_kN), num("peak_force_magnitude_kN", r.peak_force_magnitude_kN);
   num("peak_time_s", r.peak_time_s), num("contact_duration_s", r.contact_duration_s);
   m << "duration_complete = " << (r.duration_complete ? "true" : "false") << "\n";
-  num("max_penetration_m", r.max_penetration_m), num("max_penetration_time_s", r.max_penetration_time_s);
+  num("max_penetration_m", r.max_penetration_m),
+      num("max_penetration_time_s", r.max_penetration_time_s);
   num("residual_penetration_m", r.residual_penetration_m);
-  num("penetration_50ms_m", r.penetration_50ms_m), num("penetration_100ms_m", r.penetration_100ms_m);
+  num("penetration_50ms_m", r.penetration_50ms_m),
+      num("penetration_100ms_m", r.penetration_100ms_m);
   m << "ended_by = \"" << r.ended_by << "\"\n";
   num("end_time_s", r.end_time_s), num("end_speed_m_s", r.end_speed_m_s);
   m << "steps = " << r.steps << "\n";
@@ -173,12 +178,15 @@ ImpactResult impact_result_from_toml(const std::string& text, const std::string&
   };
   r.index = int(t.integer("index", 0, 0, 1 << 30));
   r.x_m = num("x_m"), r.y_m = num("y_m"), r.height_m = num("height_m"), r.v0 = num("v0_m_s");
-  r.peak_force_kN = num("peak_force_kN"), r.peak_force_magnitude_kN = num("peak_force_magnitude_kN");
+  r.peak_force_kN = num("peak_force_kN"),
+  r.peak_force_magnitude_kN = num("peak_force_magnitude_kN");
   r.peak_time_s = num("peak_time_s"), r.contact_duration_s = num("contact_duration_s");
   r.duration_complete = t.boolean("duration_complete", true);
-  r.max_penetration_m = num("max_penetration_m"), r.max_penetration_time_s = num("max_penetration_time_s");
+  r.max_penetration_m = num("max_penetration_m"),
+  r.max_penetration_time_s = num("max_penetration_time_s");
   r.residual_penetration_m = num("residual_penetration_m");
-  r.penetration_50ms_m = num("penetration_50ms_m"), r.penetration_100ms_m = num("penetration_100ms_m");
+  r.penetration_50ms_m = num("penetration_50ms_m"),
+  r.penetration_100ms_m = num("penetration_100ms_m");
   r.ended_by = t.text("ended_by", "");
   r.end_time_s = num("end_time_s"), r.end_speed_m_s = num("end_speed_m_s");
   r.steps = std::uint64_t(t.integer("steps", 0, 0, 1ll << 62));

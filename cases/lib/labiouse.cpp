@@ -1,10 +1,9 @@
 #include "labiouse.hpp"
 
-#include <unsupported/Eigen/NonLinearOptimization>
-
 #include <Eigen/Dense>
 #include <cmath>
 #include <set>
+#include <unsupported/Eigen/NonLinearOptimization>
 
 #include "engine/errors.hpp"
 
@@ -16,7 +15,9 @@ double labiouse_peak_force_kN(double me, double radius, double weight, double he
   return 1.765 * std::pow(me, 0.4) * std::pow(radius, 0.2) * std::pow(weight * height, 0.6);
 }
 
-double AlphaFit::alpha(double t) const { return a - b * std::pow(c, t); }
+double AlphaFit::alpha(double t) const {
+  return a - b * std::pow(c, t);
+}
 
 namespace {
 
@@ -31,7 +32,8 @@ struct Residuals {
   int inputs() const { return 3; }
   int values() const { return int(t.size()); }
   int operator()(const Eigen::VectorXd& p, Eigen::VectorXd& r) const {
-    for (std::size_t i = 0; i < t.size(); ++i) r[Eigen::Index(i)] = p[0] - p[1] * std::pow(p[2], t[i]) - y[i];
+    for (std::size_t i = 0; i < t.size(); ++i)
+      r[Eigen::Index(i)] = p[0] - p[1] * std::pow(p[2], t[i]) - y[i];
     return 0;
   }
   int df(const Eigen::VectorXd& p, Eigen::MatrixXd& J) const {
@@ -46,13 +48,13 @@ struct Residuals {
 };
 
 // For a fixed c the model is linear in (a, b): the least-squares a, b and the residual norm.
-double linear_part(const std::vector<double>& t, const std::vector<double>& y, double c,
-                   double& a, double& b) {
+double linear_part(const std::vector<double>& t, const std::vector<double>& y, double c, double& a,
+                   double& b) {
   Eigen::MatrixXd A(t.size(), 2);
   Eigen::VectorXd Y(t.size());
   for (std::size_t i = 0; i < t.size(); ++i)
     A(Eigen::Index(i), 0) = 1.0, A(Eigen::Index(i), 1) = -std::pow(c, t[i]),
-                   Y[Eigen::Index(i)] = y[i];
+                       Y[Eigen::Index(i)] = y[i];
   const Eigen::Vector2d x = A.colPivHouseholderQr().solve(Y);
   a = x[0], b = x[1];
   return (A * x - Y).squaredNorm();
@@ -62,7 +64,8 @@ double linear_part(const std::vector<double>& t, const std::vector<double>& y, d
 
 AlphaFit fit_alpha(const std::vector<double>& t, const std::vector<double>& ratio) {
   if (t.size() != ratio.size()) throw Error("alpha fit: t and ratio differ in length");
-  if (t.size() < 3) throw Error("alpha fit: needs at least 3 points (got " + std::to_string(t.size()) + ")");
+  if (t.size() < 3)
+    throw Error("alpha fit: needs at least 3 points (got " + std::to_string(t.size()) + ")");
   std::set<double> distinct;
   for (std::size_t i = 0; i < t.size(); ++i) {
     if (!std::isfinite(t[i]) || !std::isfinite(ratio[i]))
@@ -70,8 +73,9 @@ AlphaFit fit_alpha(const std::vector<double>& t, const std::vector<double>& rati
     distinct.insert(t[i]);
   }
   if (distinct.size() < 3)
-    throw Error("alpha fit: needs at least 3 distinct impact numbers to determine a, b and c (got " +
-                std::to_string(distinct.size()) + ")");
+    throw Error(
+        "alpha fit: needs at least 3 distinct impact numbers to determine a, b and c (got " +
+        std::to_string(distinct.size()) + ")");
   // Start: the best c on a grid with (a, b) solved exactly, then Levenberg-Marquardt on all three.
   double best = INFINITY, c0 = 0.5, a0 = 1, b0 = 0;
   for (int k = 1; k < 200; ++k) {

@@ -9,9 +9,9 @@ namespace dem::cases {
 double labiouse_peak_force_kN(double me_kN_m2, double radius_m, double weight_kN, double height_m);
 
 struct AlphaFit {
-  double a = 0, b = 0, c = 0;        // alpha(t) = a - b c^t
-  std::vector<double> residuals;     // alpha(t_i) - ratio_i, in input order
-  double rms = 0, largest = 0;       // of the residuals
+  double a = 0, b = 0, c = 0;     // alpha(t) = a - b c^t
+  std::vector<double> residuals;  // alpha(t_i) - ratio_i, in input order
+  double rms = 0, largest = 0;    // of the residuals
   int iterations = 0;
   double alpha(double t) const;
 };

@@ -68,9 +68,9 @@ ContactTable contact_table(const ContactModel& m) {
   ContactTable t(kMaterials);
   const double beta = m.damping == "viscous" ? m.viscous_ratio : 0.0;
   auto law = [&](double kn) {
-    return m.stiffness == "given" ? PairParams::given(kn, kn / m.kappa, m.friction, beta, beta)
-                                  : PairParams::deformability(m.estar, m.kappa, m.friction, beta,
-                                                              beta);
+    return m.stiffness == "given"
+               ? PairParams::given(kn, kn / m.kappa, m.friction, beta, beta)
+               : PairParams::deformability(m.estar, m.kappa, m.friction, beta, beta);
   };
   t.set(kSand, kSand, law(m.kn_sand));
   t.set(kSand, kWall, law(m.kn_wall));
@@ -91,13 +91,13 @@ std::string bed_report_toml(const BedReport& r, const std::string& key) {
   std::ostringstream m;
   m.precision(17);
   m << "kind = \"prepared bed\"\nkey = " << toml::value<std::string>(key) << "\n"
-    << "particles = " << r.particles << "\nsurface_m = " << r.surface_m
-    << "\nporosity = ";
-  if (std::isnan(r.porosity)) m << "nan";
-  else m << r.porosity;
-  m << "\ncoordination = " << r.coordination
-    << "\nkinetic_energy_J = " << r.kinetic_energy << "\nsimulated_s = " << r.simulated_s
-    << "\nwall_s = " << r.wall_s << "\n";
+    << "particles = " << r.particles << "\nsurface_m = " << r.surface_m << "\nporosity = ";
+  if (std::isnan(r.porosity))
+    m << "nan";
+  else
+    m << r.porosity;
+  m << "\ncoordination = " << r.coordination << "\nkinetic_energy_J = " << r.kinetic_energy
+    << "\nsimulated_s = " << r.simulated_s << "\nwall_s = " << r.wall_s << "\n";
   return m.str();
 }
 
@@ -108,11 +108,14 @@ BedReport bed_report_from_toml(const std::string& text, const std::string& sourc
   if (t.text("kind", "") != "prepared bed")
     throw Error(source + ": not a prepared bed checkpoint (an impact-state checkpoint?)");
   BedReport r;
-  if (key) *key = t.text("key", "");
-  else t.text("key", "");
+  if (key)
+    *key = t.text("key", "");
+  else
+    t.text("key", "");
   r.particles = std::size_t(t.integer("particles", 0, 0, 1ll << 40));
   r.surface_m = t.number("surface_m", 0, -1e9, 1e9, "m");
-  if (const toml::node* n = doc.root.get("porosity"); n && n->is_floating_point() && std::isnan(*n->value<double>())) {
+  if (const toml::node* n = doc.root.get("porosity");
+      n && n->is_floating_point() && std::isnan(*n->value<double>())) {
     t.touch("porosity");
     r.porosity = NAN;
   } else {
@@ -142,7 +145,8 @@ void settle_until(Simulation& sim, double max_time, double ke_per_particle, doub
   const double t0 = sim.time();
   const auto w0 = Clock::now();
   const std::uint64_t steps0 = sim.steps();
-  const std::uint64_t chunk = std::max<std::uint64_t>(50, std::uint64_t(0.01 / sim.config().time_step));
+  const std::uint64_t chunk =
+      std::max<std::uint64_t>(50, std::uint64_t(0.01 / sim.config().time_step));
   double next_report = 0;
   while (sim.time() - t0 < max_time) {
     sim.step(chunk);
@@ -150,8 +154,9 @@ void settle_until(Simulation& sim, double max_time, double ke_per_particle, doub
     const double wall = std::chrono::duration<double>(Clock::now() - w0).count();
     if (progress && wall >= next_report) {
       char line[200];
-      std::snprintf(line, sizeof line, "%s: t = %.3f s, kinetic energy %.2e J per grain, %.0f steps/s",
-                    stage, sim.time() - t0, ke, double(sim.steps() - steps0) / std::max(wall, 1e-9));
+      std::snprintf(line, sizeof line,
+                    "%s: t = %.3f s, kinetic energy %.2e J per grain, %.0f steps/s", stage,
+                    sim.time() - t0, ke, double(sim.steps() - steps0) / std::max(wall, 1e-9));
       progress(line);
       next_report = wall + 2.0;
     }
@@ -231,8 +236,9 @@ PreparedBed load_or_prepare_bed(const BedCase& bed, int threads, const std::stri
     PreparedBed out;
     out.report = bed_report_from_toml(cp.metadata, path, &key);
     if (key != bed.key())
-      throw Error(path + ": this checkpoint was prepared from another bed specification; delete "
-                         "it or use another cache directory");
+      throw Error(path +
+                  ": this checkpoint was prepared from another bed specification; delete "
+                  "it or use another cache directory");
     out.state = std::move(cp.state);
     out.checkpoint = path;
     out.reused = true;
@@ -257,7 +263,8 @@ PreparedBed load_bed_file(const std::string& path, const BedCase& bed, int threa
     if (d.type == 1) rmax = std::max(rmax, 0.5 * d.diameter), top = std::max(top, d.position.z);
   if (rmax == 0) throw Error(path + ": no type-1 (sand) spheres");
   SimulationConfig c;
-  c.domain = {data.box.lower, {data.box.upper.x, data.box.upper.y, std::max(top, data.box.upper.z) + 0.01}};
+  c.domain = {data.box.lower,
+              {data.box.upper.x, data.box.upper.y, std::max(top, data.box.upper.z) + 0.01}};
   c.skin = 0.4 * rmax;
   c.body_skin = 2.0 * rmax;
   c.threads = threads;

@@ -16,12 +16,12 @@ inline constexpr int kSand = 0, kWall = 1, kRock = 2, kMaterials = 3;
 
 struct BedReport {
   std::size_t particles = 0;
-  double surface_m = 0;      // mean top surface (spec section 5), m above the floor
-  double porosity = 0;       // interior: 3 rmax from walls, floor and surface
-  double coordination = 0;   // mean sand-sand contacts per grain
-  double kinetic_energy = 0; // J, sand
-  double simulated_s = 0;    // preparation time simulated
-  double wall_s = 0;         // preparation wall time
+  double surface_m = 0;       // mean top surface (spec section 5), m above the floor
+  double porosity = 0;        // interior: 3 rmax from walls, floor and surface
+  double coordination = 0;    // mean sand-sand contacts per grain
+  double kinetic_energy = 0;  // J, sand
+  double simulated_s = 0;     // preparation time simulated
+  double wall_s = 0;          // preparation wall time
 };
 
 // Mean top surface: columns ~2 rmax wide, highest grain top in each, mean over the columns at

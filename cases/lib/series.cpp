@@ -1,13 +1,13 @@
 #include "series.hpp"
 
+#include <toml++/toml.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <sstream>
-
-#include <toml++/toml.h>
 
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
@@ -105,11 +105,11 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
   for (const auto& v : variants)
     if (v.bed.key() != first.bed.key())
       throw Error(first.file + ": a sweep may not change the bed (bed.* or preparation.* keys)");
-  PreparedBed bed = o.bed_file.empty()
-                        ? load_or_prepare_bed(first.bed, res.threads,
-                                              o.cache_dir.empty() ? default_cache_dir() : o.cache_dir,
-                                              say)
-                        : load_bed_file(o.bed_file, first.bed, res.threads);
+  PreparedBed bed =
+      o.bed_file.empty()
+          ? load_or_prepare_bed(first.bed, res.threads,
+                                o.cache_dir.empty() ? default_cache_dir() : o.cache_dir, say)
+          : load_bed_file(o.bed_file, first.bed, res.threads);
   const std::string bed_identity =
       o.bed_file.empty() ? first.bed.key() : "file:" + hex(fnv1a64(read_file(o.bed_file)));
   say(std::string(bed.reused ? "bed: reused " : "bed: prepared ") + bed.checkpoint + " (" +
@@ -286,9 +286,12 @@ std::string summary_json(const CaseResult& r) {
   if (std::isfinite(r.bed.porosity)) bed.insert("porosity", r.bed.porosity);  // else: too small
   root.insert("bed", std::move(bed));
   auto contact = [](const ContactModel& m) {
-    toml::table t{{"stiffness", m.stiffness}, {"kappa", m.kappa}, {"friction", m.friction},
+    toml::table t{{"stiffness", m.stiffness},
+                  {"kappa", m.kappa},
+                  {"friction", m.friction},
                   {"damping", m.damping}};
-    if (m.stiffness == "deformability") t.insert("estar_Pa", m.estar);
+    if (m.stiffness == "deformability")
+      t.insert("estar_Pa", m.estar);
     else
       t.insert("kn_sand_N_m", m.kn_sand), t.insert("kn_wall_N_m", m.kn_wall),
           t.insert("kn_rock_N_m", m.kn_rock);
@@ -325,7 +328,9 @@ std::string summary_json(const CaseResult& r) {
         t.insert("penetration_100ms_m", i.penetration_100ms_m);
       impacts.push_back(std::move(t));
     }
-    toml::table st{{"name", s.name}, {"height_m", s.height_m}, {"dir", s.dir},
+    toml::table st{{"name", s.name},
+                   {"height_m", s.height_m},
+                   {"dir", s.dir},
                    {"impacts", std::move(impacts)}};
     if (!s.variant.empty()) {
       st.insert("variant", s.variant);
@@ -354,8 +359,8 @@ std::string make_figures(const std::string& out_dir, const std::string& mode, bo
   const int rc = std::system(cmd.c_str());
   if (rc != 0)
     return "figures: not made (python3 with matplotlib is needed: apt-get install "
-           "python3-matplotlib; then run " + python + " " + script + " " + out_dir + " " + mode +
-           ")";
+           "python3-matplotlib; then run " +
+           python + " " + script + " " + out_dir + " " + mode + ")";
   return "figures: written by " + script;
 }
 

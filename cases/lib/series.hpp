@@ -16,10 +16,10 @@ namespace dem::cases {
 
 struct RunOptions {
   std::string out_dir = "results";
-  std::string bed_file;    // a checkpoint or LAMMPS data file instead of the case's bed
-  std::string cache_dir;   // prepared beds (default: $DEM_CACHE or ./dem-cache)
-  std::string store_dir;   // finished impacts (default: <out_dir>/impacts)
-  int threads = 0;         // 0: the case's
+  std::string bed_file;   // a checkpoint or LAMMPS data file instead of the case's bed
+  std::string cache_dir;  // prepared beds (default: $DEM_CACHE or ./dem-cache)
+  std::string store_dir;  // finished impacts (default: <out_dir>/impacts)
+  int threads = 0;        // 0: the case's
   bool quiet = false;
   bool plots = true;
   const std::atomic<bool>* stop = nullptr;

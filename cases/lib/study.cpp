@@ -13,6 +13,7 @@
 #include "engine/errors.hpp"
 #include "engine/files.hpp"
 #include "labiouse.hpp"
+#include "plate.hpp"
 #include "series.hpp"
 #include "toml_reader.hpp"
 
@@ -50,7 +51,7 @@ std::string run_study(const StudyOptions& o) {
   std::vector<std::string> files;
   {
     const toml::node* n = doc.root.get("cases");
-    root.text("cases", "");  // placeholder read below
+    root.touch("cases");
     if (!n || !n->is_array() || n->as_array()->empty())
       root.fail("cases", "expected a list of case files");
     for (const auto& e : *n->as_array()) {
@@ -62,6 +63,7 @@ std::string run_study(const StudyOptions& o) {
   const std::string lab_case = lab.text("case", "");
   const std::string lab_series = lab.text("series", "centre");
   const double me = lab.number("me", 5200.0, 0.0, 1e9, "kN/m^2", true);
+  const bool plate_test = lab.boolean("plate_bearing", false);
   TableReader& pos = root.table("positions");
   const std::string pos_case = pos.text("case", "");
   root.finish();
@@ -81,7 +83,8 @@ std::string run_study(const StudyOptions& o) {
     ro.threads = o.threads;
     ro.quiet = o.quiet;
     ro.stop = o.stop;
-    if (!o.quiet) std::fprintf(stderr, "study %s: case %s\n", name.c_str(), variants.front().name.c_str());
+    if (!o.quiet)
+      std::fprintf(stderr, "study %s: case %s\n", name.c_str(), variants.front().name.c_str());
     results.push_back(run_case(variants, ro));
     if (o.figures) {
       const std::string msg = make_figures(ro.out_dir, "run", true);
@@ -102,7 +105,8 @@ std::string run_study(const StudyOptions& o) {
   md << "# Study `" << name << "`\n\n";
   md << "Produced by `dem study " << o.dir << "` (dem " << DEM_VERSION_STRING
      << "). Every number below was computed by this run or read back from its stored impacts.\n\n";
-  md << "## Cases\n\n| case | grains | porosity | depth (m) | coordination | dt (s) | impacts run | reused | wall (s) |\n|---|---|---|---|---|---|---|---|---|\n";
+  md << "## Cases\n\n| case | grains | porosity | depth (m) | coordination | dt (s) | impacts run "
+        "| reused | wall (s) |\n|---|---|---|---|---|---|---|---|---|\n";
   double total_wall = 0;
   for (const auto& r : results) {
     md << "| " << r.name << " | " << r.bed.particles << " | " << f1(r.bed.porosity, 4) << " | "
@@ -114,7 +118,10 @@ std::string run_study(const StudyOptions& o) {
 
   // Per case: the impacts, and how each ended.
   for (const auto& r : results) {
-    md << "\n## " << r.name << ": every impact\n\n| series | H (m) | impact | peak F (kN) | t_peak (ms) | duration (ms) | max pen. (m) | residual (m) | ended by | rock speed then (m/s) |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    md << "\n## " << r.name
+       << ": every impact\n\n| series | H (m) | impact | peak F (kN) | t_peak (ms) | duration (ms) "
+          "| max pen. (m) | residual (m) | ended by | rock speed then (m/s) "
+          "|\n|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& s : r.series)
       for (const auto& i : s.impacts)
         md << "| " << s.name << (s.variant.empty() ? "" : " (" + s.variant + ")") << " | "
@@ -126,18 +133,40 @@ std::string run_study(const StudyOptions& o) {
     md << "\nFigures: ";
     for (const auto& s : r.series)
       md << "[force " << s.dir << "](" << r.name << "/figures/force_" << s.dir << ".png), ";
-    md << "[peak force vs impact](" << r.name << "/figures/peak_force_vs_impact.png), [peak penetration vs impact]("
-       << r.name << "/figures/peak_penetration_vs_impact.png). ParaView: `" << r.name
+    md << "[peak force vs impact](" << r.name
+       << "/figures/peak_force_vs_impact.png), [peak penetration vs impact](" << r.name
+       << "/figures/peak_penetration_vs_impact.png). ParaView: `" << r.name
        << "/<series>/snapshots.pvd`.\n";
   }
 
-  // Labiouse and alpha(t).
+  // Labiouse and alpha(t), with the M_E of the paper and (optionally) the one measured on the bed.
   if (const CaseResult* lr = result_of(lab_case)) {
     const RockSpec& rock = lr->variants.front().rock;
+    PlateTestResult plate;
+    bool plate_done = false;
+    std::string md_plate_error;
+    if (plate_test) {
+      const ImpactCase& c = lr->variants.front();
+      const PreparedBed bed =
+          load_or_prepare_bed(c.bed, o.threads > 0 ? o.threads : c.run.threads,
+                              o.cache_dir.empty() ? default_cache_dir() : o.cache_dir, nullptr);
+      const Box& dom = bed.state.config.domain;
+      auto say = [&](const std::string& l) {
+        if (!o.quiet) std::fprintf(stderr, "  %s\n", l.c_str());
+      };
+      try {
+        plate = plate_bearing_test(bed.state, c.contact, 0.5 * (dom.lower.x + dom.upper.x),
+                                   0.5 * (dom.lower.y + dom.upper.y), PlateTestSpec{},
+                                   o.threads > 0 ? o.threads : c.run.threads, say);
+        plate_done = true;
+      } catch (const Error& e) {  // the study's results stand without it
+        md_plate_error = e.what();
+      }
+    }
     const double W = rock.rock_mass() * kG / 1e3;
     md << "\n## Labiouse formula and the multi-impact coefficient\n\n";
-    md << "P_max = 1.765 M_E^0.4 R^0.2 (W H)^0.6 with M_E = " << me << " kN/m^2, R = " << rock.radius
-       << " m, W = " << f1(W, 2) << " kN.\n\n";
+    md << "P_max = 1.765 M_E^0.4 R^0.2 (W H)^0.6 with M_E = " << me
+       << " kN/m^2, R = " << rock.radius << " m, W = " << f1(W, 2) << " kN.\n\n";
     std::vector<double> ts, ratios;
     toml::table sim_by_t, ratios_by_h;
     toml::array formula;
@@ -159,7 +188,15 @@ std::string run_study(const StudyOptions& o) {
       ratios_by_h.insert(f1(h, 0), rr);
       formula.push_back(toml::array{h, labiouse_peak_force_kN(me, rock.radius, W, h)});
     }
-    js.insert("labiouse", toml::table{{"me", me}, {"simulated", sim_by_t}, {"formula", formula}});
+    toml::table lab_js{{"me", me}, {"simulated", sim_by_t}, {"formula", formula}};
+    if (plate_done) {
+      toml::array fm;
+      for (double h : heights)
+        fm.push_back(toml::array{h, labiouse_peak_force_kN(plate.me_kN_m2, rock.radius, W, h)});
+      lab_js.insert("formula_measured", fm);
+      lab_js.insert("me_measured", plate.me_kN_m2);
+    }
+    js.insert("labiouse", lab_js);
     AlphaFit fit;
     bool fitted = false;
     try {
@@ -169,14 +206,18 @@ std::string run_study(const StudyOptions& o) {
       md << "The alpha(t) fit was not possible: " << e.what() << "\n\n";
     }
     if (fitted) {
-      js.insert("alpha_fit", toml::table{{"a", fit.a}, {"b", fit.b}, {"c", fit.c},
-                                         {"t_max", double(nt)}, {"ratios", ratios_by_h}});
+      js.insert("alpha_fit", toml::table{{"a", fit.a},
+                                         {"b", fit.b},
+                                         {"c", fit.c},
+                                         {"t_max", double(nt)},
+                                         {"ratios", ratios_by_h}});
       md << "Least-squares fit (Levenberg-Marquardt) of alpha(t) = a - b c^t to the " << ts.size()
          << " ratios P_t / P_1 of all heights: **a = " << f1(fit.a, 4) << ", b = " << f1(fit.b, 4)
          << ", c = " << f1(fit.c, 4) << "**; alpha(1) = " << f1(fit.alpha(1), 4)
          << "; residuals: rms " << f1(fit.rms, 4) << ", largest " << f1(fit.largest, 4) << ".\n\n";
     }
-    md << "| H (m) | impact t | simulated P_t (kN) | P_t / P_1 | alpha(t) fit | Labiouse alpha(t) P_max (kN) | error vs simulation |\n|---|---|---|---|---|---|---|\n";
+    md << "| H (m) | impact t | simulated P_t (kN) | P_t / P_1 | alpha(t) fit | Labiouse alpha(t) "
+          "P_max (kN) | error vs simulation |\n|---|---|---|---|---|---|---|\n";
     double worst = 0;
     for (double h : heights) {
       const SeriesResult* s = find_series(*lr, lab_series, h);
@@ -193,15 +234,40 @@ std::string run_study(const StudyOptions& o) {
       }
     }
     md << "\nLargest error of the formula (with the fitted alpha) against the simulation: **"
-       << f1(worst, 1) << " %**. Figures: [Labiouse](figures/labiouse.png), [alpha fit](figures/alpha_fit.png).\n";
-    md << "\nM_E measured on the prepared bed (a virtual plate bearing test) is not available in "
-          "this version: the formula uses the paper's M_E only.\n";
+       << f1(worst, 1)
+       << " %**. Figures: [Labiouse](figures/labiouse.png), [alpha fit](figures/alpha_fit.png).\n";
+    if (!md_plate_error.empty())
+      md << "\nThe plate bearing test failed: " << md_plate_error << "\n";
+    if (plate_done) {
+      const PlateTestSpec ps;
+      md << "\n### M_E of the impacted bed: a virtual plate bearing test\n\nA rigid plate of "
+         << ps.diameter << " m pushed into the centre of the prepared bed under load control "
+         << "(servo), each load step held until the settlement stopped; M_E = D dp/ds between "
+         << ps.me_from << " and " << ps.me_to << " kN/m^2 (SN 670 317). Local damping "
+         << ps.damping
+         << " during the test (quasi-static).\n\n| load (kN/m^2) | settlement (mm) |\n|---|---|\n";
+      for (const auto& [p, s] : plate.curve) md << "| " << p << " | " << f1(1e3 * s, 2) << " |\n";
+      md << "\n**M_E measured = " << f1(plate.me_kN_m2, 0) << " kN/m^2** (paper: " << me << ")"
+         << (plate.converged ? "" : "; not every load step was held within the tolerance") << "; "
+         << f1(plate.simulated_s, 2) << " s simulated, " << f1(plate.wall_s, 0) << " s wall.\n\n"
+         << "| H (m) | simulated P_1 (kN) | Labiouse, paper M_E (kN) | Labiouse, measured M_E (kN) "
+            "|\n|---|---|---|---|\n";
+      for (double h : heights) {
+        const SeriesResult* s = find_series(*lr, lab_series, h);
+        if (!s || s->impacts.empty()) continue;
+        md << "| " << h << " | " << f1(s->impacts.front().peak_force_kN) << " | "
+           << f1(labiouse_peak_force_kN(me, rock.radius, W, h)) << " | "
+           << f1(labiouse_peak_force_kN(plate.me_kN_m2, rock.radius, W, h)) << " |\n";
+      }
+    }
   }
 
   // Impact positions: "X single" against the second impact of "X after O".
   if (const CaseResult* pr = result_of(pos_case)) {
-    md << "\n## Impact position\n\nSingle impact at the point against an impact at the point after one at O (second impact of the pair). Difference = (after - single) / single.\n\n";
-    md << "| point | offset (m) | H (m) | peak F single (kN) | after O (kN) | diff | max pen. single (m) | after O (m) | diff |\n|---|---|---|---|---|---|---|---|---|\n";
+    md << "\n## Impact position\n\nSingle impact at the point against an impact at the point after "
+          "one at O (second impact of the pair). Difference = (after - single) / single.\n\n";
+    md << "| point | offset (m) | H (m) | peak F single (kN) | after O (kN) | diff | max pen. "
+          "single (m) | after O (m) | diff |\n|---|---|---|---|---|---|---|---|---|\n";
     toml::table by_h;
     std::map<double, double> worst_by_offset;  // largest |diff| over heights and both measures
     for (double h : pr->variants.front().run.heights) {
@@ -224,9 +290,10 @@ std::string run_study(const StudyOptions& o) {
         const double df = 100.0 * (b.peak_force_kN - a.peak_force_kN) / a.peak_force_kN;
         const double dp = 100.0 * (b.max_penetration_m - a.max_penetration_m) / a.max_penetration_m;
         worst_by_offset[offset] = std::max({worst_by_offset[offset], std::abs(df), std::abs(dp)});
-        md << "| " << label << " | " << offset << " | " << h << " | " << f1(a.peak_force_kN) << " | "
-           << f1(b.peak_force_kN) << " | " << f1(df, 1) << " % | " << f1(a.max_penetration_m, 3)
-           << " | " << f1(b.max_penetration_m, 3) << " | " << f1(dp, 1) << " % |\n";
+        md << "| " << label << " | " << offset << " | " << h << " | " << f1(a.peak_force_kN)
+           << " | " << f1(b.peak_force_kN) << " | " << f1(df, 1) << " % | "
+           << f1(a.max_penetration_m, 3) << " | " << f1(b.max_penetration_m, 3) << " | "
+           << f1(dp, 1) << " % |\n";
         rows.push_back(toml::table{{"offset_m", offset},
                                    {"force_single", a.peak_force_kN},
                                    {"force_after", b.peak_force_kN},
@@ -238,24 +305,30 @@ std::string run_study(const StudyOptions& o) {
     js.insert("positions", toml::table{{"by_height", by_h}});
     double beyond = NAN;  // the smallest offset from which on every difference stays small
     for (auto it = worst_by_offset.rbegin(); it != worst_by_offset.rend(); ++it) {
-      if (it->second < kMattersPercent) beyond = it->first;
-      else break;
+      if (it->second < kMattersPercent)
+        beyond = it->first;
+      else
+        break;
     }
     md << "\nOffset beyond which the first (centre) impact no longer matters (every difference in "
           "peak force and penetration below "
        << kMattersPercent << " % at every height, for that offset and all larger ones): **"
        << (std::isfinite(beyond) ? f1(beyond, 2) + " m" : std::string("none of the offsets run"))
-       << "**. Figures: [force](figures/positions_force.png), [penetration](figures/positions_penetration.png).\n";
+       << "**. Figures: [force](figures/positions_force.png), "
+          "[penetration](figures/positions_penetration.png).\n";
   }
 
   // Sensitivity to swept parameters.
   for (const auto& r : results) {
     if (r.variants.size() < 2) continue;
-    md << "\n## Sensitivity (" << r.name << ")\n\nFirst impact of each series, for each combination of the swept values.\n\n| variant | series | H (m) | peak F (kN) | max pen. (m) |\n|---|---|---|---|---|\n";
+    md << "\n## Sensitivity (" << r.name
+       << ")\n\nFirst impact of each series, for each combination of the swept values.\n\n| "
+          "variant | series | H (m) | peak F (kN) | max pen. (m) |\n|---|---|---|---|---|\n";
     for (const auto& s : r.series)
       if (!s.impacts.empty())
         md << "| " << s.variant << " | " << s.name << " | " << s.height_m << " | "
-           << f1(s.impacts.front().peak_force_kN) << " | " << f1(s.impacts.front().max_penetration_m, 3) << " |\n";
+           << f1(s.impacts.front().peak_force_kN) << " | "
+           << f1(s.impacts.front().max_penetration_m, 3) << " |\n";
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   md << "\n## Timing\n\nStudy wall time " << f1(wall) << " s (cases: " << f1(total_wall)

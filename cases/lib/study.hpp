@@ -10,12 +10,12 @@
 namespace dem::cases {
 
 struct StudyOptions {
-  std::string dir;              // holds study.toml
-  std::string out_dir;          // default results/<study name>
+  std::string dir;      // holds study.toml
+  std::string out_dir;  // default results/<study name>
   std::string cache_dir;
   int threads = 0;
   bool quiet = false, figures = true;
-  std::vector<std::string> set; // applied to every case
+  std::vector<std::string> set;  // applied to every case
   const std::atomic<bool>* stop = nullptr;
 };
 

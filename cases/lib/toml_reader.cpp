@@ -16,13 +16,20 @@ std::string located(const std::string& file, const toml::source_region& r) {
 }
 std::string describe(const toml::node& n) {
   switch (n.type()) {
-    case toml::node_type::string: return "a string";
-    case toml::node_type::integer: return "an integer";
-    case toml::node_type::floating_point: return "a number";
-    case toml::node_type::boolean: return "a boolean";
-    case toml::node_type::array: return "an array";
-    case toml::node_type::table: return "a table";
-    default: return "a date or time";
+    case toml::node_type::string:
+      return "a string";
+    case toml::node_type::integer:
+      return "an integer";
+    case toml::node_type::floating_point:
+      return "a number";
+    case toml::node_type::boolean:
+      return "a boolean";
+    case toml::node_type::array:
+      return "an array";
+    case toml::node_type::table:
+      return "a table";
+    default:
+      return "a date or time";
   }
 }
 std::string format_number(double v) {
@@ -113,7 +120,9 @@ void TableReader::fail(const std::string& key, const std::string& what) const {
   throw Error(where(key) + ": " + what);
 }
 
-bool TableReader::has(const std::string& key) const { return table_.get(key) != nullptr; }
+bool TableReader::has(const std::string& key) const {
+  return table_.get(key) != nullptr;
+}
 
 const toml::node* TableReader::get(const std::string& key) {
   used_.insert(key);
@@ -138,8 +147,8 @@ double TableReader::number(const std::string& key, double fallback, double lo, d
   return v;
 }
 
-double TableReader::required_number(const std::string& key, double lo, double hi,
-                                    const char* unit, bool lo_open) {
+double TableReader::required_number(const std::string& key, double lo, double hi, const char* unit,
+                                    bool lo_open) {
   if (!has(key)) {
     used_.insert(key);
     throw Error(located(doc_.file, table_.source()) + ": missing required key '" +
@@ -220,7 +229,8 @@ std::vector<std::vector<double>> TableReader::points(const std::string& key, std
   std::vector<std::vector<double>> out;
   for (const toml::node& e : *a) {
     const toml::array* p = e.as_array();
-    if (!p || p->size() != dims) fail(key, "every point must be a list of " + std::to_string(dims) + " numbers");
+    if (!p || p->size() != dims)
+      fail(key, "every point must be a list of " + std::to_string(dims) + " numbers");
     std::vector<double> q;
     for (const toml::node& c : *p) {
       if (auto i = c.value_exact<std::int64_t>())
@@ -258,7 +268,8 @@ std::vector<TableReader*> TableReader::array_of_tables(const std::string& key) {
   for (const toml::node& e : *a) {
     if (!e.is_table()) fail(key, "expected an array of tables ([[" + key + "]])");
     children_.push_back(std::make_unique<TableReader>(
-        doc_, *e.as_table(), (prefix_.empty() ? key : prefix_ + "." + key) + "[" + std::to_string(k++) + "]"));
+        doc_, *e.as_table(),
+        (prefix_.empty() ? key : prefix_ + "." + key) + "[" + std::to_string(k++) + "]"));
     out.push_back(children_.back().get());
   }
   return out;

@@ -4,8 +4,8 @@
 // Values given on the command line (--set key=value) are merged in first and named as such.
 #include <toml++/toml.h>
 
-#include <memory>
 #include <map>
+#include <memory>
 #include <set>
 #include <string>
 #include <vector>
@@ -36,8 +36,8 @@ class TableReader {
 
   bool has(const std::string& key) const;
   void touch(const std::string& key) { used_.insert(key); }  // read by other means
-  double number(const std::string& key, double fallback, double lo, double hi,
-                const char* unit, bool lo_open = false);
+  double number(const std::string& key, double fallback, double lo, double hi, const char* unit,
+                bool lo_open = false);
   double required_number(const std::string& key, double lo, double hi, const char* unit,
                          bool lo_open = false);
   std::int64_t integer(const std::string& key, std::int64_t fallback, std::int64_t lo,

@@ -61,7 +61,8 @@ std::string vtp_snapshot(const Simulation& sim, const std::vector<double>& z0_by
   for (const auto& p : pts) std::snprintf(line, sizeof line, "%d\n", p.type), o += line;
   o += "</DataArray>\n</PointData>\n<Verts>\n<DataArray type=\"Int64\" Name=\"connectivity\" "
        "format=\"ascii\">\n";
-  for (std::size_t k = 0; k < pts.size(); ++k) std::snprintf(line, sizeof line, "%zu\n", k), o += line;
+  for (std::size_t k = 0; k < pts.size(); ++k)
+    std::snprintf(line, sizeof line, "%zu\n", k), o += line;
   o += "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
   for (std::size_t k = 0; k < pts.size(); ++k)
     std::snprintf(line, sizeof line, "%zu\n", k + 1), o += line;
@@ -86,8 +87,8 @@ std::string pvd_collection(const std::vector<std::pair<double, std::string>>& fi
       "byte_order=\"LittleEndian\">\n<Collection>\n";
   char line[512];
   for (const auto& [t, f] : files) {
-    std::snprintf(line, sizeof line, "<DataSet timestep=\"%g\" group=\"\" part=\"0\" file=\"%s\"/>\n",
-                  t, f.c_str());
+    std::snprintf(line, sizeof line,
+                  "<DataSet timestep=\"%g\" group=\"\" part=\"0\" file=\"%s\"/>\n", t, f.c_str());
     o += line;
   }
   return o + "</Collection>\n</VTKFile>\n";

@@ -9,7 +9,7 @@
 namespace dem::cases {
 
 struct SnapshotSelection {
-  bool cut = true;        // only a vertical slab through the impact point ...
+  bool cut = true;               // only a vertical slab through the impact point ...
   double y = 0, half_width = 0;  // ... |y - y0| < half_width
 };
 

@@ -1,0 +1,39 @@
+#pragma once
+// A virtual plate bearing test (beyond the paper): a rigid circular plate (0.3 m) is pushed into
+// the prepared bed's surface under load control, in load steps each held until the settlement
+// has stopped, and the modulus M_E follows from the settlement increment between two load
+// levels, M_E = D dp / ds (Swiss SN 670 317, the M_E of the Labiouse formula), so the formula
+// can use the M_E of the very bed that is impacted.
+#include <array>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "case_file.hpp"
+#include "engine/state.hpp"
+
+namespace dem::cases {
+
+struct PlateTestSpec {
+  double diameter = 0.3;                                        // m
+  std::vector<double> loads_kN_m2{10, 50, 100, 150, 200, 250};  // the first one seats the plate
+  double me_from = 150, me_to = 250;  // kN/m^2: the load interval M_E is taken over
+  double max_speed = 0.05;            // m/s: the servo's largest plate speed
+  double tolerance = 0.05;     // the load is held when within this fraction of the target ...
+  double hold_time = 0.05;     // s ... continuously for this long (settlement at rest)
+  double max_step_time = 0.6;  // s per load step at most
+  double damping = 0.2;        // local damping during the test (quasi-static; statics unaffected)
+};
+
+struct PlateTestResult {
+  std::vector<std::array<double, 2>> curve;  // (pressure kN/m^2, settlement m) at each held step
+  double me_kN_m2 = 0;
+  bool converged = true;  // every step held within the tolerance
+  double simulated_s = 0, wall_s = 0;
+};
+
+PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactModel& model, double x,
+                                   double y, const PlateTestSpec& spec, int threads,
+                                   const std::function<void(const std::string&)>& progress);
+
+}  // namespace dem::cases
