@@ -96,6 +96,7 @@ void put_config(Writer& w, const SimulationConfig& c) {
                    c.time_step_safety, c.max_overlap_fraction})
     w.put(v);
   w.put<std::uint8_t>(c.allow_unstable_time_step);
+  w.put<std::uint8_t>(c.stop_outside_domain);
   w.put<std::int32_t>(c.threads);
   w.put<std::uint8_t>(std::uint8_t(c.kernel));
   w.put<std::uint8_t>(std::uint8_t(c.ordering));
@@ -103,13 +104,14 @@ void put_config(Writer& w, const SimulationConfig& c) {
   w.put<std::uint64_t>(c.particle_block), w.put<std::uint64_t>(c.pair_block);
 }
 
-SimulationConfig get_config(Reader& r) {
+SimulationConfig get_config(Reader& r, std::uint32_t version) {
   SimulationConfig c;
   c.domain.lower = get_vec3(r), c.domain.upper = get_vec3(r), c.gravity = get_vec3(r);
   for (double* v : {&c.time_step, &c.skin, &c.inner_skin, &c.body_skin, &c.local_damping,
                     &c.time_step_safety, &c.max_overlap_fraction})
     *v = r.get<double>();
   c.allow_unstable_time_step = r.get<std::uint8_t>() != 0;
+  if (version >= 2) c.stop_outside_domain = r.get<std::uint8_t>() != 0;
   c.threads = r.get<std::int32_t>();
   const auto kernel = r.get<std::uint8_t>(), ordering = r.get<std::uint8_t>();
   if (kernel > std::uint8_t(KernelKind::packed)) r.fail("unknown kernel kind");
@@ -234,7 +236,7 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   r.section("the metadata");
   cp.metadata = r.get_string();
   r.section("the configuration");
-  st.config = get_config(r);
+  st.config = get_config(r, version);
   r.section("the contact table");
   const int nm = r.get<std::int32_t>();
   if (nm != st.config.materials) r.fail("contact table size does not match the materials");

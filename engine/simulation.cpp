@@ -837,6 +837,7 @@ void Simulation::gather_kick(bool kick) {
   block_max_overlap_.assign(block_first_bad_.size(), {0.0, kNone});
   const Box& dom = config_.domain;
   const double margin = 2.0 * max_sand_radius_;
+  const bool guard_domain = config_.stop_outside_domain;
   for_blocks(
       s.size(), config_.particle_block, [&](std::size_t blk, std::size_t p0, std::size_t p1) {
         std::size_t first_bad = kNone, first_out = kNone;
@@ -883,7 +884,7 @@ void Simulation::gather_kick(bool kick) {
           const bool out = s.x[p] < dom.lower.x - margin || s.x[p] > dom.upper.x + margin ||
                            s.y[p] < dom.lower.y - margin || s.y[p] > dom.upper.y + margin ||
                            s.z[p] < dom.lower.z - margin;
-          if (out && first_out == kNone) first_out = p;
+          if (out && guard_domain && first_out == kNone) first_out = p;
         }
         block_first_bad_[blk] = first_bad;
         block_first_out_[blk] = first_out;

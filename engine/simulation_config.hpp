@@ -26,6 +26,7 @@ struct SimulationConfig {
   // Instability guard: a run stops when a sand-sand overlap exceeds this fraction of a grain's
   // radius, or a grain leaves the domain through its floor or sides (the top is open).
   double max_overlap_fraction = 0.5;
+  bool stop_outside_domain = true;  // false: grains beyond the floor or sides are allowed (clamped)
   int threads = 1;
   KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;

@@ -35,6 +35,8 @@ TEST_P(BroadPhase, EqualsBruteForceWhileParticlesMove) {
   std::mt19937_64 rng(GetParam());
   const double rmin = 0.01, rmax = 0.02;
   SimulationConfig c;
+  c.stop_outside_domain = false;  // grains beyond the box are part of the test
+  c.max_overlap_fraction = 1e9;   // so are deep overlaps
   c.domain = {{0, 0, 0}, {0.6, 0.5, 0.4}};
   c.gravity = {0, 0, -9.8};
   c.time_step = 1e-4;
@@ -68,6 +70,8 @@ INSTANTIATE_TEST_SUITE_P(Seeds, BroadPhase, ::testing::Values(1u, 2u, 3u, 4u));
 
 TEST(BroadPhase, LargeBodyDoesNotInflateTheCells) {
   SimulationConfig c;
+  c.stop_outside_domain = false;  // grains beyond the box are part of the test
+  c.max_overlap_fraction = 1e9;   // so are deep overlaps
   c.domain = {{0, 0, 0}, {1, 1, 1}};
   c.time_step = 1e-4;
   Simulation sim(c);
@@ -90,6 +94,8 @@ TEST(BroadPhase, BodyHundredTimesAGrainFindsEveryTouchingGrain) {
   // The upper size ratio: a sphere 100x the largest grain resting in a layer of grains.
   const double r = 0.01, R = 100 * r;
   SimulationConfig c;
+  c.stop_outside_domain = false;  // grains beyond the box are part of the test
+  c.max_overlap_fraction = 1e9;   // so are deep overlaps
   c.domain = {{-1.5, -1.5, 0}, {1.5, 1.5, 0.2}};
   c.time_step = 1e-4;
   c.skin = 0.003;

@@ -178,6 +178,23 @@ TEST(CaseLayer, SameSummaryTwiceAndForOneAndTwoThreads) {
   EXPECT_EQ(ra, results_of(c));
 }
 
+TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
+  const fs::path out = scratch("study");
+  std::string log;
+  ASSERT_EQ(run("study " + kCases + "/tiny_study --quiet --cache " + cache().string() + " --out " +
+                    out.string(), &log), 0) << log;
+  const std::string report = read_file((out / "report.md").string());
+  for (const char* part : {"## Labiouse formula", "Least-squares fit", "a = ", "| H (m) | impact t |",
+                           "Largest error of the formula", "ended by"})
+    EXPECT_NE(report.find(part), std::string::npos) << part << "\n" << report;
+  if (python_has("matplotlib")) {
+    for (const char* png : {"figures/labiouse.png", "figures/alpha_fit.png"}) {
+      const std::string b = read_file((out / png).string());
+      EXPECT_EQ(b.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << png;
+    }
+  }
+}
+
 pid_t spawn(const std::string& args) {
   const pid_t pid = ::fork();
   if (pid == 0) {
