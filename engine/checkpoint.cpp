@@ -111,7 +111,7 @@ SimulationConfig get_config(Reader& r, std::uint32_t version) {
                     &c.time_step_safety, &c.max_overlap_fraction})
     *v = r.get<double>();
   c.allow_unstable_time_step = r.get<std::uint8_t>() != 0;
-  if (version >= 2) c.stop_outside_domain = r.get<std::uint8_t>() != 0;
+  if (version >= 3) c.stop_outside_domain = r.get<std::uint8_t>() != 0;
   c.threads = r.get<std::int32_t>();
   const auto kernel = r.get<std::uint8_t>(), ordering = r.get<std::uint8_t>();
   if (kernel > std::uint8_t(KernelKind::packed)) r.fail("unknown kernel kind");

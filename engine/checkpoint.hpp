@@ -12,8 +12,9 @@
 
 namespace dem {
 
-// Written: version 2 (walls may be moving discs). Read: 1 and 2.
-inline constexpr std::uint32_t kCheckpointVersion = 2;
+// Written: version 3. Read: 1 (first), 2 (walls may be moving discs), 3 (the guard's
+// stop_outside_domain setting).
+inline constexpr std::uint32_t kCheckpointVersion = 3;
 inline constexpr std::uint32_t kOldestCheckpointVersion = 1;
 
 struct Checkpoint {
