@@ -105,9 +105,9 @@ int run_case_command(const RunOptions& o) {
   }
   if (!o.no_figures)
     std::fprintf(stderr, "%s\n", cases::make_figures(ro.out_dir, "run", o.quiet).c_str());
-  std::printf("%s: %zu series, %zu impacts run, %zu reused, %.1f s wall; %s/summary.json\n",
-              r.name.c_str(), r.series.size(), r.impacts_run, r.impacts_reused, r.wall_s,
-              ro.out_dir.c_str());
+  std::printf("%s: %zu series, %zu impacts run, %zu reused, %zu failed, %.1f s wall; %s/summary.json\n",
+              r.name.c_str(), r.series.size(), r.impacts_run, r.impacts_reused, r.impacts_failed,
+              r.wall_s, ro.out_dir.c_str());
   std::printf("  %-28s %4s %12s %10s %10s %10s %s\n", "series", "imp", "peak F (kN)", "t_peak(s)",
               "max pen(m)", "resid(m)", "ended by");
   for (const auto& s : r.series)
@@ -115,7 +115,10 @@ int run_case_command(const RunOptions& o) {
       std::printf("  %-28s %4d %12.1f %10.4f %10.4f %10.4f %s (%.3f m/s)\n", s.dir.c_str(), i.index,
                   i.peak_force_kN, i.peak_time_s, i.max_penetration_m, i.residual_penetration_m,
                   i.ended_by.c_str(), i.end_speed_m_s);
-  return 0;
+  for (const auto& s : r.series)
+    if (!s.failed.empty())
+      std::fprintf(stderr, "dem: %s stopped at %s\n", s.dir.c_str(), s.failed.c_str());
+  return r.impacts_failed > 0 ? 4 : 0;  // 4: finished, but a series stopped on an unstable impact
 }
 
 }  // namespace dem::app
@@ -141,8 +144,14 @@ int run_study_command(const StudyOptions& o) {
   StopOnSignal stop;
   so.stop = stop.flag();
   try {
-    const std::string report = cases::run_study(so);
+    std::size_t failed = 0;
+    const std::string report = cases::run_study(so, &failed);
     std::printf("study report: %s\n", report.c_str());
+    if (failed > 0) {
+      std::fprintf(stderr, "dem: %zu impact(s) went unstable; their series stopped (see the report)\n",
+                   failed);
+      return 4;
+    }
   } catch (const cases::Interrupted&) {
     std::fprintf(stderr,
                  "dem: stopped by signal %d; every finished impact is saved. Run the same command "

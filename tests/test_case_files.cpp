@@ -217,7 +217,7 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
                    " --set heights=[2] --set run.time_step=2e-3 --set run.force_time_step=true" +
                    common + " > " + log + " 2>&1")
                       .c_str());
-  EXPECT_EQ(WEXITSTATUS(rc), 2);
+  EXPECT_EQ(WEXITSTATUS(rc), 4);  // finished, a series stopped on an unstable impact
   const std::string m = read_file(log);
   EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
   EXPECT_NE(m.find("particle id"), std::string::npos) << m;
@@ -225,10 +225,14 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
   EXPECT_NE(m.find("failed.ckpt"), std::string::npos) << m;
   const auto at = m.find("the last state is in ");
   ASSERT_NE(at, std::string::npos) << m;
-  const std::string ckpt = m.substr(at + 21, m.find(';', at) - at - 21);
+  const std::string ckpt = m.substr(at + 21, m.find(".ckpt", at) + 5 - at - 21);
   EXPECT_TRUE(fs::exists(ckpt)) << ckpt;
   EXPECT_GT(fs::file_size(ckpt), 1000u);
-  for (const auto& [file, text] : before) EXPECT_EQ(read_file(file), text) << file;
+  // Every result of the earlier run is as it was (the new run writes its own summary.json,
+  // which names the stopped series and the reason).
+  for (const auto& [file, text] : before)
+    if (fs::path(file).filename() != "summary.json") EXPECT_EQ(read_file(file), text) << file;
+  EXPECT_NE(read_file((out / "summary.json").string()).find("\"failed\""), std::string::npos);
 }
 
 TEST(CaseFiles, CorruptCheckpointGivenAsBedIsRefused) {

@@ -158,6 +158,7 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
     const double cx = 0.5 * (box.lower.x + box.upper.x), cy = 0.5 * (box.lower.y + box.upper.y);
     int index = 0;
     for (const auto& p : job.s->points) {
+      if (o.stop && o.stop->load()) throw Interrupted();
       ++index;
       key += "|" + fmt(p[0]) + "," + fmt(p[1]);
       const fs::path item = fs::path(store) / hex(fnv1a64(key));
@@ -218,8 +219,12 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
             where = "; the last state could not be saved: " + std::string(e2.what());
           }
           write_impact_csv_partial(item, samples);
-          throw Error(sr.dir + " " + tag + ": " + e.what() + where +
-                      "; the results of the impacts finished before are kept");
+          // This series cannot go on; the others can (they start from the prepared bed).
+          sr.failed = tag + ": " + e.what() + where;
+          say("  " + sr.dir + " " + sr.failed +
+              "; the impacts finished before are kept, the series stops here");
+          ++res.impacts_failed;
+          break;
         }
         fs::create_directories(item);
         write_file_atomically((item / "impact.csv").string(), impact_csv(samples));
@@ -332,6 +337,7 @@ std::string summary_json(const CaseResult& r) {
                    {"height_m", s.height_m},
                    {"dir", s.dir},
                    {"impacts", std::move(impacts)}};
+    if (!s.failed.empty()) st.insert("failed", s.failed);
     if (!s.variant.empty()) {
       st.insert("variant", s.variant);
       st.insert("contact", contact(s.c->contact));
@@ -344,7 +350,8 @@ std::string summary_json(const CaseResult& r) {
                                     {"particle_steps_per_s",
                                      r.wall_s > 0 ? double(r.particle_steps) / r.wall_s : 0.0},
                                     {"impacts_run", std::int64_t(r.impacts_run)},
-                                    {"impacts_reused", std::int64_t(r.impacts_reused)}});
+                                    {"impacts_reused", std::int64_t(r.impacts_reused)},
+                                    {"impacts_failed", std::int64_t(r.impacts_failed)}});
   std::ostringstream m;
   m << toml::json_formatter{root} << "\n";
   return m.str();

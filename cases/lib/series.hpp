@@ -30,6 +30,7 @@ struct SeriesResult {
   const ImpactCase* c = nullptr;
   double height_m = 0;
   std::vector<ImpactResult> impacts;
+  std::string failed;  // why the series stopped early (an unstable impact), or empty
 };
 
 struct CaseResult {
@@ -42,7 +43,7 @@ struct CaseResult {
   std::vector<SeriesResult> series;
   double wall_s = 0;
   std::uint64_t steps = 0, particle_steps = 0;
-  std::size_t impacts_run = 0, impacts_reused = 0;
+  std::size_t impacts_run = 0, impacts_reused = 0, impacts_failed = 0;
 };
 
 std::string default_cache_dir();

@@ -41,7 +41,7 @@ const SeriesResult* find_series(const CaseResult& r, const std::string& name, do
 
 }  // namespace
 
-std::string run_study(const StudyOptions& o) {
+std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   const auto w0 = std::chrono::steady_clock::now();
   const std::string study_file = o.dir + "/study.toml";
   if (!fs::exists(study_file)) throw Error(o.dir + ": no study.toml in this directory");
@@ -116,6 +116,16 @@ std::string run_study(const StudyOptions& o) {
   }
   md << "\nContact model, damping and rock of each case: its `summary.json` (`contact`, `rock`).\n";
 
+  std::size_t failures = 0;
+  for (const auto& r : results) failures += r.impacts_failed;
+  if (impacts_failed) *impacts_failed = failures;
+  if (failures > 0) {
+    md << "\n## Impacts that went unstable\n\nThese series stopped at the impact named; the "
+          "impacts before it are valid and in the tables.\n\n";
+    for (const auto& r : results)
+      for (const auto& s : r.series)
+        if (!s.failed.empty()) md << "- " << r.name << " / " << s.dir << ": " << s.failed << "\n";
+  }
   // Per case: the impacts, and how each ended.
   for (const auto& r : results) {
     md << "\n## " << r.name

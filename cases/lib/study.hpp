@@ -20,6 +20,6 @@ struct StudyOptions {
 };
 
 // Returns the path of report.md. Throws Interrupted (impact.hpp) on a stop request.
-std::string run_study(const StudyOptions& o);
+std::string run_study(const StudyOptions& o, std::size_t* impacts_failed = nullptr);
 
 }  // namespace dem::cases
