@@ -22,11 +22,13 @@ dem_test(test_data_file)
 dem_test(test_checkpoint)
 dem_test(test_case_layer)
 target_compile_definitions(test_case_layer PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
-                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases")
+                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
+                                                   DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
 add_dependencies(test_case_layer dem)
 dem_test(test_case_files)
 target_compile_definitions(test_case_files PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
-                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases")
+                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
+                                                   DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
 add_dependencies(test_case_files dem)
 dem_test(test_labiouse)
 dem_test(test_plate)

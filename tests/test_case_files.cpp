@@ -10,6 +10,7 @@
 #include <map>
 
 #include "cases/lib/case_file.hpp"
+#include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
 #include "engine/files.hpp"
 
@@ -34,6 +35,13 @@ fs::path dir() {
 std::string write(const std::string& name, const std::string& text) {
   const fs::path p = dir() / name;
   std::ofstream(p) << text;
+  return p.string();
+}
+
+// Prepared beds shared by the test processes of this build.
+std::string cache_dir() {
+  const fs::path p = fs::path(DEM_TEST_CACHE) / ("format-" + std::to_string(kCheckpointVersion));
+  fs::create_directories(p);
   return p.string();
 }
 
@@ -163,7 +171,7 @@ TEST(CaseFiles, SweepGivesOneCasePerCombinationEachChecked) {
 TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
   const fs::path out = dir() / "out";
   const std::string dem = DEM_BINARY;
-  const std::string common = " --quiet --no-figures --cache " + (dir() / "cache").string() +
+  const std::string common = " --quiet --no-figures --cache " + cache_dir() +
                              " --out " + out.string() + " > /dev/null 2>&1";
   const std::string path =
       write("good.toml", replaced(base_case(), "tiny_bed.toml", "tiny_bed.toml"));
@@ -202,7 +210,7 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
   const fs::path out = dir() / "unstable";
   const std::string dem = DEM_BINARY;
   const std::string common =
-      " --quiet --no-figures --cache " + (dir() / "cache").string() + " --out " + out.string();
+      " --quiet --no-figures --cache " + cache_dir() + " --out " + out.string();
   const std::string path = write("unstable.toml", base_case());
   ASSERT_EQ(
       std::system(

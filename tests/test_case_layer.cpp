@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "cases/lib/impact.hpp"
+#include "engine/checkpoint.hpp"
 #include "engine/files.hpp"
 
 namespace fs = std::filesystem;
@@ -33,14 +34,12 @@ fs::path scratch(const std::string& name) {
   return p;
 }
 
+// Prepared beds shared by the test processes of this build (the tiny bed is prepared once;
+// concurrent writers rename the same bytes into place).
 fs::path cache() {
-  static const fs::path c = [] {
-    const fs::path p =
-        fs::temp_directory_path() / ("dem_case_layer_cache_" + std::to_string(::getpid()));
-    fs::create_directories(p);
-    return p;
-  }();
-  return c;
+  const fs::path p = fs::path(DEM_TEST_CACHE) / ("format-" + std::to_string(kCheckpointVersion));
+  fs::create_directories(p);
+  return p;
 }
 
 int run(const std::string& args, std::string* output = nullptr) {
