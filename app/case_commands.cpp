@@ -105,9 +105,10 @@ int run_case_command(const RunOptions& o) {
   }
   if (!o.no_figures)
     std::fprintf(stderr, "%s\n", cases::make_figures(ro.out_dir, "run", o.quiet).c_str());
-  std::printf("%s: %zu series, %zu impacts run, %zu reused, %zu failed, %.1f s wall; %s/summary.json\n",
-              r.name.c_str(), r.series.size(), r.impacts_run, r.impacts_reused, r.impacts_failed,
-              r.wall_s, ro.out_dir.c_str());
+  std::printf(
+      "%s: %zu series, %zu impacts run, %zu reused, %zu failed, %.1f s wall; %s/summary.json\n",
+      r.name.c_str(), r.series.size(), r.impacts_run, r.impacts_reused, r.impacts_failed, r.wall_s,
+      ro.out_dir.c_str());
   std::printf("  %-28s %4s %12s %10s %10s %10s %s\n", "series", "imp", "peak F (kN)", "t_peak(s)",
               "max pen(m)", "resid(m)", "ended by");
   for (const auto& s : r.series)
@@ -148,7 +149,8 @@ int run_study_command(const StudyOptions& o) {
     const std::string report = cases::run_study(so, &failed);
     std::printf("study report: %s\n", report.c_str());
     if (failed > 0) {
-      std::fprintf(stderr, "dem: %zu impact(s) went unstable; their series stopped (see the report)\n",
+      std::fprintf(stderr,
+                   "dem: %zu impact(s) went unstable; their series stopped (see the report)\n",
                    failed);
       return 4;
     }

@@ -171,8 +171,8 @@ TEST(CaseFiles, SweepGivesOneCasePerCombinationEachChecked) {
 TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
   const fs::path out = dir() / "out";
   const std::string dem = DEM_BINARY;
-  const std::string common = " --quiet --no-figures --cache " + cache_dir() +
-                             " --out " + out.string() + " > /dev/null 2>&1";
+  const std::string common = " --quiet --no-figures --cache " + cache_dir() + " --out " +
+                             out.string() + " > /dev/null 2>&1";
   const std::string path =
       write("good.toml", replaced(base_case(), "tiny_bed.toml", "tiny_bed.toml"));
   ASSERT_EQ(std::system((dem + " run " + path + " --set heights=[1]" + common).c_str()), 0);
@@ -181,10 +181,14 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
     if (e.is_regular_file())
       before[e.path().string()] = {read_file(e.path().string()), e.last_write_time()};
   ASSERT_GT(before.size(), 5u);
-  for (const std::string bad :
-       {" --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
-        " --set run.time_step=1e-3", " --set bed.radius=[0.02,0.01]", " --set rock.radius=0.4",
-        " --set series.0.points=[[1,0]]", " --bed /nonexistent.ckpt"}) {
+  std::string corrupt_bytes =
+      read_file(fs::directory_iterator(out / "impacts")->path().string() + "/state.ckpt");
+  corrupt_bytes[corrupt_bytes.size() / 2] ^= 0x40;  // one flipped bit: the checksum catches it
+  const std::string corrupt = write("corrupt.ckpt", corrupt_bytes);
+  for (const std::string& bad : std::vector<std::string>{
+           " --set run.time_step=-1", " --set contact.frction=1", " --set heights=[0]",
+           " --set run.time_step=1e-3", " --set bed.radius=[0.02,0.01]", " --set rock.radius=0.4",
+           " --set series.0.points=[[1,0]]", " --bed /nonexistent.ckpt", " --bed " + corrupt}) {
     const int rc = std::system((dem + " run " + path + bad + common).c_str());
     EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
   }

@@ -181,10 +181,13 @@ TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
   const fs::path out = scratch("study");
   std::string log;
   ASSERT_EQ(run("study " + kCases + "/tiny_study --quiet --cache " + cache().string() + " --out " +
-                    out.string(), &log), 0) << log;
+                    out.string(),
+                &log),
+            0)
+      << log;
   const std::string report = read_file((out / "report.md").string());
-  for (const char* part : {"## Labiouse formula", "Least-squares fit", "a = ", "| H (m) | impact t |",
-                           "Largest error of the formula", "ended by"})
+  for (const char* part : {"## Labiouse formula", "Least-squares fit", "a = ",
+                           "| H (m) | impact t |", "Largest error of the formula", "ended by"})
     EXPECT_NE(report.find(part), std::string::npos) << part << "\n" << report;
   if (python_has("matplotlib")) {
     for (const char* png : {"figures/labiouse.png", "figures/alpha_fit.png"}) {
