@@ -56,6 +56,7 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
       }
     }
     res.converged &= held;
+    res.held.push_back(held);
     sim.set_wall_velocity(w, {});
     const double z = sim.walls()[w].point.z;
     if (k == 0) z_seat = z;
@@ -69,15 +70,23 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
     }
     (void)dt;
   }
-  auto settlement_at = [&](double p) {
-    for (const auto& [pk, sk] : res.curve)
-      if (pk == p) return sk;
+  auto step_of = [&](double p) {
+    for (std::size_t k = 0; k < res.curve.size(); ++k)
+      if (res.curve[k][0] == p) return k;
     throw Error("plate test: M_E interval load " + std::to_string(p) +
                 " kN/m^2 is not a load step");
   };
-  const double ds = settlement_at(spec.me_to) - settlement_at(spec.me_from);
+  std::size_t lo = step_of(spec.me_from), hi = step_of(spec.me_to);
+  if (!res.held[lo] || !res.held[hi]) {  // the highest two held steps above the seating
+    lo = hi = 0;
+    for (std::size_t k = 2; k < res.curve.size(); ++k)
+      if (res.held[k] && res.held[k - 1]) lo = k - 1, hi = k;
+    if (hi == 0) throw Error("plate test: no two consecutive load steps above the seating held");
+  }
+  res.me_from = res.curve[lo][0], res.me_to = res.curve[hi][0];
+  const double ds = res.curve[hi][1] - res.curve[lo][1];
   if (!(ds > 0)) throw Error("plate test: no settlement over the M_E interval");
-  res.me_kN_m2 = spec.diameter * (spec.me_to - spec.me_from) / ds;
+  res.me_kN_m2 = spec.diameter * (res.me_to - res.me_from) / ds;
   res.simulated_s = sim.time() - bed.time;
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   return res;

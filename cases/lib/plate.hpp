@@ -3,7 +3,8 @@
 // the prepared bed's surface under load control, in load steps each held until the settlement
 // has stopped, and the modulus M_E follows from the settlement increment between two load
 // levels, M_E = D dp / ds (Swiss SN 670 317, the M_E of the Labiouse formula), so the formula
-// can use the M_E of the very bed that is impacted.
+// can use the M_E of the very bed that is impacted. A load step that cannot be held (the plate
+// keeps sinking at its largest speed: bearing failure) is reported as such.
 #include <array>
 #include <functional>
 #include <string>
@@ -26,8 +27,12 @@ struct PlateTestSpec {
 };
 
 struct PlateTestResult {
-  std::vector<std::array<double, 2>> curve;  // (pressure kN/m^2, settlement m) at each held step
+  std::vector<std::array<double, 2>> curve;  // (pressure kN/m^2, settlement m) at each step
+  std::vector<bool> held;                    // whether each step was held within the tolerance
   double me_kN_m2 = 0;
+  double me_from = 0, me_to = 0;  // the interval used: the spec's, or if a load of it could not
+                                  // be held (the plate punched in), the highest two consecutive
+                                  // held steps above the seating load
   bool converged = true;  // every step held within the tolerance
   double simulated_s = 0, wall_s = 0;
 };

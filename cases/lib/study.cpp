@@ -256,9 +256,16 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
          << ps.me_from << " and " << ps.me_to << " kN/m^2 (SN 670 317). Local damping "
          << ps.damping
          << " during the test (quasi-static).\n\n| load (kN/m^2) | settlement (mm) |\n|---|---|\n";
-      for (const auto& [p, s] : plate.curve) md << "| " << p << " | " << f1(1e3 * s, 2) << " |\n";
-      md << "\n**M_E measured = " << f1(plate.me_kN_m2, 0) << " kN/m^2** (paper: " << me << ")"
-         << (plate.converged ? "" : "; not every load step was held within the tolerance") << "; "
+      for (std::size_t k = 0; k < plate.curve.size(); ++k)
+        md << "| " << plate.curve[k][0] << " | " << f1(1e3 * plate.curve[k][1], 2)
+           << (plate.held[k] ? "" : " (not held: the plate kept sinking at its largest speed)")
+           << " |\n";
+      md << "\n**M_E measured = " << f1(plate.me_kN_m2, 0) << " kN/m^2** over " << plate.me_from
+         << "-" << plate.me_to << " kN/m^2 (paper: " << me << ")"
+         << (plate.converged ? ""
+                             : "; the loads not held mark a bearing failure of the surface under "
+                               "the plate, and M_E is then taken over the highest two held steps")
+         << "; "
          << f1(plate.simulated_s, 2) << " s simulated, " << f1(plate.wall_s, 0) << " s wall.\n\n"
          << "| H (m) | simulated P_1 (kN) | Labiouse, paper M_E (kN) | Labiouse, measured M_E (kN) "
             "|\n|---|---|---|---|\n";
