@@ -21,6 +21,10 @@ double AlphaFit::alpha(double t) const {
 
 namespace {
 
+// Parameters (a, b, u) with c = 1 / (1 + exp(-u)) in (0, 1): a coefficient that settles with the
+// impact number, as the formula intends (alpha(t) -> a).
+double c_of(double u) { return 1.0 / (1.0 + std::exp(-u)); }
+
 struct Residuals {
   using Scalar = double;
   using InputType = Eigen::VectorXd;
@@ -32,16 +36,18 @@ struct Residuals {
   int inputs() const { return 3; }
   int values() const { return int(t.size()); }
   int operator()(const Eigen::VectorXd& p, Eigen::VectorXd& r) const {
+    const double c = c_of(p[2]);
     for (std::size_t i = 0; i < t.size(); ++i)
-      r[Eigen::Index(i)] = p[0] - p[1] * std::pow(p[2], t[i]) - y[i];
+      r[Eigen::Index(i)] = p[0] - p[1] * std::pow(c, t[i]) - y[i];
     return 0;
   }
   int df(const Eigen::VectorXd& p, Eigen::MatrixXd& J) const {
+    const double c = c_of(p[2]), dc = c * (1.0 - c);
     for (std::size_t i = 0; i < t.size(); ++i) {
       const auto k = Eigen::Index(i);
       J(k, 0) = 1.0;
-      J(k, 1) = -std::pow(p[2], t[i]);
-      J(k, 2) = -p[1] * t[i] * std::pow(p[2], t[i] - 1.0);
+      J(k, 1) = -std::pow(c, t[i]);
+      J(k, 2) = -p[1] * t[i] * std::pow(c, t[i] - 1.0) * dc;
     }
     return 0;
   }
@@ -78,26 +84,25 @@ AlphaFit fit_alpha(const std::vector<double>& t, const std::vector<double>& rati
         std::to_string(distinct.size()) + ")");
   // Start: the best c on a grid with (a, b) solved exactly, then Levenberg-Marquardt on all three.
   double best = INFINITY, c0 = 0.5, a0 = 1, b0 = 0;
-  for (int k = 1; k < 200; ++k) {
+  for (int k = 1; k < 100; ++k) {
     const double c = 0.01 * k;
-    if (std::abs(c - 1.0) < 1e-9) continue;
     double a, b;
     const double r = linear_part(t, ratio, c, a, b);
     if (r < best) best = r, c0 = c, a0 = a, b0 = b;
   }
   Residuals f{t, ratio};
   Eigen::VectorXd p(3);
-  p << a0, b0, c0;
+  p << a0, b0, std::log(c0 / (1.0 - c0));
   Eigen::LevenbergMarquardt<Residuals> lm(f);
   lm.parameters.xtol = 1e-14;
   lm.parameters.ftol = 1e-14;
   lm.parameters.maxfev = 2000;
   const auto status = lm.minimize(p);
   if (status == Eigen::LevenbergMarquardtSpace::ImproperInputParameters ||
-      !std::isfinite(p[0] + p[1] + p[2]) || !(p[2] > 0.0))
+      !std::isfinite(p[0] + p[1] + p[2]))
     throw Error("alpha fit: the least-squares fit did not converge");
   AlphaFit fit;
-  fit.a = p[0], fit.b = p[1], fit.c = p[2];
+  fit.a = p[0], fit.b = p[1], fit.c = c_of(p[2]);
   fit.iterations = int(lm.iter);
   double s2 = 0;
   for (std::size_t i = 0; i < t.size(); ++i) {

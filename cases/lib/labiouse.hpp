@@ -17,7 +17,8 @@ struct AlphaFit {
 };
 
 // Non-linear least squares (Levenberg-Marquardt, Eigen) of alpha(t) = a - b c^t to the
-// points (t_i, ratio_i). Refuses (dem::Error) fewer than 3 points, fewer than 3 distinct t,
+// points (t_i, ratio_i), with 0 < c < 1 (a coefficient that settles with the impact number;
+// fitted through c = 1 / (1 + exp(-u))). Refuses (dem::Error) fewer than 3 points, fewer than 3 distinct t,
 // non-finite values, or a fit that does not converge.
 AlphaFit fit_alpha(const std::vector<double>& t, const std::vector<double>& ratio);
 
