@@ -44,9 +44,7 @@ namespace {
 cases::BedCase bed_of(const std::string& file, const std::vector<std::string>& set) {
   const auto doc = toml::parse_file(file);  // syntax errors are reported by the loaders below
   if (doc.contains("bed") && doc["bed"].is_string()) {
-    std::vector<std::string> bed_set;
-    for (const auto& s : set) bed_set.push_back(s);
-    return cases::load_impact_case(file, bed_set).front().bed;
+    return cases::load_impact_case(file, set).front().bed;
   }
   return cases::load_bed_case(file, set);
 }

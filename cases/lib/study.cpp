@@ -70,6 +70,7 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
 
   // Every case is read and checked before anything runs.
   std::vector<std::vector<ImpactCase>> cases;
+  cases.reserve(files.size());
   for (const auto& f : files) cases.push_back(load_impact_case(f, o.set));
   const std::string out = o.out_dir.empty() ? "results/" + name : o.out_dir;
   fs::create_directories(out);
@@ -298,8 +299,6 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
         const SeriesResult* after = find_series(*pr, label + " after O", h, s.variant);
         if (!after || after->impacts.size() < 2 || s.impacts.empty()) continue;
         const ImpactResult &a = s.impacts.front(), &b = after->impacts[1];
-        const double cx = 0.5 * (pr->bed.particles ? 1 : 1);
-        (void)cx;
         const auto& pts = after->c->series;
         double offset = 0;
         for (const auto& sp : pts)

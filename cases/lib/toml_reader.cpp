@@ -187,7 +187,7 @@ std::string TableReader::text(const std::string& key, const std::string& fallbac
 
 std::string TableReader::choice(const std::string& key, const std::string& fallback,
                                 const std::vector<std::string>& allowed) {
-  const std::string v = text(key, fallback);
+  std::string v = text(key, fallback);
   for (const auto& a : allowed)
     if (a == v) return v;
   std::string list;
