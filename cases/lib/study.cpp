@@ -226,6 +226,12 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
          << " ratios P_t / P_1 of all heights: **a = " << f1(fit.a, 4) << ", b = " << f1(fit.b, 4)
          << ", c = " << f1(fit.c, 4) << "**; alpha(1) = " << f1(fit.alpha(1), 4)
          << "; residuals: rms " << f1(fit.rms, 4) << ", largest " << f1(fit.largest, 4) << ".\n\n";
+      if (fit.c > 0.99 || std::abs(fit.b) > 10.0)
+        md << "The fit is degenerate: with c -> 1 the best member of the family is a straight "
+              "line, alpha(t) = "
+           << f1(fit.alpha(1), 4) << " + (t - 1) x " << f1(fit.alpha(2) - fit.alpha(1), 4)
+           << " (a and b alone mean nothing here). The simulated ratios do not follow a "
+              "coefficient that settles with the impact number.\n\n";
     }
     md << "| H (m) | impact t | simulated P_t (kN) | P_t / P_1 | alpha(t) fit | Labiouse alpha(t) "
           "P_max (kN) | error vs simulation |\n|---|---|---|---|---|---|---|\n";
