@@ -126,9 +126,7 @@ SimulationState Simulation::capture_state() {
   st.bodies = bodies_;
   st.body_pair_shear.assign(body_pair_shear_.begin(), body_pair_shear_.end());
   pairs_.carry_history({}, st.pair_history);
-  std::vector<std::uint32_t> identity(store_.size());
-  std::iota(identity.begin(), identity.end(), 0u);
-  st.wall_history = wall_contacts_.carry_history(identity);
+  st.wall_history = wall_contacts_.carry_history({});
   st.body_history = body_contacts_.carry_history({});
   st.time = time_;
   st.steps = steps_;

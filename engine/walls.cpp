@@ -22,7 +22,9 @@ std::vector<WallShear> WallContacts::carry_history(
   std::vector<WallShear> out;
   for (std::size_t e = 0; e < size(); ++e)
     if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0)
-      out.push_back({new_of_old[particle[e]], wall[e], {shear_x[e], shear_y[e], shear_z[e]}});
+      out.push_back({new_of_old.empty() ? particle[e] : new_of_old[particle[e]],
+                     wall[e],
+                     {shear_x[e], shear_y[e], shear_z[e]}});
   std::sort(out.begin(), out.end(), [](const WallShear& a, const WallShear& b) {
     return a.particle != b.particle ? a.particle < b.particle : a.wall < b.wall;
   });

@@ -51,6 +51,7 @@ struct WallShear {  // history of a sand-wall contact in NEW particle indices
 class WallContacts {
  public:
   std::size_t size() const { return particle.size(); }
+  // new_of_old empty: the order is unchanged
   std::vector<WallShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
   // Entries for centres within r + skin of a plane, sorted by particle then wall.
   void build(const ParticleStore& s, const std::vector<Plane>& planes, double skin,

@@ -50,8 +50,6 @@ TEST(Plate, RimPushesABallSideways) {
   Simulation& sim = *ball;
   sim.set_gravity({0, 0, 0});
   sim.set_velocity(0, {0, 0, 0});
-  SphereSpec s;
-  (void)s;
   sim.step(1);
   // the ball is at z = 0.0201, so its centre is 0.0251 from the rim point (0.1, 0, 0): no contact
   EXPECT_EQ(sim.wall_force(0).x, 0.0);

@@ -31,7 +31,6 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
   plate.radius = R;
   plate.material = kWall;
   const std::size_t w = sim.add_plane(plate);
-  const double dt = sim.config().time_step;
   PlateTestResult res;
   double z_seat = NAN;  // plate height when the seating load is held: settlement zero
   for (std::size_t k = 0; k < spec.loads_kN_m2.size(); ++k) {
@@ -68,7 +67,6 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
                     1e3 * (z_seat - z));
       progress(line);
     }
-    (void)dt;
   }
   auto step_of = [&](double p) {
     for (std::size_t k = 0; k < res.curve.size(); ++k)
