@@ -219,6 +219,11 @@ bool wait_for_files(const fs::path& dir, const std::string& name, int count, dou
   return false;
 }
 
+void expect_no_temporaries(const fs::path& out) {
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+}
+
 TEST(CaseLayer, ResumesAfterSigkillWithTheSameResults) {
   const fs::path ref = scratch("uninterrupted"), out = scratch("killed");
   ASSERT_EQ(run(tiny_run(ref, "--no-figures")), 0);
@@ -237,6 +242,7 @@ TEST(CaseLayer, ResumesAfterSigkillWithTheSameResults) {
   std::string log;
   ASSERT_EQ(run(tiny_run(out, "--no-figures"), &log), 0) << log;
   EXPECT_EQ(results_of(out), results_of(ref));
+  expect_no_temporaries(out);  // a kill mid-write leaves NAME.tmp.PID; the resumed run removes it
 }
 
 TEST(CaseLayer, SigintStopsCleanlyAndTheRunContinues) {
@@ -250,8 +256,7 @@ TEST(CaseLayer, SigintStopsCleanlyAndTheRunContinues) {
   ASSERT_TRUE(WIFEXITED(status));
   const int rc = WEXITSTATUS(status);
   EXPECT_TRUE(rc == 130 || rc == 0) << rc;  // 0: it had already finished
-  for (const auto& e : fs::recursive_directory_iterator(out))
-    EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+  expect_no_temporaries(out);
   ASSERT_EQ(run(tiny_run(out, "--no-figures")), 0);
   EXPECT_EQ(results_of(out), results_of(ref));
 }

@@ -1,6 +1,8 @@
 // Checkpoints: an exact round trip (save, load, continue == never stopped, shear history
 // included, with a rock in the bed) and refusal of truncated, corrupt and foreign files.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -108,6 +110,33 @@ TEST(Checkpoint, FileRoundTripIsAtomicAndExact) {
   sim->step(300);
   restored.step(300);
   EXPECT_EQ(full_state(restored), full_state(*sim));
+}
+
+// A process killed inside write_file_atomically leaves NAME.tmp.PID; the next run removes it
+// (and only it: a live writer's temporary and ordinary files stay).
+TEST(Checkpoint, StaleTemporariesOfDeadWritersAreRemoved) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("dem_test_tmp_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "sub");
+  const pid_t dead = ::fork();
+  if (dead == 0) ::_exit(0);
+  ::waitpid(dead, nullptr, 0);
+  const auto touch = [&](const fs::path& p) { std::ofstream(p) << "x"; };
+  const std::string stale = "impact_1.csv.tmp." + std::to_string(dead);
+  touch(dir / stale);
+  touch(dir / ("summary.json.tmp." + std::to_string(::getppid())));  // its writer still runs
+  touch(dir / "impact_1.csv");
+  touch(dir / "notes.tmp.txt");
+  touch(dir / "sub" / stale);  // another folder: not this call's business
+  EXPECT_EQ(remove_stale_temporaries(dir.string()), 1);
+  EXPECT_FALSE(fs::exists(dir / stale));
+  EXPECT_TRUE(fs::exists(dir / ("summary.json.tmp." + std::to_string(::getppid()))));
+  EXPECT_TRUE(fs::exists(dir / "impact_1.csv"));
+  EXPECT_TRUE(fs::exists(dir / "notes.tmp.txt"));
+  EXPECT_TRUE(fs::exists(dir / "sub" / stale));
+  EXPECT_EQ(remove_stale_temporaries((dir / "missing").string()), 0);
+  fs::remove_all(dir);
 }
 
 void expect_refused(const std::string& bytes, const std::string& needle) {

@@ -230,6 +230,7 @@ PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& chec
 PreparedBed load_or_prepare_bed(const BedCase& bed, int threads, const std::string& cache_dir,
                                 const ProgressFn& progress) {
   const std::string path = bed_checkpoint_path(cache_dir, bed);
+  remove_stale_temporaries(cache_dir);  // left by a preparation that was killed while saving
   if (file_exists(path)) {
     Checkpoint cp = read_checkpoint(path);
     std::string key;

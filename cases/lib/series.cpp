@@ -100,6 +100,13 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
   auto say = [&](const std::string& line) {
     if (!o.quiet) std::fprintf(stderr, "%s\n", line.c_str());
   };
+  // A run killed mid-write leaves its temporary files; they are not results.
+  const auto tidy = [&](const fs::path& d) {
+    if (const int n = remove_stale_temporaries(d.string()))
+      say("removed " + std::to_string(n) + " unfinished file(s) of an interrupted run from " +
+          d.string());
+  };
+  tidy(o.out_dir);
 
   // The prepared bed (the same for every variant: the sweep may not change the bed).
   for (const auto& v : variants)
@@ -151,6 +158,7 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
              short_num(job.h);
     const fs::path dir = fs::path(o.out_dir) / sr.dir;
     fs::create_directories(dir);
+    tidy(dir);
     std::string key = c.settings_key() + "|" + bed_identity + "|H=" + fmt(job.h);
     std::string last_state;  // checkpoint of the last finished impact ("" : the bed)
     std::unique_ptr<Simulation> sim;
@@ -165,6 +173,7 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
       const fs::path ckpt = item / "state.ckpt";
       const std::string tag = "impact_" + std::to_string(index);
       ImpactResult r;
+      tidy(item);
       if (fs::exists(ckpt)) {  // finished before (this run, an earlier one, or another series)
         Checkpoint cp = read_checkpoint(ckpt.string());
         r = impact_result_from_toml(cp.metadata, ckpt.string());

@@ -74,6 +74,7 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   for (const auto& f : files) cases.push_back(load_impact_case(f, o.set));
   const std::string out = o.out_dir.empty() ? "results/" + name : o.out_dir;
   fs::create_directories(out);
+  remove_stale_temporaries(out);  // report files of a study killed while writing them
 
   std::vector<CaseResult> results;
   for (const auto& variants : cases) {
@@ -272,8 +273,8 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
          << (plate.converged ? ""
                              : "; the loads not held mark a bearing failure of the surface under "
                                "the plate, and M_E is then taken over the highest two held steps")
-         << "; "
-         << f1(plate.simulated_s, 2) << " s simulated, " << f1(plate.wall_s, 0) << " s wall.\n\n"
+         << "; " << f1(plate.simulated_s, 2) << " s simulated, " << f1(plate.wall_s, 0)
+         << " s wall.\n\n"
          << "| H (m) | simulated P_1 (kN) | Labiouse, paper M_E (kN) | Labiouse, measured M_E (kN) "
             "|\n|---|---|---|---|\n";
       for (double h : heights) {
