@@ -822,6 +822,10 @@ void Simulation::body_contacts(double dt) {
   times_.bodies += seconds_since(t0);
 }
 
+namespace {
+constexpr std::size_t kGatherPrefetch = 4;  // particles ahead
+}  // namespace
+
 void Simulation::gather_kick(bool kick) {
   const auto t0 = Clock::now();
   ParticleStore& s = store_;
@@ -843,6 +847,11 @@ void Simulation::gather_kick(bool kick) {
         std::size_t we = W.first_entry_of(std::uint32_t(p0)),
                     be = B.first_entry_of(std::uint32_t(p0));
         for (std::size_t p = p0; p < p1; ++p) {
+          // The column records are scattered over the list: fetch those of a later particle
+          // while this one is summed (the rows are contiguous: the hardware streams them).
+          if (const std::size_t ahead = p + kGatherPrefetch; ahead < s.size())
+            for (std::size_t c = P.col_begin(ahead); c < P.col_end(ahead); ++c)
+              __builtin_prefetch(P.out.data() + kOutStride * P.col_pair(c));
           const double r = s.radius[p];
           Vec3d f{}, t{};
           double half_overlap = 0.0;

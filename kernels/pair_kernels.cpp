@@ -181,16 +181,22 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
 
 namespace {
 
+constexpr std::size_t kPrefetchBatches = 2;
+
 // Runs body(i, j, shear_x, shear_y, shear_z, out) on each full batch of W pairs in [begin, end),
 // then on the ragged tail as one padded batch (lanes past the end repeat a valid pair and are
 // not written back). Every pair goes through the same vector code wherever it sits in the list,
 // so a result never depends on the list's length or blocking.
-template <class Body>
-void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&& body) {
+// prefetch(k) is told, before the batch at k, of a batch kPrefetchBatches later (within range).
+template <class Body, class Prefetch>
+void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&& body,
+                  Prefetch&& prefetch) {
   constexpr std::size_t W = Batch::size;
   const std::size_t vec_end = begin + (end - begin) / W * W;
-  for (std::size_t k = begin; k < vec_end; k += W)
+  for (std::size_t k = begin; k < vec_end; k += W) {
+    if (k + (kPrefetchBatches + 1) * W <= vec_end) prefetch(k + kPrefetchBatches * W);
     body(p.i + k, p.j + k, p.shear_x + k, p.shear_y + k, p.shear_z + k, p.out + kOutStride * k);
+  }
   if (vec_end == end) return;
   const std::size_t n = end - vec_end;
   alignas(64) std::uint32_t ii[W], jj[W];
@@ -209,9 +215,9 @@ void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&
 }
 
 // The law on one batch, whatever the loader of the particle states.
-template <class Loader>
+template <class Loader, class Prefetch>
 void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
-                      std::size_t begin, std::size_t end, Loader&& load) {
+                      std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
   over_batches(p, begin, end,
@@ -225,23 +231,35 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
                  const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
                  shear.x.store_aligned(sx), shear.y.store_aligned(sy), shear.z.store_aligned(sz);
                  store_outputs(o, out);
-               });
+               },
+               prefetch);
 }
 
 }  // namespace
 
 void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end) {
-  evaluate_batches(s, p, t, dt, begin, end, [&](const std::uint32_t* idx) {
-    return load_sphere<Batch>(s, load_indices(idx));
-  });
+  evaluate_batches(
+      s, p, t, dt, begin, end,
+      [&](const std::uint32_t* idx) { return load_sphere<Batch>(s, load_indices(idx)); },
+      [](std::size_t) {});
 }
 
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
 #if XSIMD_WITH_AVX512F
-  evaluate_batches(s, p, t, dt, begin, end,
-                   [&](const std::uint32_t* idx) { return load_packed_sphere(s.packed, idx); });
+  // The partners' packed rows (96 bytes, two cache lines) are scattered: fetched two batches
+  // ahead; the first particles' rows run in order and the hardware streams them.
+  evaluate_batches(
+      s, p, t, dt, begin, end,
+      [&](const std::uint32_t* idx) { return load_packed_sphere(s.packed, idx); },
+      [&](std::size_t k) {
+        for (std::size_t l = 0; l < Batch::size; ++l) {
+          const double* row = s.packed + kPackedStride * p.j[k + l];
+          __builtin_prefetch(row);
+          __builtin_prefetch(row + 8);
+        }
+      });
 #else
   pair_forces_simd(s, p, t, dt, begin, end);
 #endif
