@@ -13,7 +13,8 @@ namespace dem::app {
 
 void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--bed", o.bed,
-                 "LAMMPS data file of the bed (default: the settled benchmark bed, built once)");
+                 "the bed: a checkpoint (dem prepare) or a LAMMPS data file (default: the settled "
+                 "benchmark bed, built once)");
   cmd.add_option("--steps", o.steps, "timed steps")->check(CLI::PositiveNumber);
   cmd.add_option("--warmup", o.warmup, "untimed steps first")->check(CLI::NonNegativeNumber);
   cmd.add_option("--threads", o.threads, "worker threads")->check(CLI::PositiveNumber);
@@ -26,13 +27,15 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
       ->check(CLI::IsMember({"morton", "none", "shuffled"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
+  cmd.add_option("--rock-radius", o.rock_radius, "rock radius, m (mass scales as the peers' rock)")
+      ->check(CLI::PositiveNumber);
   cmd.add_flag("--json", o.json, "print one JSON object");
   cmd.add_option("--tile", o.tile, "n x n copies of the bed side by side (size scaling)")
       ->check(CLI::PositiveNumber);
   cmd.add_option("--crop", o.crop, "keep only x, y < crop (m) of the (tiled) bed")
       ->check(CLI::NonNegativeNumber);
   cmd.add_option("--inner-skin", o.inner_skin,
-                 "inner (pruned) list skin, m (0: skin/4; 0.02: no pruning)")
+                 "inner (pruned) list skin, m (0: skin/10; 0.02: no pruning)")
       ->check(CLI::NonNegativeNumber);
   cmd.add_option("--write-data", o.write_data,
                  "write the bed as a LAMMPS data file (atom_style sphere) and exit");
@@ -47,7 +50,7 @@ double peak_rss_mb() {
 }  // namespace
 
 int run_bench(const BenchOptions& o) {
-  DataFile bed = o.bed.empty() ? cases::large_bed() : read_lammps_data(o.bed);
+  DataFile bed = o.bed.empty() ? cases::large_bed() : cases::read_bed(o.bed);
   if (o.tile > 1 || o.crop > 0) bed = cases::tiled_bed(bed, o.tile, o.crop);
   const Ordering ordering = o.ordering == "morton" ? Ordering::morton : Ordering::none;
   auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering,
@@ -60,7 +63,7 @@ int run_bench(const BenchOptions& o) {
   }
   if (o.ordering == "shuffled")
     sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
-  if (o.rock) cases::push_rock(*sim, o.rock_speed);
+  if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds(),
              prunes0 = sim->prunes();

@@ -13,15 +13,16 @@ void add_demo_options(CLI::App& cmd, DemoOptions& o);
 int run_demo(const DemoOptions& o);
 
 struct BenchOptions {
-  std::string bed;         // LAMMPS data file; empty: the cached/settled benchmark bed
+  std::string bed;         // checkpoint or LAMMPS data file; empty: the benchmark bed
   std::string write_data;  // export the bed as a LAMMPS data file and exit
   int steps = 500, warmup = 50, threads = 2;
   std::string kernel = "packed", ordering = "morton";
   bool rock = false, json = false;
   double rock_speed = 31.3;
+  double rock_radius = 0.5;
   int tile = 1;
   double crop = 0.0;
-  double inner_skin = 0.0;  // 0: the engine's default (skin/4)
+  double inner_skin = 0.0;  // 0: the engine's default (skin/10)
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);
 int run_bench(const BenchOptions& o);

@@ -197,6 +197,37 @@ TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
   }
 }
 
+// `dem bench` on a prepared bed (a checkpoint) with a rock pushed in: the JSON carries the keys
+// the issue names, and the rock made the lists rebuild.
+TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
+  std::string log;
+  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
+      << log;
+  std::string ckpt;
+  for (const auto& e : fs::directory_iterator(cache()))
+    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
+      ckpt = e.path().string();
+  ASSERT_FALSE(ckpt.empty()) << log;
+  const fs::path out = scratch("bench");
+  ASSERT_EQ(run("bench --bed " + ckpt +
+                    " --steps 300 --warmup 0 --threads 2 --rock --rock-radius 0.05 --rock-speed 5 "
+                    "--json",
+                &log),
+            0)
+      << log;
+  const std::string json = (out / "bench.json").string();
+  write_file_atomically(json, log);
+  const std::string check =
+      "/usr/bin/python3 -c \"import json; d=json.load(open('" + json +
+      "')); assert all(k in d for k in ('ms_per_step','particle_steps_per_s',"
+      "'contacts_per_particle','rebuilds','threads','kernel','particles')), d; "
+      "assert d['particles']==1800 and d['threads']==2 and d['kernel']=='packed', d; "
+      "assert d['rebuilds']>0 and d['rock'] and d['ms_per_step']>0, d\"";
+  EXPECT_EQ(std::system(check.c_str()), 0) << log;
+  EXPECT_NE(run("bench --bed " + (out / "missing.ckpt").string() + " --steps 1", &log), 0);
+  EXPECT_NE(log.find("missing.ckpt"), std::string::npos) << log;
+}
+
 pid_t spawn(const std::string& args) {
   const pid_t pid = ::fork();
   if (pid == 0) {

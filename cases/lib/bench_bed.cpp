@@ -3,9 +3,13 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "bed.hpp"
+#include "engine/checkpoint.hpp"
+#include "engine/errors.hpp"
 
 namespace dem::cases {
 
@@ -85,6 +89,10 @@ std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, Ker
   c.kernel = kernel;
   c.ordering = ordering;
   c.inner_skin = inner_skin;
+  // The peers' timing model is soft (kn = 2e6 N/m) and `--rock` drives a rock at 31 m/s into it:
+  // grains under the rock are squeezed past half their radius within ~150 steps, as in the
+  // peers' runs (which have no such guard). The guard stays on, at the full radius.
+  c.max_overlap_fraction = 1.0;
   auto sim = std::make_unique<Simulation>(c);
   sim->set_contact(0, 0, peer_timing_model());
   sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true);
@@ -92,8 +100,40 @@ std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, Ker
   return sim;
 }
 
-BodyId push_rock(Simulation& sim, double speed) {
-  const double R = 0.5, xc = 2.5, yc = 2.5;
+DataFile bed_from_checkpoint(const std::string& path) {
+  const Checkpoint cp = read_checkpoint(path);
+  const ParticleStore& st = cp.state.store;
+  if (st.size() == 0) throw Error(path + ": the checkpoint holds no sand to benchmark");
+  DataFile d;
+  d.box = cp.state.config.domain;
+  d.spheres.reserve(st.size());
+  for (std::size_t i = 0; i < st.size(); ++i) {
+    DataSphere s;
+    s.id = st.id[i] + 1;
+    const double r = st.radius[i];
+    s.diameter = 2.0 * r;
+    s.density = 1.0 / (st.inv_mass[i] * (4.0 / 3.0) * M_PI * r * r * r);  // m = rho 4/3 pi r^3
+    s.position = {st.x[i], st.y[i], st.z[i]};
+    s.velocity = {st.vx[i], st.vy[i], st.vz[i]};
+    s.spin = {st.wx[i], st.wy[i], st.wz[i]};
+    d.spheres.push_back(s);
+  }
+  return d;
+}
+
+DataFile read_bed(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot open the bed " + path);
+  char head[8] = {};
+  in.read(head, sizeof head);
+  const bool checkpoint = in.gcount() == 8 && std::memcmp(head, "DEMCKPT\n", 8) == 0;
+  return checkpoint ? bed_from_checkpoint(path) : read_lammps_data(path);
+}
+
+BodyId push_rock(Simulation& sim, double speed, double radius) {
+  const Box& box = sim.config().domain;
+  const double R = radius, xc = 0.5 * (box.lower.x + box.upper.x),
+               yc = 0.5 * (box.lower.y + box.upper.y);
   const ParticleStore& s = sim.particles();
   double zc = 0;
   for (std::size_t i = 0; i < s.size(); ++i) {  // lowest contact-free centre height (as mkdata.py)
@@ -104,7 +144,7 @@ BodyId push_rock(Simulation& sim, double speed) {
   rock.position = {xc, yc, zc + 0.005};
   rock.velocity = {0, 0, -speed};
   rock.radius = R;
-  rock.mass = 1144.0;
+  rock.mass = 1144.0 * std::pow(R / 0.5, 3);  // the peers' rock: 1144 kg at 0.5 m
   rock.kinematic = true;
   return sim.add_large_sphere(rock);
 }

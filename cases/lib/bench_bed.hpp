@@ -5,6 +5,7 @@
 // data.bed) or built once by settling an FCC lattice and cached in $DEM_BED_CACHE
 // (default ./dem_bench_bed.data).
 #include <memory>
+#include <string>
 
 #include "engine/lammps_data.hpp"
 #include "engine/simulation.hpp"
@@ -19,7 +20,14 @@ DataFile tiled_bed(const DataFile& bed, int n, double crop);
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
                                            Ordering ordering = Ordering::morton,
                                            double inner_skin = 0.0);
-// A kinematic 0.5 m sphere 5 mm above the bed at its centre, moving down at `speed`.
-BodyId push_rock(Simulation& sim, double speed);
+// A bed from a checkpoint (`dem prepare`, an impact's state): its sand (positions, radii,
+// densities, velocities, spins) and its domain as the box; walls, contact model and histories
+// are not taken (the bench applies the peers' model). Throws dem::Error on a bad checkpoint.
+DataFile bed_from_checkpoint(const std::string& path);
+// A bed file by its content: a checkpoint (starts with the checkpoint magic) or a LAMMPS data file.
+DataFile read_bed(const std::string& path);
+// A kinematic sphere (the peers' 0.5 m rock, 1144 kg, by default) 5 mm above the highest grain
+// under it at the centre of the box, moving down at `speed`.
+BodyId push_rock(Simulation& sim, double speed, double radius = 0.5);
 
 }  // namespace dem::cases
