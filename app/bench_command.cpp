@@ -25,6 +25,9 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
          "particle order: morton (re-sorted at rebuilds), none (the file's order, kept), shuffled "
          "(a random order, kept)")
       ->check(CLI::IsMember({"morton", "none", "shuffled"}));
+  cmd.add_option("--sort-every", o.sort_every,
+                 "Morton re-sort at every N-th neighbour rebuild (1: each; 0: only the first)")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_option("--rock-radius", o.rock_radius, "rock radius, m (mass scales as the peers' rock)")
@@ -61,6 +64,7 @@ int run_bench(const BenchOptions& o) {
     std::printf("wrote %s (%zu spheres)\n", o.write_data.c_str(), sim->particle_count());
     return 0;
   }
+  sim->set_sort_every(o.sort_every);
   if (o.ordering == "shuffled")
     sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
   if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
@@ -82,7 +86,7 @@ int run_bench(const BenchOptions& o) {
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
-        "\"kernel\": \"%s\", \"ordering\": \"%s\", "
+        "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
         "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"sand_sand\": %.4f, \"walls\": "
@@ -90,7 +94,7 @@ int run_bench(const BenchOptions& o) {
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
-        o.kernel.c_str(), o.ordering.c_str(), sim->particle_count(), o.steps,
+        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
         o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
         p.neighbours, p.sand_sand, p.walls, p.bodies, p.gather);
     return 0;

@@ -20,6 +20,7 @@ struct BenchOptions {
   bool rock = false, json = false;
   double rock_speed = 31.3;
   double rock_radius = 0.5;
+  int sort_every = 1;
   int tile = 1;
   double crop = 0.0;
   double inner_skin = 0.0;  // 0: the engine's default (skin/10)

@@ -670,6 +670,9 @@ void Simulation::prune() {
 }
 
 void Simulation::rebuild(Ordering ordering, const Histories* given) {
+  if (ordering == Ordering::morton && config_.sort_every != 1 && rebuilds_ > 0 &&
+      (config_.sort_every <= 0 || rebuilds_ % std::uint64_t(config_.sort_every) != 0))
+    ordering = Ordering::none;  // not a re-sorting rebuild: keep the order
   ParticleStore& s = store_;
   const std::size_t n = s.size();
   if (n > 0) {

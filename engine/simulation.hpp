@@ -82,6 +82,7 @@ class Simulation {
   void set_time_step(double dt);
   void set_local_damping(double alpha) { config_.local_damping = alpha; }
   void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
+  void set_sort_every(int n) { config_.sort_every = n; }  // see SimulationConfig::sort_every
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;

@@ -30,6 +30,9 @@ struct SimulationConfig {
   int threads = 1;
   KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;
+  // Morton re-sorting: at every sort_every-th rebuild (1: every one; 0: only the first). A
+  // measurement knob (`dem bench --sort-every`); checkpoints do not record it.
+  int sort_every = 1;
   int materials = 1;
   std::size_t particle_block = 2048;  // particles per task
   std::size_t pair_block = 8192;      // pairs per task

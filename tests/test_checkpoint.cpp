@@ -87,6 +87,23 @@ TEST(Checkpoint, RoundTripContinuesBitwise) {
   }
 }
 
+// sort_every: 0 keeps the particle order through rebuilds, 1 re-sorts at each (the default).
+TEST(Checkpoint, SortEveryControlsTheMortonResorting) {
+  for (const int every : {0, 1}) {
+    auto sim = piling_bed(2);
+    sim->set_sort_every(every);
+    const std::vector<ParticleId> before(sim->particles().id.begin(), sim->particles().id.end());
+    const auto rebuilds0 = sim->rebuilds();
+    for (int k = 0; k < 2000 && sim->rebuilds() < rebuilds0 + 3; ++k) sim->step(10);
+    ASSERT_GE(sim->rebuilds(), rebuilds0 + 3);
+    const std::vector<ParticleId> after(sim->particles().id.begin(), sim->particles().id.end());
+    if (every == 0)
+      EXPECT_EQ(before, after);
+    else
+      EXPECT_NE(before, after);
+  }
+}
+
 TEST(Checkpoint, DroppingTheShearHistoryChangesTheTrajectory) {
   // The round trip test can fail: without the histories the continuation differs.
   auto sim = piling_bed(1);
