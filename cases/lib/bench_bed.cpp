@@ -23,8 +23,9 @@ DataFile tiled_bed(const DataFile& bed, int n, double crop) {
     for (int ty = 0; ty < n; ++ty)
       for (DataSphere s : bed.spheres) {
         s.position.x += tx * e.x, s.position.y += ty * e.y;
-        if (crop > 0 &&
-            (s.position.x - bed.box.lower.x > crop || s.position.y - bed.box.lower.y > crop))
+        const double r = 0.5 * s.diameter;  // whole spheres only: none may cut the new walls
+        if (crop > 0 && (s.position.x + r - bed.box.lower.x > crop ||
+                         s.position.y + r - bed.box.lower.y > crop))
           continue;
         s.id = id++;
         out.spheres.push_back(s);

@@ -15,7 +15,8 @@ namespace dem::cases {
 const DataFile& large_bed();
 PairParams peer_timing_model();
 // Beds of other sizes from the same settled bed: n x n copies side by side in x and y, then
-// (if crop > 0) only the spheres with x, y < crop; the box shrinks or grows to match.
+// (if crop > 0) only the spheres that lie wholly within x, y < crop; the box shrinks or grows
+// to match.
 DataFile tiled_bed(const DataFile& bed, int n, double crop);
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
                                            Ordering ordering = Ordering::morton,
