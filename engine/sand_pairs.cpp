@@ -103,7 +103,7 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
         lj.resize(row_start + nc);
         std::size_t count = row_start, k = 0;
 #if XSIMD_WITH_AVX512F
-        {  // eight candidates at a time; the hits are compress-stored
+        {  // eight candidates at a time; the hits are compressed to the front
           const __m512d px = _mm512_set1_pd(xi), py = _mm512_set1_pd(yi), pz = _mm512_set1_pd(zi);
           const __m512d pr = _mm512_set1_pd(ri);
           const __m256i pidx = _mm256_set1_epi32(int(p));
@@ -117,7 +117,10 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
             const __m256i q = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(&cq[k]));
             const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ) &
                                  _mm256_cmpgt_epu32_mask(q, pidx);
-            _mm256_mask_compressstoreu_epi32(&lj[count], hit, q);
+            // compress in a register, then store all 8 lanes (room: k + 8 <= nc); the
+            // compress-to-memory form is slower (measured: docs/PERFORMANCE.md)
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(&lj[count]),
+                                _mm256_maskz_compress_epi32(hit, q));
             count += std::size_t(__builtin_popcount(hit));
           }
         }
