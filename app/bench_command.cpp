@@ -89,14 +89,15 @@ int run_bench(const BenchOptions& o) {
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"sand_sand\": %.4f, \"walls\": "
+        "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"rebuild\": %.4f, "
+        "\"sand_sand\": %.4f, \"walls\": "
         "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
         o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
-        p.neighbours, p.sand_sand, p.walls, p.bodies, p.gather);
+        p.neighbours, p.rebuild, p.sand_sand, p.walls, p.bodies, p.gather);
     return 0;
   }
   std::printf(
@@ -123,6 +124,7 @@ int run_bench(const BenchOptions& o) {
   };
   row("integrate", p.integrate);
   row("neighbours", p.neighbours);
+  row("  rebuild", p.rebuild);
   row("sand-sand", p.sand_sand);
   row("walls", p.walls);
   row("bodies", p.bodies);

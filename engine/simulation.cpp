@@ -625,9 +625,11 @@ void Simulation::neighbours() {
   double wall_drift = 0.0;  // moving walls since the last rebuild
   for (std::size_t w = 0; w < planes_.size() && w < planes_at_rebuild_.size(); ++w)
     wall_drift = std::max(wall_drift, std::sqrt(norm2(planes_[w].point - planes_at_rebuild_[w])));
-  if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin)
+  if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin) {
+    const auto r0 = Clock::now();
     rebuild(config_.ordering);
-  else {
+    times_.rebuild += seconds_since(r0);
+  } else {
     if (2.0 * inner_drift_ > config_.inner_skin) prune();
     if (body_lists_stale()) rebuild_body_lists();
   }

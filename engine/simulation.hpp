@@ -45,6 +45,7 @@ struct LargeSphereSpec {
 
 struct PhaseTimes {  // seconds of busy time per phase, summed over steps
   double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
+  double rebuild = 0;  // the part of `neighbours` spent rebuilding the lists
 };
 
 struct Energies {  // J
