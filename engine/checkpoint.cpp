@@ -1,6 +1,7 @@
 #include "checkpoint.hpp"
 
 #include <cstring>
+#include <fstream>
 #include <type_traits>
 
 #include "errors.hpp"
@@ -296,6 +297,16 @@ void write_checkpoint(const std::string& path, const SimulationState& state,
 
 Checkpoint read_checkpoint(const std::string& path) {
   return decode_checkpoint(read_file(path), path);
+}
+
+bool looks_like_checkpoint(const std::string& path) {
+  const std::string ext = ".ckpt";
+  if (path.size() > ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0)
+    return true;
+  std::ifstream in(path, std::ios::binary);
+  char head[sizeof kMagic] = {};
+  in.read(head, sizeof head);
+  return in.gcount() == std::streamsize(sizeof head) && std::memcmp(head, kMagic, sizeof head) == 0;
 }
 
 }  // namespace dem

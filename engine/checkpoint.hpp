@@ -31,6 +31,9 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
 void write_checkpoint(const std::string& path, const SimulationState& state,
                       std::string_view metadata);  // atomic: temporary file + rename
 Checkpoint read_checkpoint(const std::string& path);
+// A file meant as a checkpoint: named *.ckpt or starting with the checkpoint's magic bytes
+// (read_checkpoint then says what is wrong with it, if anything).
+bool looks_like_checkpoint(const std::string& path);
 
 std::uint64_t fnv1a64(std::string_view bytes);
 

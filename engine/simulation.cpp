@@ -627,7 +627,10 @@ void Simulation::neighbours() {
     wall_drift = std::max(wall_drift, std::sqrt(norm2(planes_[w].point - planes_at_rebuild_[w])));
   if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin) {
     const auto r0 = Clock::now();
-    rebuild(config_.ordering);
+    const bool resort =
+        config_.sort_every == 1 ||
+        (config_.sort_every > 0 && rebuilds_ % std::uint64_t(config_.sort_every) == 0);
+    rebuild(resort ? config_.ordering : Ordering::none);  // sort_every: a measurement knob
     times_.rebuild += seconds_since(r0);
   } else {
     if (2.0 * inner_drift_ > config_.inner_skin) prune();
@@ -672,9 +675,6 @@ void Simulation::prune() {
 }
 
 void Simulation::rebuild(Ordering ordering, const Histories* given) {
-  if (ordering == Ordering::morton && config_.sort_every != 1 && rebuilds_ > 0 &&
-      (config_.sort_every <= 0 || rebuilds_ % std::uint64_t(config_.sort_every) != 0))
-    ordering = Ordering::none;  // not a re-sorting rebuild: keep the order
   ParticleStore& s = store_;
   const std::size_t n = s.size();
   if (n > 0) {

@@ -30,8 +30,8 @@ struct SimulationConfig {
   int threads = 1;
   KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;
-  // Morton re-sorting: at every sort_every-th rebuild (1: every one; 0: only the first). A
-  // measurement knob (`dem bench --sort-every`); checkpoints do not record it.
+  // Morton re-sorting at the rebuilds the skin triggers: every sort_every-th (1: every one; 0:
+  // none after the first). A measurement knob (`dem bench --sort-every`); not in checkpoints.
   int sort_every = 1;
   int materials = 1;
   std::size_t particle_block = 2048;  // particles per task

@@ -3,9 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 
 #include "bed.hpp"
 #include "engine/checkpoint.hpp"
@@ -113,7 +111,7 @@ DataFile bed_from_checkpoint(const std::string& path) {
     s.id = st.id[i] + 1;
     const double r = st.radius[i];
     s.diameter = 2.0 * r;
-    s.density = 1.0 / (st.inv_mass[i] * (4.0 / 3.0) * M_PI * r * r * r);  // m = rho 4/3 pi r^3
+    s.density = st.mass(i) / (4.0 / 3.0 * M_PI * r * r * r);  // m = rho 4/3 pi r^3
     s.position = {st.x[i], st.y[i], st.z[i]};
     s.velocity = {st.vx[i], st.vy[i], st.vz[i]};
     s.spin = {st.wx[i], st.wy[i], st.wz[i]};
@@ -123,12 +121,7 @@ DataFile bed_from_checkpoint(const std::string& path) {
 }
 
 DataFile read_bed(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("cannot open the bed " + path);
-  char head[8] = {};
-  in.read(head, sizeof head);
-  const bool checkpoint = in.gcount() == 8 && std::memcmp(head, "DEMCKPT\n", 8) == 0;
-  return checkpoint ? bed_from_checkpoint(path) : read_lammps_data(path);
+  return looks_like_checkpoint(path) ? bed_from_checkpoint(path) : read_lammps_data(path);
 }
 
 BodyId push_rock(Simulation& sim, double speed, double radius) {

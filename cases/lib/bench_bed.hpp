@@ -25,7 +25,7 @@ std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, Ker
 // densities, velocities, spins) and its domain as the box; walls, contact model and histories
 // are not taken (the bench applies the peers' model). Throws dem::Error on a bad checkpoint.
 DataFile bed_from_checkpoint(const std::string& path);
-// A bed file by its content: a checkpoint (starts with the checkpoint magic) or a LAMMPS data file.
+// A bed file: a checkpoint (looks_like_checkpoint) or else a LAMMPS data file.
 DataFile read_bed(const std::string& path);
 // A kinematic sphere (the peers' 0.5 m rock, 1144 kg, by default) 5 mm above the highest grain
 // under it at the centre of the box, moving down at `speed`.

@@ -251,7 +251,7 @@ PreparedBed load_or_prepare_bed(const BedCase& bed, int threads, const std::stri
 PreparedBed load_bed_file(const std::string& path, const BedCase& bed, int threads) {
   PreparedBed out;
   out.checkpoint = path;
-  if (path.size() > 5 && path.substr(path.size() - 5) == ".ckpt") {
+  if (looks_like_checkpoint(path)) {
     Checkpoint cp = read_checkpoint(path);
     out.report = bed_report_from_toml(cp.metadata, path);
     out.state = std::move(cp.state);
