@@ -2,10 +2,12 @@
 // of the 76,801-sphere bed (1 and 2 threads, with and without the 0.5 m rock pushed in).
 #include <benchmark/benchmark.h>
 #include <malloc.h>
+#include <oneapi/tbb/task_arena.h>
 
 #include <random>
 
 #include "cases/lib/bench_bed.hpp"
+#include "engine/parallel.hpp"
 #include "kernels/pair_kernels.hpp"
 
 namespace dem::cases {
@@ -25,8 +27,19 @@ void BM_PairKernel(benchmark::State& state) {
   const PairArrays p = pairs.arrays();
   const PairParams table[1] = {peer_timing_model()};
   const ParamTable t{1, table, true};
+  // With a second argument, the same over fixed pair blocks on that many threads (kernel-alone
+  // thread scaling: no walls, no gather, nothing else sharing the threads).
+  const int threads = state.range(1) > 0 ? int(state.range(1)) : 1;
+  tbb::task_arena arena(threads);
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): benchmark idiom
-    pair_forces(kind, a, p, t, 0.0, 0, p.count);
+    if (threads == 1)
+      pair_forces(kind, a, p, t, 0.0, 0, p.count);
+    else
+      arena.execute([&] {
+        for_blocks(p.count, 8192, [&](std::size_t, std::size_t k0, std::size_t k1) {
+          pair_forces(kind, a, p, t, 0.0, k0, k1);
+        });
+      });
     benchmark::ClobberMemory();
   }
   state.counters["pairs_per_s"] =
@@ -36,9 +49,11 @@ void BM_PairKernel(benchmark::State& state) {
   state.SetLabel(to_string(kind));
 }
 BENCHMARK(BM_PairKernel)
-    ->Arg(int(KernelKind::scalar))
-    ->Arg(int(KernelKind::simd))
-    ->Arg(int(KernelKind::packed))
+    ->ArgNames({"kernel", "threads"})
+    ->Args({int(KernelKind::scalar), 1})
+    ->Args({int(KernelKind::simd), 1})
+    ->Args({int(KernelKind::packed), 1})
+    ->Args({int(KernelKind::packed), 2})
     ->Unit(benchmark::kMillisecond);
 
 void BM_Rebuild(benchmark::State& state) {

@@ -230,16 +230,15 @@ void Simulation::set_threads(int threads) {
     G.start = std::make_unique<tbb::flow::broadcast_node<tbb::flow::continue_msg>>(*G.g);
     auto& kick_drift = G.node([this] { this->kick_drift(); });
     auto& neighbours = G.node([this] { this->neighbours(); });
-    auto& sand_sand = G.node([this] { this->sand_sand(config_.time_step); });
-    auto& sand_walls = G.node([this] { this->sand_walls(config_.time_step); });
     auto& bodies = G.node([this] { this->body_contacts(config_.time_step); });
-    auto& gather = G.node([this] { this->gather_kick(true); });
     tbb::flow::make_edge(*G.start, kick_drift);
     tbb::flow::make_edge(kick_drift, neighbours);
-    for (auto* contact : {&sand_sand, &sand_walls, &bodies}) {
-      tbb::flow::make_edge(neighbours, *contact);
-      tbb::flow::make_edge(*contact, gather);
-    }
+    tbb::flow::make_edge(neighbours, bodies);
+    auto& sand_sand = G.node([this] { this->sand_sand(config_.time_step); });
+    auto& gather = G.node([this] { this->gather_kick(true, config_.time_step); });
+    tbb::flow::make_edge(neighbours, sand_sand);
+    tbb::flow::make_edge(sand_sand, gather);
+    tbb::flow::make_edge(bodies, gather);
   });
 }
 
@@ -484,10 +483,9 @@ void Simulation::evaluate_initial_forces() {
   packed_.resize(kPackedStride * store_.size());
   for_blocks(store_.size(), config_.particle_block,
              [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
-  sand_sand(0.0);
-  sand_walls(0.0);
   body_contacts(0.0);
-  gather_kick(false);
+  sand_sand(0.0);
+  gather_kick(false, 0.0);
   forces_valid_ = true;
 }
 
@@ -778,19 +776,13 @@ void Simulation::sand_sand(double dt) {
   times_.sand_sand += seconds_since(t0);
 }
 
-void Simulation::sand_walls(double dt) {
-  const auto t0 = Clock::now();
-  wall_contacts_.compute(sphere_arrays(), planes_, param_table(), dt, 4096);
-  wall_contacts_.wall_reactions(wall_reaction_);
-  times_.walls += seconds_since(t0);
-}
-
 void Simulation::body_contacts(double dt) {
   const auto t0 = Clock::now();
   const ParamTable t = param_table();
   body_contacts_.compute(sphere_arrays(), bodies_, t, dt);
   for (auto& b : bodies_) b.contact_force = {}, b.contact_torque = {}, b.sand_contacts = 0;
   body_contacts_.add_reactions(bodies_);
+  body_wall_reaction_.assign(planes_.size(), Vec3d{});
   // body-wall
   for (auto& b : bodies_) {
     const SphereState<double> a{b.position, b.velocity, b.spin, b.radius,
@@ -803,7 +795,7 @@ void Simulation::body_contacts(double dt) {
                                b.wall_shear[w], dt, pl.velocity);
       b.contact_force += out.force;
       b.contact_torque += (b.radius - out.half_overlap) * out.moment;
-      wall_reaction_[w] -= out.force;
+      body_wall_reaction_[w] -= out.force;
     }
   }
   // body-body
@@ -831,79 +823,120 @@ namespace {
 constexpr std::size_t kGatherPrefetch = 4;  // particles ahead
 }  // namespace
 
-void Simulation::gather_kick(bool kick) {
-  const auto t0 = Clock::now();
+// The gather, in pieces: begin_gather() sizes the per-block results, gather_block() sums the
+// forces of one particle block (its sand-wall contacts first), end_gather() combines the blocks
+// in block order.
+void Simulation::begin_gather() {
+  const std::size_t blocks = block_count(store_.size(), config_.particle_block);
+  block_wall_reaction_.assign(blocks * planes_.size(), Vec3d{});
+  block_wall_seconds_.assign(blocks, 0.0);
+  block_gather_seconds_.assign(blocks, 0.0);
+  block_first_bad_.assign(blocks, kNone);
+  block_first_out_.assign(blocks, kNone);
+  block_max_overlap_.assign(blocks, {0.0, kNone});
+}
+
+void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
+  const auto tg = Clock::now();
   ParticleStore& s = store_;
   const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
   const Vec3d g = config_.gravity;
   const SandPairs& P = pairs_;
-  const WallContacts& W = wall_contacts_;
+  WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
-  block_first_bad_.assign(block_count(s.size(), config_.particle_block), kNone);
-  block_first_out_.assign(block_first_bad_.size(), kNone);
-  block_max_overlap_.assign(block_first_bad_.size(), {0.0, kNone});
+  const std::size_t walls = planes_.size();
   const Box& dom = config_.domain;
   const double margin = 2.0 * max_sand_radius_;
   const bool guard_domain = config_.stop_outside_domain;
-  for_blocks(
-      s.size(), config_.particle_block, [&](std::size_t blk, std::size_t p0, std::size_t p1) {
-        std::size_t first_bad = kNone, first_out = kNone;
-        std::pair<double, std::size_t> worst{0.0, kNone};
-        std::size_t we = W.first_entry_of(std::uint32_t(p0)),
-                    be = B.first_entry_of(std::uint32_t(p0));
-        for (std::size_t p = p0; p < p1; ++p) {
-          // The column records are scattered over the list: fetch those of a later particle
-          // while this one is summed (the rows are contiguous: the hardware streams them).
-          if (const std::size_t ahead = p + kGatherPrefetch; ahead < s.size())
-            for (std::size_t c = P.col_begin(ahead); c < P.col_end(ahead); ++c)
-              __builtin_prefetch(P.out.data() + kOutStride * P.col_pair(c));
-          const double r = s.radius[p];
-          Vec3d f{}, t{};
-          double half_overlap = 0.0;
-          for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
-            const double* o = P.out.data() + kOutStride * k;
-            f += Vec3d{o[0], o[1], o[2]};
-            t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-            half_overlap = std::max(half_overlap, o[3]);
-          }
-          for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
-            const std::size_t k = P.col_pair(c);
-            const double* o = P.out.data() + kOutStride * k;
-            f -= Vec3d{o[0], o[1], o[2]};
-            t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-            half_overlap = std::max(half_overlap, o[3]);
-          }
-          if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
-          for (; we < W.size() && W.particle[we] == p; ++we) {
-            f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
-            t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
-          }
-          for (; be < B.size() && B.sand[be] == p; ++be) {
-            f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
-            t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
-          }
-          f += (1.0 / s.inv_mass[p]) * g;
-          const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
-          if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
-          s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
-          s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
-          const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
-          s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
-          s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
-          const double all =
-              s.x[p] + s.y[p] + s.z[p] + s.vx[p] + s.vy[p] + s.vz[p] + s.wx[p] + s.wy[p] + s.wz[p];
-          if (!std::isfinite(all) && first_bad == kNone) first_bad = p;
-          const bool out = s.x[p] < dom.lower.x - margin || s.x[p] > dom.upper.x + margin ||
-                           s.y[p] < dom.lower.y - margin || s.y[p] > dom.upper.y + margin ||
-                           s.z[p] < dom.lower.z - margin;
-          if (out && guard_domain && first_out == kNone) first_out = p;
-        }
-        block_first_bad_[blk] = first_bad;
-        block_first_out_[blk] = first_out;
-        block_max_overlap_[blk] = worst;
-      });
+  const std::size_t p0 = blk * config_.particle_block,
+                    p1 = std::min(s.size(), p0 + config_.particle_block);
+
+  std::size_t first_bad = kNone, first_out = kNone;
+  std::pair<double, std::size_t> worst{0.0, kNone};
+  std::size_t we = W.first_entry_of(std::uint32_t(p0)), be = B.first_entry_of(std::uint32_t(p0));
+  {  // the sand-wall contacts of this block's particles, and their force on the walls
+    const auto tw = Clock::now();
+    const std::size_t we_end = W.first_entry_of(std::uint32_t(p1));
+    W.compute(sphere_arrays(), planes_, param_table(), dt, we, we_end);
+    W.subtract_reactions(we, we_end, block_wall_reaction_.data() + blk * walls);
+    block_wall_seconds_[blk] = seconds_since(tw);
+  }
+  for (std::size_t p = p0; p < p1; ++p) {
+    // The column records are scattered over the list: fetch those of a later particle
+    // while this one is summed (the rows are contiguous: the hardware streams them).
+    if (const std::size_t ahead = p + kGatherPrefetch; ahead < s.size())
+      for (std::size_t c = P.col_begin(ahead); c < P.col_end(ahead); ++c)
+        __builtin_prefetch(P.out.data() + kOutStride * P.col_pair(c));
+    const double r = s.radius[p];
+    Vec3d f{}, t{};
+    double half_overlap = 0.0;
+    for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
+      const double* o = P.out.data() + kOutStride * k;
+      f += Vec3d{o[0], o[1], o[2]};
+      t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+      half_overlap = std::max(half_overlap, o[3]);
+    }
+    for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
+      const std::size_t k = P.col_pair(c);
+      const double* o = P.out.data() + kOutStride * k;
+      f -= Vec3d{o[0], o[1], o[2]};
+      t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+      half_overlap = std::max(half_overlap, o[3]);
+    }
+    if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
+    for (; we < W.size() && W.particle[we] == p; ++we) {
+      f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
+      t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
+    }
+    for (; be < B.size() && B.sand[be] == p; ++be) {
+      f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
+      t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
+    }
+    f += (1.0 / s.inv_mass[p]) * g;
+    const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
+    if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
+    s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
+    s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
+    const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
+    s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
+    s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
+    const double all =
+        s.x[p] + s.y[p] + s.z[p] + s.vx[p] + s.vy[p] + s.vz[p] + s.wx[p] + s.wy[p] + s.wz[p];
+    if (!std::isfinite(all) && first_bad == kNone) first_bad = p;
+    const bool out = s.x[p] < dom.lower.x - margin || s.x[p] > dom.upper.x + margin ||
+                     s.y[p] < dom.lower.y - margin || s.y[p] > dom.upper.y + margin ||
+                     s.z[p] < dom.lower.z - margin;
+    if (out && guard_domain && first_out == kNone) first_out = p;
+  }
+  block_first_bad_[blk] = first_bad;
+  block_first_out_[blk] = first_out;
+  block_max_overlap_[blk] = worst;
+  block_gather_seconds_[blk] = seconds_since(tg);
+}
+
+void Simulation::end_gather(bool kick) {
+  const std::size_t walls = planes_.size(), blocks = block_first_bad_.size();
+  // Force on each wall: the sand's, block by block in block order, then the large bodies'.
+  wall_reaction_.assign(walls, Vec3d{});
+  for (std::size_t b = 0; b < blocks; ++b)
+    for (std::size_t w = 0; w < walls; ++w)
+      wall_reaction_[w] += block_wall_reaction_[b * walls + w];
+  for (std::size_t w = 0; w < walls && w < body_wall_reaction_.size(); ++w)
+    wall_reaction_[w] += body_wall_reaction_[w];
   integrate_bodies_second_half(kick);
-  times_.gather += seconds_since(t0);
+  // Phase rows: the blocks' summed times over the thread count (their share of wall-clock time).
+  double wall_s = 0.0, gather_s = 0.0;
+  for (std::size_t b = 0; b < blocks; ++b)
+    wall_s += block_wall_seconds_[b], gather_s += block_gather_seconds_[b];
+  times_.walls += wall_s / double(config_.threads);
+  times_.gather += (gather_s - wall_s) / double(config_.threads);
+}
+
+void Simulation::gather_kick(bool kick, double dt) {
+  begin_gather();
+  for_blocks(store_.size(), config_.particle_block,
+             [&](std::size_t blk, std::size_t, std::size_t) { gather_block(blk, kick, dt); });
+  end_gather(kick);
 }
 
 void Simulation::integrate_bodies_second_half(bool kick) {

@@ -4,8 +4,9 @@
 // One time step (velocity Verlet, kick-drift-kick), as a oneTBB flow graph:
 //
 //   kick_drift ──> neighbours ──┬─> sand_sand ──┬──> gather_kick
-//   (v += F dt/2m,  (skin check, ├─> sand_wall ──┤   (sum per particle in a fixed order,
-//    x += v dt)      rebuild)    └─> bodies ─────┘    gravity, local damping, v += F dt/2m)
+//   (v += F dt/2m,  (skin check, │               │   (sand-wall contacts of the block, then
+//    x += v dt)      rebuild)    └─> bodies ─────┘    the sum per particle in a fixed order,
+//                                                      gravity, local damping, v += F dt/2m)
 //
 // Contact forces use x(t+dt) and v(t+dt/2): the shear increment ks*vt*dt is the exact relative
 // tangential displacement of the step. Every sum has a fixed order (per-pair outputs gathered
@@ -156,9 +157,11 @@ class Simulation {
   void rebuild_body_lists();  // the large bodies' candidate lists only
   bool body_lists_stale() const;
   void sand_sand(double dt);
-  void sand_walls(double dt);
   void body_contacts(double dt);
-  void gather_kick(bool kick);
+  void gather_kick(bool kick, double dt);  // every block, after the kernel over the whole list
+  void begin_gather();
+  void gather_block(std::size_t blk, bool kick, double dt);
+  void end_gather(bool kick);
   void integrate_bodies_second_half(bool kick);
   SphereArrays sphere_arrays() const;
   ParamTable param_table() const;
@@ -185,6 +188,10 @@ class Simulation {
   AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
   std::vector<double> block_drift2_;             // max squared drift per particle block
   static constexpr std::size_t kNone = ~std::size_t(0);
+  std::vector<Vec3d> body_wall_reaction_;     // force of the large bodies on each wall
+  std::vector<Vec3d> block_wall_reaction_;    // per gather block x wall: force of its sand
+  std::vector<double> block_wall_seconds_;    // per gather block: time in the sand-wall law
+  std::vector<double> block_gather_seconds_;  // per gather block: its time, walls included
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius

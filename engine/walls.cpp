@@ -67,9 +67,9 @@ void WallContacts::build(const ParticleStore& s, const std::vector<Plane>& plane
 }
 
 void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
-                           const ParamTable& t, double dt, std::size_t block) {
-  for_blocks(size(), block, [&](std::size_t, std::size_t e0, std::size_t e1) {
-    for (std::size_t e = e0; e < e1; ++e) {
+                           const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
+  {
+    for (std::size_t e = begin; e < end; ++e) {
       const std::uint32_t p = particle[e];
       const Plane& w = planes[wall[e]];
       const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
@@ -89,12 +89,11 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
       torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
       torque_z[e] = arm * out.moment.z;
     }
-  });
+  }
 }
 
-void WallContacts::wall_reactions(std::vector<Vec3d>& per_wall) const {
-  for (auto& f : per_wall) f = {0, 0, 0};
-  for (std::size_t e = 0; e < size(); ++e)
+void WallContacts::subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const {
+  for (std::size_t e = begin; e < end; ++e)
     per_wall[wall[e]] -= Vec3d{force_x[e], force_y[e], force_z[e]};
 }
 

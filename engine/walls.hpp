@@ -56,11 +56,13 @@ class WallContacts {
   // Entries for centres within r + skin of a plane, sorted by particle then wall.
   void build(const ParticleStore& s, const std::vector<Plane>& planes, double skin,
              const std::vector<WallShear>& history, std::size_t block);
-  // Forces on the particles (scalar law, parallel over blocks of entries).
+  // Forces on the particles of entries [begin, end) (scalar law); the gather calls it for the
+  // entries of each particle block just before it sums them (the entries are still in cache).
   void compute(const SphereArrays& s, const std::vector<Plane>& planes, const ParamTable& t,
-               double dt, std::size_t block);
-  // Force of the sand on each wall, summed in entry order (deterministic).
-  void wall_reactions(std::vector<Vec3d>& per_wall) const;
+               double dt, std::size_t begin, std::size_t end);
+  // Force of the sand of entries [begin, end) on each wall, subtracted from per_wall in entry
+  // order (deterministic).
+  void subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const;
   std::size_t first_entry_of(std::uint32_t p) const;  // entries are sorted by particle
 
   AlignedVector<std::uint32_t> particle;
