@@ -4,6 +4,7 @@
 #include <numeric>
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
+#include "errors.hpp"
 #include "parallel.hpp"
 
 namespace dem {
@@ -202,12 +203,22 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
   });
   // Columns (pairs where p is j), in pair order.
   const std::size_t np = size();
+  if (np >= kColumn) throw Error("sand pairs: more than 2^31 pairs in the list");
   col_.assign(n + 1, 0);
   for (std::size_t k = 0; k < np; ++k) ++col_[j[k] + 1];
   std::partial_sum(col_.begin(), col_.end(), col_.begin());
   col_pair_.resize(np);
   fill_.assign(col_.begin(), col_.end() - 1);
   for (std::size_t k = 0; k < np; ++k) col_pair_[fill_[j[k]]++] = std::uint32_t(k);
+  // Each particle's pairs in one run for the gather: its row, then its column (top bit set).
+  entries_.resize(2 * np);
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p) {
+      std::size_t e = entry_begin(p);
+      for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) entries_[e++] = std::uint32_t(k);
+      for (std::size_t c = col_[p]; c < col_[p + 1]; ++c) entries_[e++] = col_pair_[c] | kColumn;
+    }
+  });
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {

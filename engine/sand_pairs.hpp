@@ -49,6 +49,12 @@ class SandPairs {
   std::size_t col_begin(std::size_t p) const { return col_[p]; }
   std::size_t col_end(std::size_t p) const { return col_[p + 1]; }
   std::uint32_t col_pair(std::size_t t) const { return col_pair_[t]; }
+  // The gather's view: the pairs of particle p are entries [entry_begin(p), entry_begin(p + 1)),
+  // its row (p is i) then its column (p is j, marked by kColumn), each in pair order.
+  static constexpr std::uint32_t kColumn = 0x80000000u;
+  std::size_t entry_begin(std::size_t p) const { return row_[p] + col_[p]; }
+  const std::uint32_t* entries() const { return entries_.data(); }
+  std::size_t entry_count() const { return entries_.size(); }
 
   AlignedVector<std::uint32_t> i, j;
   AlignedVector<double> shear_x, shear_y, shear_z;
@@ -60,6 +66,7 @@ class SandPairs {
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
   std::vector<std::uint32_t> row_, col_, col_pair_, fill_;
+  AlignedVector<std::uint32_t> entries_;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)

@@ -820,7 +820,7 @@ void Simulation::body_contacts(double dt) {
 }
 
 namespace {
-constexpr std::size_t kGatherPrefetch = 4;  // particles ahead
+constexpr std::size_t kGatherPrefetch = 16;  // entries ahead (about two particles)
 }  // namespace
 
 // The gather, in pieces: begin_gather() sizes the per-block results, gather_block() sums the
@@ -842,6 +842,9 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
   const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
   const Vec3d g = config_.gravity;
   const SandPairs& P = pairs_;
+  const std::uint32_t* entries = P.entries();
+  const std::size_t entry_count = P.entry_count();
+  const double* out = P.out.data();
   WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
   const std::size_t walls = planes_.size();
@@ -862,24 +865,19 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
     block_wall_seconds_[blk] = seconds_since(tw);
   }
   for (std::size_t p = p0; p < p1; ++p) {
-    // The column records are scattered over the list: fetch those of a later particle
-    // while this one is summed (the rows are contiguous: the hardware streams them).
-    if (const std::size_t ahead = p + kGatherPrefetch; ahead < s.size())
-      for (std::size_t c = P.col_begin(ahead); c < P.col_end(ahead); ++c)
-        __builtin_prefetch(P.out.data() + kOutStride * P.col_pair(c));
+    // One run of entries per particle (row, then column), so one loop; the column records are
+    // scattered over the list: each entry fetches the record of the entry kGatherPrefetch on.
     const double r = s.radius[p];
     Vec3d f{}, t{};
     double half_overlap = 0.0;
-    for (std::size_t k = P.row_begin(p); k < P.row_end(p); ++k) {  // p is i: force as stored
-      const double* o = P.out.data() + kOutStride * k;
-      f += Vec3d{o[0], o[1], o[2]};
-      t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-      half_overlap = std::max(half_overlap, o[3]);
-    }
-    for (std::size_t c = P.col_begin(p); c < P.col_end(p); ++c) {  // p is j: opposite force
-      const std::size_t k = P.col_pair(c);
-      const double* o = P.out.data() + kOutStride * k;
-      f -= Vec3d{o[0], o[1], o[2]};
+    for (std::size_t e = P.entry_begin(p), e1 = P.entry_begin(p + 1); e < e1; ++e) {
+      if (e + kGatherPrefetch < entry_count)
+        __builtin_prefetch(out + kOutStride * (entries[e + kGatherPrefetch] & ~SandPairs::kColumn));
+      const std::uint32_t code = entries[e];
+      const double* o = out + kOutStride * (code & ~SandPairs::kColumn);
+      // p is i: the force as stored; p is j: its opposite (f + (-F) is exactly f - F)
+      const double sign = (code & SandPairs::kColumn) != 0 ? -1.0 : 1.0;
+      f += sign * Vec3d{o[0], o[1], o[2]};
       t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
       half_overlap = std::max(half_overlap, o[3]);
     }
