@@ -2,7 +2,9 @@
 // Cache-line aligned storage for the hot arrays (one per field, as SIMD loads want them).
 #include <cstddef>
 #include <cstdlib>
+#include <memory>
 #include <new>
+#include <utility>
 #include <vector>
 
 namespace dem {
@@ -30,5 +32,31 @@ struct AlignedAllocator {
 
 template <class T>
 using AlignedVector = std::vector<T, AlignedAllocator<T>>;
+
+// A std::allocator whose resize() leaves new elements uninitialised (default-initialised): for
+// scratch buffers grown to an upper bound and then written, where zero filling would cost as
+// much as the work (the list builders: docs/PERFORMANCE.md).
+template <class T>
+struct UninitAllocator : std::allocator<T> {
+  using value_type = T;
+  template <class U>
+  struct rebind {
+    using other = UninitAllocator<U>;
+  };
+  UninitAllocator() = default;
+  template <class U>
+  UninitAllocator(const UninitAllocator<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
+template <class T>
+using ScratchVector = std::vector<T, UninitAllocator<T>>;
 
 }  // namespace dem

@@ -1,6 +1,7 @@
 #include "sand_pairs.hpp"
 
 #include <algorithm>
+#include <array>
 #include <numeric>
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
@@ -11,16 +12,33 @@ namespace dem {
 
 void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
                               std::vector<CarriedShear>& carried) const {
-  carried.clear();
-  for (std::size_t k = 0; k < size(); ++k) {
-    if (shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0) continue;
-    const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
-    const std::uint32_t b = new_of_old.empty() ? j[k] : new_of_old[j[k]];
-    if (a < b)
-      carried.push_back({a, b, shear_x[k], shear_y[k], shear_z[k]});
-    else  // the pair turned round: the spring on the new first particle is the opposite one
-      carried.push_back({b, a, -shear_x[k], -shear_y[k], -shear_z[k]});
-  }
+  // In pair order, in parallel: count the springs of each fixed block, then fill each block's
+  // slice (the same list as a serial pass, for any thread count).
+  constexpr std::size_t kBlock = 16384;
+  const std::size_t np = size(), nb = block_count(np, kBlock);
+  auto open = [&](std::size_t k) {
+    return shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0;
+  };
+  std::vector<std::size_t> offset(nb + 1, 0);
+  for_blocks(np, kBlock, [&](std::size_t b, std::size_t k0, std::size_t k1) {
+    std::size_t c = 0;
+    for (std::size_t k = k0; k < k1; ++k) c += !open(k);
+    offset[b + 1] = c;
+  });
+  std::partial_sum(offset.begin(), offset.end(), offset.begin());
+  carried.resize(offset[nb]);  // the vector is reused: only growth is initialised
+  for_blocks(np, kBlock, [&](std::size_t b, std::size_t k0, std::size_t k1) {
+    std::size_t at = offset[b];
+    for (std::size_t k = k0; k < k1; ++k) {
+      if (open(k)) continue;
+      const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
+      const std::uint32_t c = new_of_old.empty() ? j[k] : new_of_old[j[k]];
+      if (a < c)
+        carried[at++] = {a, c, shear_x[k], shear_y[k], shear_z[k]};
+      else  // the pair turned round: the spring on the new first particle is the opposite one
+        carried[at++] = {c, a, -shear_x[k], -shear_y[k], -shear_z[k]};
+    }
+  });
 }
 
 void SandPairs::resize(std::size_t n) {
@@ -84,20 +102,27 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
   for_blocks(cells, cell_block, [&](std::size_t b, std::size_t r0, std::size_t r1) {
     auto& lj = block_j_[b];
     lj.clear();
-    thread_local std::vector<std::uint32_t> cq;
-    thread_local std::vector<double> cx_, cy_, cz_, cr_;
+    thread_local ScratchVector<std::uint32_t> cq;
+    thread_local ScratchVector<double> cx_, cy_, cz_, cr_;
     for (std::size_t r = r0; r < r1; ++r) {
       const std::uint32_t p0 = grid.begin(std::uint32_t(r)), p1 = grid.end(std::uint32_t(r));
       if (p0 == p1) continue;
       const auto c = grid.coords_of_rank(std::uint32_t(r));
-      cq.clear(), cx_.clear(), cy_.clear(), cz_.clear(), cr_.clear();
+      // the neighbourhood's members above p0, as index ranges, copied once
+      std::array<std::pair<std::uint32_t, std::uint32_t>, 27> ranges;
+      std::size_t nr = 0, nc = 0;
       grid.for_each_neighbour_cell(c, [&](std::uint32_t rr) {
-        for (std::uint32_t q = std::max(grid.begin(rr), p0 + 1); q < grid.end(rr); ++q) {
-          cq.push_back(q), cx_.push_back(s.x[q]), cy_.push_back(s.y[q]), cz_.push_back(s.z[q]);
-          cr_.push_back(s.radius[q] + skin);
-        }
+        const std::uint32_t first = std::max(grid.begin(rr), p0 + 1), last = grid.end(rr);
+        if (first < last) ranges[nr++] = {first, last}, nc += last - first;
       });
-      const std::size_t nc = cq.size();
+      for (auto* v : {&cx_, &cy_, &cz_, &cr_})
+        if (v->size() < nc) v->resize(nc);
+      if (cq.size() < nc) cq.resize(nc);
+      for (std::size_t a = 0, at = 0; a < nr; ++a)
+        for (std::uint32_t q = ranges[a].first; q < ranges[a].second; ++q, ++at) {
+          cq[at] = q, cx_[at] = s.x[q], cy_[at] = s.y[q], cz_[at] = s.z[q];
+          cr_[at] = s.radius[q] + skin;
+        }
       for (std::uint32_t p = p0; p < p1; ++p) {
         const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p];
         const std::size_t row_start = lj.size();

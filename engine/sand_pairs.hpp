@@ -70,7 +70,7 @@ class SandPairs {
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
-  std::vector<std::vector<std::uint32_t>> block_j_;
+  std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::size_t> offset_;
 };
 

@@ -574,21 +574,71 @@ void Simulation::kick_drift() {
   ParticleStore& s = store_;
   block_drift2_.assign(block_count(s.size(), config_.particle_block), 0.0);
   block_inner_drift2_.assign(block_drift2_.size(), 0.0);
+  // Eight particles at a time, the block's last few one by one with the same operations
+  // (explicit fused multiply-adds in both), so a particle's result never depends on its lane.
+  using simd::Batch;
+  constexpr std::size_t W = Batch::size;
   for_blocks(s.size(), config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    Batch drift2_lanes(0.0), inner2_lanes(0.0);
+    const auto larger = [](const Batch& u, const Batch& v) {  // std::max(u, v), lane by lane
+      return xsimd::select(u < v, v, u);
+    };
+    const Batch bhalf(half), bdt(dt), zero(0.0);
+    std::size_t i = p0;
+    for (; i + W <= p1; i += W) {
+      const auto ld = [&](const AlignedVector<double>& a) {
+        return Batch::load_unaligned(a.data() + i);
+      };
+      const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
+      const Batch vx = xsimd::fma(ld(s.fx), im, ld(s.vx)), vy = xsimd::fma(ld(s.fy), im, ld(s.vy)),
+                  vz = xsimd::fma(ld(s.fz), im, ld(s.vz));  // v(t+dt/2)
+      const Batch wx = xsimd::fma(ld(s.tx), ii, ld(s.wx)), wy = xsimd::fma(ld(s.ty), ii, ld(s.wy)),
+                  wz = xsimd::fma(ld(s.tz), ii, ld(s.wz));
+      const Batch x = xsimd::fma(vx, bdt, ld(s.x)), y = xsimd::fma(vy, bdt, ld(s.y)),
+                  z = xsimd::fma(vz, bdt, ld(s.z));  // x(t+dt)
+      alignas(64) double lane[9][W];
+      const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
+      AlignedVector<double>* arrays[9] = {&s.x,  &s.y,  &s.z,  &s.vx, &s.vy,
+                                          &s.vz, &s.wx, &s.wy, &s.wz};
+      for (int f = 0; f < 9; ++f)
+        fields[f]->store_unaligned(arrays[f]->data() + i), fields[f]->store_aligned(lane[f]);
+      for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
+        double* k = packed_.data() + kPackedStride * (i + l);
+        k[0] = lane[0][l], k[1] = lane[1][l], k[2] = lane[2][l];
+        k[4] = lane[3][l], k[5] = lane[4][l], k[6] = lane[5][l];
+        k[8] = lane[6][l], k[9] = lane[7][l], k[10] = lane[8][l];
+      }
+      const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
+      drift2_lanes = larger(drift2_lanes, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
+      const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
+      alignas(64) double keep[W];
+      for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
+      const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
+      inner2_lanes =
+          larger(inner2_lanes, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+    }
+    alignas(64) double d2[W], i2[W];
+    drift2_lanes.store_aligned(d2), inner2_lanes.store_aligned(i2);
     double drift2 = 0.0, inner2 = 0.0;
-    for (std::size_t i = p0; i < p1; ++i) {
+    for (std::size_t l = 0; l < W; ++l)
+      drift2 = std::max(drift2, d2[l]), inner2 = std::max(inner2, i2[l]);
+    for (; i < p1; ++i) {
       const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
-      s.vx[i] += s.fx[i] * im, s.vy[i] += s.fy[i] * im, s.vz[i] += s.fz[i] * im;  // v(t+dt/2)
-      s.wx[i] += s.tx[i] * ii, s.wy[i] += s.ty[i] * ii, s.wz[i] += s.tz[i] * ii;
-      s.x[i] += s.vx[i] * dt, s.y[i] += s.vy[i] * dt, s.z[i] += s.vz[i] * dt;  // x(t+dt)
+      s.vx[i] = std::fma(s.fx[i], im, s.vx[i]), s.vy[i] = std::fma(s.fy[i], im, s.vy[i]),
+      s.vz[i] = std::fma(s.fz[i], im, s.vz[i]);  // v(t+dt/2)
+      s.wx[i] = std::fma(s.tx[i], ii, s.wx[i]), s.wy[i] = std::fma(s.ty[i], ii, s.wy[i]),
+      s.wz[i] = std::fma(s.tz[i], ii, s.wz[i]);
+      s.x[i] = std::fma(s.vx[i], dt, s.x[i]), s.y[i] = std::fma(s.vy[i], dt, s.y[i]),
+      s.z[i] = std::fma(s.vz[i], dt, s.z[i]);  // x(t+dt)
       double* k = packed_.data() + kPackedStride * i;
       k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i];
       k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
       const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
-      drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
+      drift2 = std::max(drift2, std::fma(dz, dz, std::fma(dy, dy, dx * dx)));
       const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
                    iz = s.z[i] - inner_ref_z_[i];
-      inner2 = std::max(inner2, keep_all_[i] ? 0.0 : ix * ix + iy * iy + iz * iz);
+      const double inner = std::fma(iz, iz, std::fma(iy, iy, ix * ix));
+      inner2 = std::max(inner2, keep_all_[i] != 0 ? 0.0 : inner);
     }
     block_inner_drift2_[b] = inner2;
     block_drift2_[b] = drift2;
@@ -844,7 +894,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
   const SandPairs& P = pairs_;
   const std::uint32_t* entries = P.entries();
   const std::size_t entry_count = P.entry_count();
-  const double* out = P.out.data();
+  const double* records = P.out.data();
   WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
   const std::size_t walls = planes_.size();
@@ -872,9 +922,10 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
     double half_overlap = 0.0;
     for (std::size_t e = P.entry_begin(p), e1 = P.entry_begin(p + 1); e < e1; ++e) {
       if (e + kGatherPrefetch < entry_count)
-        __builtin_prefetch(out + kOutStride * (entries[e + kGatherPrefetch] & ~SandPairs::kColumn));
+        __builtin_prefetch(records +
+                           kOutStride * (entries[e + kGatherPrefetch] & ~SandPairs::kColumn));
       const std::uint32_t code = entries[e];
-      const double* o = out + kOutStride * (code & ~SandPairs::kColumn);
+      const double* o = records + kOutStride * (code & ~SandPairs::kColumn);
       // p is i: the force as stored; p is j: its opposite (f + (-F) is exactly f - F)
       const double sign = (code & SandPairs::kColumn) != 0 ? -1.0 : 1.0;
       f += sign * Vec3d{o[0], o[1], o[2]};
