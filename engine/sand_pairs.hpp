@@ -9,8 +9,10 @@
 // history, the per-pair output record the kernel writes, and a transposed index (the pairs in
 // which a particle is j) for the force gather. Summation order is fixed by the list, so forces
 // do not depend on the thread count.
+#include <algorithm>
 #include <cstdint>
 #include <vector>
+#include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
 #include "aligned.hpp"
 #include "cell_grid.hpp"
@@ -18,6 +20,11 @@
 #include "particle_store.hpp"
 
 namespace dem {
+
+struct PairSums {  // what the pairs of one particle add up to
+  Vec3d force, torque;
+  double max_half_overlap = 0.0;
+};
 
 struct CarriedShear {  // a contact's history across a rebuild, in the NEW indices
   std::uint32_t a, b;  // a < b
@@ -55,6 +62,9 @@ class SandPairs {
   std::size_t entry_begin(std::size_t p) const { return row_[p] + col_[p]; }
   const std::uint32_t* entries() const { return entries_.data(); }
   std::size_t entry_count() const { return entries_.size(); }
+  // The sum over the records of particle p (radius r) in entry order: the force as stored
+  // where p is i and its opposite where p is j; the torque (r - g/2) n x Fs of each.
+  PairSums sum_of(std::size_t p, double r) const;
 
   AlignedVector<std::uint32_t> i, j;
   AlignedVector<double> shear_x, shear_y, shear_z;
@@ -73,5 +83,52 @@ class SandPairs {
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::size_t> offset_;
 };
+
+namespace detail {
+inline constexpr std::size_t kGatherPrefetch = 16;  // entries ahead (about two particles)
+}
+
+inline PairSums SandPairs::sum_of(std::size_t p, double r) const {
+  const std::uint32_t* entry = entries_.data();
+  const std::size_t count = entries_.size();
+  const double* records = out.data();
+  PairSums sum;
+  const std::size_t e0 = entry_begin(p), e1 = entry_begin(p + 1);
+#if XSIMD_WITH_AVX512F
+  // One record is one 8-lane register [F g/2 | M 0]: lanes 0-2 gather +-F, lanes 4-6 the torque
+  // (r - g/2) M, with one fused multiply-add per record (+-1 * F is exact: the same sums).
+  const __m512d plus = _mm512_setr_pd(1, 1, 1, 0, 0, 0, 0, 0);
+  const __m512d minus = _mm512_setr_pd(-1, -1, -1, 0, 0, 0, 0, 0);
+  const __m512d radius = _mm512_set1_pd(r);
+  const __m512i lane3 = _mm512_set1_epi64(3);
+  __m512d acc = _mm512_setzero_pd(), largest = _mm512_setzero_pd();
+  for (std::size_t e = e0; e < e1; ++e) {
+    if (e + detail::kGatherPrefetch < count)  // the column records are scattered
+      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
+    const std::uint32_t code = entry[e];
+    const __m512d rec = _mm512_load_pd(records + kOutStride * (code & ~kColumn));
+    const __m512d half = _mm512_maskz_permutexvar_pd(0xFF, lane3, rec);  // g/2 in every lane
+    const __m512d factor =
+        _mm512_mask_sub_pd((code & kColumn) != 0 ? minus : plus, 0xF0, radius, half);
+    acc = _mm512_fmadd_pd(factor, rec, acc);
+    largest = _mm512_maskz_max_pd(0xFF, largest, rec);  // maskz: no GCC 12 false warning
+  }
+  alignas(64) double a[8], m[8];
+  _mm512_store_pd(a, acc), _mm512_store_pd(m, largest);
+  sum.force = {a[0], a[1], a[2]}, sum.torque = {a[4], a[5], a[6]}, sum.max_half_overlap = m[3];
+#else
+  for (std::size_t e = e0; e < e1; ++e) {
+    if (e + detail::kGatherPrefetch < count)
+      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
+    const std::uint32_t code = entry[e];
+    const double* o = records + kOutStride * (code & ~kColumn);
+    const double sign = (code & kColumn) != 0 ? -1.0 : 1.0;  // f + (-F) is exactly f - F
+    sum.force += sign * Vec3d{o[0], o[1], o[2]};
+    sum.torque += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
+    sum.max_half_overlap = std::max(sum.max_half_overlap, o[3]);
+  }
+#endif
+  return sum;
+}
 
 }  // namespace dem

@@ -869,10 +869,6 @@ void Simulation::body_contacts(double dt) {
   times_.bodies += seconds_since(t0);
 }
 
-namespace {
-constexpr std::size_t kGatherPrefetch = 16;  // entries ahead (about two particles)
-}  // namespace
-
 // The gather, in pieces: begin_gather() sizes the per-block results, gather_block() sums the
 // forces of one particle block (its sand-wall contacts first), end_gather() combines the blocks
 // in block order.
@@ -892,9 +888,6 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
   const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
   const Vec3d g = config_.gravity;
   const SandPairs& P = pairs_;
-  const std::uint32_t* entries = P.entries();
-  const std::size_t entry_count = P.entry_count();
-  const double* records = P.out.data();
   WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
   const std::size_t walls = planes_.size();
@@ -915,23 +908,10 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
     block_wall_seconds_[blk] = seconds_since(tw);
   }
   for (std::size_t p = p0; p < p1; ++p) {
-    // One run of entries per particle (row, then column), so one loop; the column records are
-    // scattered over the list: each entry fetches the record of the entry kGatherPrefetch on.
     const double r = s.radius[p];
-    Vec3d f{}, t{};
-    double half_overlap = 0.0;
-    for (std::size_t e = P.entry_begin(p), e1 = P.entry_begin(p + 1); e < e1; ++e) {
-      if (e + kGatherPrefetch < entry_count)
-        __builtin_prefetch(records +
-                           kOutStride * (entries[e + kGatherPrefetch] & ~SandPairs::kColumn));
-      const std::uint32_t code = entries[e];
-      const double* o = records + kOutStride * (code & ~SandPairs::kColumn);
-      // p is i: the force as stored; p is j: its opposite (f + (-F) is exactly f - F)
-      const double sign = (code & SandPairs::kColumn) != 0 ? -1.0 : 1.0;
-      f += sign * Vec3d{o[0], o[1], o[2]};
-      t += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-      half_overlap = std::max(half_overlap, o[3]);
-    }
+    const PairSums pair_sum = P.sum_of(p, r);  // its pairs, in entry order (row, then column)
+    Vec3d f = pair_sum.force, t = pair_sum.torque;
+    const double half_overlap = pair_sum.max_half_overlap;
     if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
     for (; we < W.size() && W.particle[we] == p; ++we) {
       f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
