@@ -232,18 +232,18 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
   col_.assign(n + 1, 0);
   for (std::size_t k = 0; k < np; ++k) ++col_[j[k] + 1];
   std::partial_sum(col_.begin(), col_.end(), col_.begin());
-  col_pair_.resize(np);
-  fill_.assign(col_.begin(), col_.end() - 1);
-  for (std::size_t k = 0; k < np; ++k) col_pair_[fill_[j[k]]++] = std::uint32_t(k);
-  // Each particle's pairs in one run for the gather: its row, then its column (top bit set).
+  // Each particle's pairs in one run for the gather: its row (in parallel), then its column in
+  // pair order (one pass over the pairs), the column entries flagged with kColumn.
   entries_.resize(2 * np);
+  fill_.resize(n);
   for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
     for (std::size_t p = p0; p < p1; ++p) {
       std::size_t e = entry_begin(p);
       for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) entries_[e++] = std::uint32_t(k);
-      for (std::size_t c = col_[p]; c < col_[p + 1]; ++c) entries_[e++] = col_pair_[c] | kColumn;
+      fill_[p] = std::uint32_t(e);
     }
   });
+  for (std::size_t k = 0; k < np; ++k) entries_[fill_[j[k]]++] = std::uint32_t(k) | kColumn;
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {

@@ -6,9 +6,9 @@
 //   re-selected from the outer list (cheap, no grid) when a particle has moved half the inner
 //   skin. Every contact is in it, so the physics is that of the outer list, bitwise.
 // The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
-// history, the per-pair output record the kernel writes, and a transposed index (the pairs in
-// which a particle is j) for the force gather. Summation order is fixed by the list, so forces
-// do not depend on the thread count.
+// history, the per-pair output record the kernel writes, and for the force gather one run of
+// entries per particle: the pairs in which it is i (its row), then those in which it is j (its
+// column). Summation order is fixed by the list, so forces do not depend on the thread count.
 #include <algorithm>
 #include <cstdint>
 #include <vector>
@@ -53,9 +53,6 @@ class SandPairs {
   PairArrays arrays();
   std::size_t row_begin(std::size_t p) const { return row_[p]; }
   std::size_t row_end(std::size_t p) const { return row_[p + 1]; }
-  std::size_t col_begin(std::size_t p) const { return col_[p]; }
-  std::size_t col_end(std::size_t p) const { return col_[p + 1]; }
-  std::uint32_t col_pair(std::size_t t) const { return col_pair_[t]; }
   // The gather's view: the pairs of particle p are entries [entry_begin(p), entry_begin(p + 1)),
   // its row (p is i) then its column (p is j, marked by kColumn), each in pair order.
   static constexpr std::uint32_t kColumn = 0x80000000u;
@@ -75,7 +72,7 @@ class SandPairs {
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
-  std::vector<std::uint32_t> row_, col_, col_pair_, fill_;
+  std::vector<std::uint32_t> row_, col_, fill_;  // CSR of the rows, column counts, fill cursors
   AlignedVector<std::uint32_t> entries_;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;
