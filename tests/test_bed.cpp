@@ -114,3 +114,53 @@ TEST(InnerList, PruningChangesNothingBitwise) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+TEST(Gather, SumsEveryPairOfAParticleInPairOrder) {
+  // The gather's view of the pair list (one run of entries per particle: its row, then its
+  // column) sums exactly what a plain pass over the pair list gives: +F where the particle is
+  // i and -F where it is j, each in pair order; the torque (r - g/2) M of every pair it is in;
+  // the largest half overlap.
+  Simulation sim(bed_config(2));
+  fill_bed(sim, 600, 11);
+  sim.set_local_damping(0.5);
+  sim.step(8000);  // fallen and in contact, lists rebuilt and re-selected on the way
+  const SandPairs& P = sim.pairs();
+  const ParticleStore& s = sim.particles();
+  const std::size_t n = s.size();
+  std::vector<Vec3d> force(n), torque(n);
+  std::vector<double> largest(n, 0.0);
+  std::vector<int> seen(n, 0);
+  for (int side = 0; side < 2; ++side)  // rows first (p is i), then columns (p is j)
+    for (std::size_t k = 0; k < P.size(); ++k) {
+      const std::size_t p = side == 0 ? P.i[k] : P.j[k];
+      const double* o = P.out.data() + kOutStride * k;
+      const double sign = side == 0 ? 1.0 : -1.0;
+      for (int c = 0; c < 3; ++c) (&force[p].x)[c] += sign * o[c];
+      for (int c = 0; c < 3; ++c)
+        (&torque[p].x)[c] = std::fma(s.radius[p] - o[3], o[4 + c], (&torque[p].x)[c]);
+      largest[p] = std::max(largest[p], o[3]);
+      ++seen[p];
+    }
+  std::size_t with_pairs = 0;
+  for (std::size_t p = 0; p < n; ++p) {
+    const PairSums got = P.sum_of(p, s.radius[p]);
+    EXPECT_EQ(got.force.x, force[p].x) << p;  // the same additions in the same order
+    EXPECT_EQ(got.force.y, force[p].y) << p;
+    EXPECT_EQ(got.force.z, force[p].z) << p;
+    const double scale = 1e-12 * (1.0 + std::sqrt(norm2(torque[p])));
+    EXPECT_NEAR(got.torque.x, torque[p].x, scale) << p;
+    EXPECT_NEAR(got.torque.y, torque[p].y, scale) << p;
+    EXPECT_NEAR(got.torque.z, torque[p].z, scale) << p;
+    EXPECT_EQ(got.max_half_overlap, largest[p]) << p;
+    EXPECT_EQ(P.entry_begin(p + 1) - P.entry_begin(p), std::size_t(seen[p])) << p;
+    with_pairs += seen[p] > 0;
+  }
+  EXPECT_EQ(P.entry_count(), 2 * P.size());
+  EXPECT_GT(with_pairs, n / 2);  // a bed in contact, not an empty list
+}
+
+}  // namespace
+}  // namespace dem
