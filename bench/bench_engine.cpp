@@ -36,9 +36,10 @@ void BM_PairKernel(benchmark::State& state) {
       pair_forces(kind, a, p, t, 0.0, 0, p.count);
     else
       arena.execute([&] {
-        for_blocks(p.count, 8192, [&](std::size_t, std::size_t k0, std::size_t k1) {
-          pair_forces(kind, a, p, t, 0.0, k0, k1);
-        });
+        for_blocks(p.count, SimulationConfig{}.pair_block,
+                   [&](std::size_t, std::size_t k0, std::size_t k1) {
+                     pair_forces(kind, a, p, t, 0.0, k0, k1);
+                   });
       });
     benchmark::ClobberMemory();
   }

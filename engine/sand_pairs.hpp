@@ -91,6 +91,10 @@ inline PairSums SandPairs::sum_of(std::size_t p, double r) const {
   const double* records = out.data();
   PairSums sum;
   const std::size_t e0 = entry_begin(p), e1 = entry_begin(p + 1);
+  const auto prefetch_ahead = [&](std::size_t e) {  // the column records are scattered
+    if (e + detail::kGatherPrefetch < count)
+      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
+  };
 #if XSIMD_WITH_AVX512F
   // One record is one 8-lane register [F g/2 | M 0]: lanes 0-2 gather +-F, lanes 4-6 the torque
   // (r - g/2) M, with one fused multiply-add per record (+-1 * F is exact: the same sums).
@@ -100,8 +104,7 @@ inline PairSums SandPairs::sum_of(std::size_t p, double r) const {
   const __m512i lane3 = _mm512_set1_epi64(3);
   __m512d acc = _mm512_setzero_pd(), largest = _mm512_setzero_pd();
   for (std::size_t e = e0; e < e1; ++e) {
-    if (e + detail::kGatherPrefetch < count)  // the column records are scattered
-      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
+    prefetch_ahead(e);
     const std::uint32_t code = entry[e];
     const __m512d rec = _mm512_load_pd(records + kOutStride * (code & ~kColumn));
     const __m512d half = _mm512_maskz_permutexvar_pd(0xFF, lane3, rec);  // g/2 in every lane
@@ -115,8 +118,7 @@ inline PairSums SandPairs::sum_of(std::size_t p, double r) const {
   sum.force = {a[0], a[1], a[2]}, sum.torque = {a[4], a[5], a[6]}, sum.max_half_overlap = m[3];
 #else
   for (std::size_t e = e0; e < e1; ++e) {
-    if (e + detail::kGatherPrefetch < count)
-      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
+    prefetch_ahead(e);
     const std::uint32_t code = entry[e];
     const double* o = records + kOutStride * (code & ~kColumn);
     const double sign = (code & kColumn) != 0 ? -1.0 : 1.0;  // f + (-F) is exactly f - F

@@ -576,6 +576,8 @@ void Simulation::kick_drift() {
   block_inner_drift2_.assign(block_drift2_.size(), 0.0);
   // Eight particles at a time, the block's last few one by one with the same operations
   // (explicit fused multiply-adds in both), so a particle's result never depends on its lane.
+  // The two loops are written out: one generic body for both (tried) made this pass 10-30 %
+  // slower (docs/PERFORMANCE.md).
   using simd::Batch;
   constexpr std::size_t W = Batch::size;
   for_blocks(s.size(), config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {

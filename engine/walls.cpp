@@ -68,27 +68,25 @@ void WallContacts::build(const ParticleStore& s, const std::vector<Plane>& plane
 
 void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
                            const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
-  {
-    for (std::size_t e = begin; e < end; ++e) {
-      const std::uint32_t p = particle[e];
-      const Plane& w = planes[wall[e]];
-      const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
-                                  {s.vx[p], s.vy[p], s.vz[p]},
-                                  {s.wx[p], s.wy[p], s.wz[p]},
-                                  s.radius[p],
-                                  s.inv_mass[p]};
-      const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
-      Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-      double gap;
-      const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
-      const PairOutput<double> out =
-          sphere_plane_contact(a, seen.point, seen.normal, q, shear, dt, w.velocity);
-      shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
-      force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
-      const double arm = s.radius[p] - out.half_overlap;
-      torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
-      torque_z[e] = arm * out.moment.z;
-    }
+  for (std::size_t e = begin; e < end; ++e) {
+    const std::uint32_t p = particle[e];
+    const Plane& w = planes[wall[e]];
+    const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
+                                {s.vx[p], s.vy[p], s.vz[p]},
+                                {s.wx[p], s.wy[p], s.wz[p]},
+                                s.radius[p],
+                                s.inv_mass[p]};
+    const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
+    Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
+    double gap;
+    const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
+    const PairOutput<double> out =
+        sphere_plane_contact(a, seen.point, seen.normal, q, shear, dt, w.velocity);
+    shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
+    force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
+    const double arm = s.radius[p] - out.half_overlap;
+    torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
+    torque_z[e] = arm * out.moment.z;
   }
 }
 
