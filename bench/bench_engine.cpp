@@ -27,20 +27,21 @@ void BM_PairKernel(benchmark::State& state) {
   const PairArrays p = pairs.arrays();
   const PairParams table[1] = {peer_timing_model()};
   const ParamTable t{1, table, true};
-  // With a second argument, the same over fixed pair blocks on that many threads (kernel-alone
-  // thread scaling: no walls, no gather, nothing else sharing the threads).
+  // With a second argument, the same on that many threads (kernel-alone thread scaling: no
+  // walls, no gather, nothing else sharing the threads). One task per particle block, as in
+  // the engine: each clears and sums its own particles.
   const int threads = state.range(1) > 0 ? int(state.range(1)) : 1;
   tbb::task_arena arena(threads);
+  auto block = [&](std::size_t, std::size_t p0, std::size_t p1) {
+    pairs.clear_sums(p0, p1);
+    pair_forces(kind, a, p, t, 0.0, pairs.row_begin(p0), pairs.row_begin(p1));
+  };
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): benchmark idiom
     if (threads == 1)
-      pair_forces(kind, a, p, t, 0.0, 0, p.count);
+      for (std::size_t p0 = 0; p0 < s.size(); p0 += pairs.block())
+        block(0, p0, std::min(s.size(), p0 + pairs.block()));
     else
-      arena.execute([&] {
-        for_blocks(p.count, SimulationConfig{}.pair_block,
-                   [&](std::size_t, std::size_t k0, std::size_t k1) {
-                     pair_forces(kind, a, p, t, 0.0, k0, k1);
-                   });
-      });
+      arena.execute([&] { for_blocks(s.size(), pairs.block(), block); });
     benchmark::ClobberMemory();
   }
   state.counters["pairs_per_s"] =

@@ -102,7 +102,7 @@ void put_config(Writer& w, const SimulationConfig& c) {
   w.put<std::uint8_t>(std::uint8_t(c.kernel));
   w.put<std::uint8_t>(std::uint8_t(c.ordering));
   w.put<std::int32_t>(c.materials);
-  w.put<std::uint64_t>(c.particle_block), w.put<std::uint64_t>(c.pair_block);
+  w.put<std::uint64_t>(c.particle_block), w.put<std::uint64_t>(0);  // 0: was the pair block
 }
 
 SimulationConfig get_config(Reader& r, std::uint32_t version) {
@@ -120,7 +120,8 @@ SimulationConfig get_config(Reader& r, std::uint32_t version) {
   c.kernel = KernelKind(kernel), c.ordering = Ordering(ordering);
   c.materials = r.get<std::int32_t>();
   if (c.materials < 1 || c.materials > 256) r.fail("implausible number of materials");
-  c.particle_block = r.get<std::uint64_t>(), c.pair_block = r.get<std::uint64_t>();
+  c.particle_block = r.get<std::uint64_t>();
+  r.get<std::uint64_t>();  // the pair block of older builds: the kernel now runs per particle block
   if (c.threads < 1 || c.threads > 4096) c.threads = 1;
   return c;
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <numeric>
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
@@ -43,13 +44,11 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
 
 void SandPairs::resize(std::size_t n) {
   const std::size_t room = n + n / 8;  // headroom: the list breathes by a few percent per rebuild
-  for (auto* a : {&i, &j})
-    if (a->capacity() < n) a->reserve(room);
   for (auto* a : {&shear_x, &shear_y, &shear_z})
     if (a->capacity() < n) a->reserve(room);
-  if (out.capacity() < kOutStride * n) out.reserve(kOutStride * room);
-  out.resize(kOutStride * n);  // no zero fill: the kernel writes every record before it is read
-  for (auto* a : {&i, &j}) a->resize(n);
+  for (auto* a : {&i, &j, &route_})
+    if (a->capacity() < n) a->reserve(room);
+  for (auto* a : {&i, &j, &route_}) a->resize(n);
   for (auto* a : {&shear_x, &shear_y, &shear_z}) a->assign(n, 0.0);
 }
 
@@ -226,24 +225,19 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
       std::fill(i.begin() + std::ptrdiff_t(row_[p]), i.begin() + std::ptrdiff_t(row_[p + 1]),
                 std::uint32_t(p));
   });
-  // Columns (pairs where p is j), in pair order.
+  // Routes: what a pair does to j is added in the kernel when j is in i's block (the task that
+  // owns i owns j), else written to a slot of j's, each particle's slots in pair order.
   const std::size_t np = size();
-  if (np >= kColumn) throw Error("sand pairs: more than 2^31 pairs in the list");
-  col_.assign(n + 1, 0);
-  for (std::size_t k = 0; k < np; ++k) ++col_[j[k] + 1];
-  std::partial_sum(col_.begin(), col_.end(), col_.begin());
-  // Each particle's pairs in one run for the gather: its row (in parallel), then its column in
-  // pair order (one pass over the pairs), the column entries flagged with kColumn.
-  entries_.resize(2 * np);
-  fill_.resize(n);
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p) {
-      std::size_t e = entry_begin(p);
-      for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) entries_[e++] = std::uint32_t(k);
-      fill_[p] = std::uint32_t(e);
-    }
-  });
-  for (std::size_t k = 0; k < np; ++k) entries_[fill_[j[k]]++] = std::uint32_t(k) | kColumn;
+  if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
+  block_ = block;
+  auto local = [&](std::size_t k) { return i[k] / block == j[k] / block; };
+  slot_.assign(n + 1, 0);
+  for (std::size_t k = 0; k < np; ++k) slot_[j[k] + 1] += !local(k);
+  std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
+  fill_.assign(slot_.begin(), slot_.end() - 1);
+  for (std::size_t k = 0; k < np; ++k) route_[k] = local(k) ? kLocal : fill_[j[k]]++;
+  sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
+  out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {
@@ -259,8 +253,24 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
   });
 }
 
+void SandPairs::clear_sums(std::size_t p0, std::size_t p1) {
+  std::fill(sums.begin() + std::ptrdiff_t(kOutStride * p0),
+            sums.begin() + std::ptrdiff_t(kOutStride * p1), 0.0);
+}
+
+std::size_t SandPairs::contacts(const ParticleStore& s) const {
+  std::size_t c = 0;
+  for (std::size_t k = 0; k < size(); ++k) {  // g = ri + rj - d, as the kernels compute it
+    const double dx = s.x[j[k]] - s.x[i[k]], dy = s.y[j[k]] - s.y[i[k]], dz = s.z[j[k]] - s.z[i[k]];
+    const double d = std::max(std::sqrt(dx * dx + dy * dy + dz * dz), 1e-300);
+    c += s.radius[i[k]] + s.radius[j[k]] - d > 0.0;
+  }
+  return c;
+}
+
 PairArrays SandPairs::arrays() {
-  return {size(), i.data(), j.data(), shear_x.data(), shear_y.data(), shear_z.data(), out.data()};
+  return {size(),         i.data(),    j.data(),   shear_x.data(), shear_y.data(),
+          shear_z.data(), sums.data(), out.data(), route_.data()};
 }
 
 }  // namespace dem

@@ -6,9 +6,11 @@
 //   re-selected from the outer list (cheap, no grid) when a particle has moved half the inner
 //   skin. Every contact is in it, so the physics is that of the outer list, bitwise.
 // The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
-// history, the per-pair output record the kernel writes, and for the force gather one run of
-// entries per particle: the pairs in which it is i (its row), then those in which it is j (its
-// column). Summation order is fixed by the list, so forces do not depend on the thread count.
+// history and each pair's route: the kernel, run per particle block, adds what a pair does to i
+// (always in the block) and to j into the particles' sums when j is in the same block, and
+// writes j's record to a slot of its own otherwise; the gather adds a particle's slots (in pair
+// order) to its sum. The order of every sum is fixed by the list and the block size, so forces
+// do not depend on the thread count.
 #include <algorithm>
 #include <cstdint>
 #include <vector>
@@ -53,27 +55,36 @@ class SandPairs {
   PairArrays arrays();
   std::size_t row_begin(std::size_t p) const { return row_[p]; }
   std::size_t row_end(std::size_t p) const { return row_[p + 1]; }
-  // The gather's view: the pairs of particle p are entries [entry_begin(p), entry_begin(p + 1)),
-  // its row (p is i) then its column (p is j, marked by kColumn), each in pair order.
-  static constexpr std::uint32_t kColumn = 0x80000000u;
-  std::size_t entry_begin(std::size_t p) const { return row_[p] + col_[p]; }
-  const std::uint32_t* entries() const { return entries_.data(); }
-  std::size_t entry_count() const { return entries_.size(); }
-  // The sum over the records of particle p (radius r) in entry order: the force as stored
-  // where p is i and its opposite where p is j; the torque (r - g/2) n x Fs of each.
-  PairSums sum_of(std::size_t p, double r) const;
+  // The particle blocks the routes were made for (the kernel's task unit): block b's pairs are
+  // [row_begin(b * block()), row_begin(min(n, (b + 1) * block()))).
+  std::size_t block() const { return block_; }
+  // Pair k's record for j goes into j's sum (kLocal) or to slot route(k); particle p's slots
+  // are [slot_begin(p), slot_begin(p + 1)), in pair order.
+  std::uint32_t route(std::size_t k) const { return route_[k]; }
+  std::size_t slot_begin(std::size_t p) const { return slot_[p]; }
+  std::size_t slot_count() const { return slot_.empty() ? 0 : slot_.back(); }
+  const double* slot_record(std::size_t slot) const { return out.data() + kOutStride * slot; }
+  const double* sum_record(std::size_t p) const { return sums.data() + kOutStride * p; }
+  // Zeroes the sums of particles [p0, p1) (before their block's kernel run).
+  void clear_sums(std::size_t p0, std::size_t p1);
+  // Particle p's sum and then its slots, in order: force, torque, largest g/2.
+  PairSums sum_of(std::size_t p) const;
+  // Pairs in contact (g > 0) at the particles' current positions.
+  std::size_t contacts(const ParticleStore& s) const;
 
   AlignedVector<std::uint32_t> i, j;
   AlignedVector<double> shear_x, shear_y, shear_z;
-  AlignedVector<double> out;  // kOutStride doubles per pair (views.hpp)
+  AlignedVector<double> sums;  // one record of kOutStride doubles per particle (views.hpp)
+  AlignedVector<double> out;   // the slots: one record per pair whose j is in another block
 
  private:
   void resize(std::size_t n);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
-  std::vector<std::uint32_t> row_, col_, fill_;  // CSR of the rows, column counts, fill cursors
-  AlignedVector<std::uint32_t> entries_;
+  std::vector<std::uint32_t> row_, slot_, fill_;  // CSR of the rows, of the slots; fill cursors
+  AlignedVector<std::uint32_t> route_;
+  std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
@@ -81,53 +92,32 @@ class SandPairs {
   std::vector<std::size_t> offset_;
 };
 
-namespace detail {
-inline constexpr std::size_t kGatherPrefetch = 16;  // entries ahead (about two particles)
-}
-
-inline PairSums SandPairs::sum_of(std::size_t p, double r) const {
-  const std::uint32_t* entry = entries_.data();
-  const std::size_t count = entries_.size();
-  const double* records = out.data();
-  PairSums sum;
-  const std::size_t e0 = entry_begin(p), e1 = entry_begin(p + 1);
-  const auto prefetch_ahead = [&](std::size_t e) {  // the column records are scattered
-    if (e + detail::kGatherPrefetch < count)
-      __builtin_prefetch(records + kOutStride * (entry[e + detail::kGatherPrefetch] & ~kColumn));
-  };
+inline PairSums SandPairs::sum_of(std::size_t p) const {
+  const double* sum = sum_record(p);
+  const double* rec = slot_record(slot_begin(p));
+  const double* const last = slot_record(slot_begin(p + 1));
+  PairSums r;
 #if XSIMD_WITH_AVX512F
-  // One record is one 8-lane register [F g/2 | M 0]: lanes 0-2 gather +-F, lanes 4-6 the torque
-  // (r - g/2) M, with one fused multiply-add per record (+-1 * F is exact: the same sums).
-  const __m512d plus = _mm512_setr_pd(1, 1, 1, 0, 0, 0, 0, 0);
-  const __m512d minus = _mm512_setr_pd(-1, -1, -1, 0, 0, 0, 0, 0);
-  const __m512d radius = _mm512_set1_pd(r);
-  const __m512i lane3 = _mm512_set1_epi64(3);
-  __m512d acc = _mm512_setzero_pd(), largest = _mm512_setzero_pd();
-  for (std::size_t e = e0; e < e1; ++e) {
-    prefetch_ahead(e);
-    const std::uint32_t code = entry[e];
-    const __m512d rec = _mm512_load_pd(records + kOutStride * (code & ~kColumn));
-    const __m512d half = _mm512_maskz_permutexvar_pd(0xFF, lane3, rec);  // g/2 in every lane
-    const __m512d factor =
-        _mm512_mask_sub_pd((code & kColumn) != 0 ? minus : plus, 0xF0, radius, half);
-    acc = _mm512_fmadd_pd(factor, rec, acc);
-    largest = _mm512_maskz_max_pd(0xFF, largest, rec);  // maskz: no GCC 12 false warning
+  // A record is one 8-lane register [f g/2 | t 0]: one add per slot, the largest g/2 in lane 3.
+  __m512d acc = _mm512_load_pd(sum);
+  for (; rec != last; rec += kOutStride) {
+    const __m512d x = _mm512_load_pd(rec);
+    acc = _mm512_mask_max_pd(_mm512_add_pd(acc, x), 0x08, acc, x);
   }
-  alignas(64) double a[8], m[8];
-  _mm512_store_pd(a, acc), _mm512_store_pd(m, largest);
-  sum.force = {a[0], a[1], a[2]}, sum.torque = {a[4], a[5], a[6]}, sum.max_half_overlap = m[3];
+  alignas(32) double f[4], t[4];  // [f g/2] and [t 0] (GCC 12 mis-stored one 8-double copy)
+  _mm256_store_pd(f, _mm512_castpd512_pd256(acc));
+  _mm256_store_pd(t, _mm512_extractf64x4_pd(acc, 1));
+  r.force = {f[0], f[1], f[2]}, r.torque = {t[0], t[1], t[2]}, r.max_half_overlap = f[3];
 #else
-  for (std::size_t e = e0; e < e1; ++e) {
-    prefetch_ahead(e);
-    const std::uint32_t code = entry[e];
-    const double* o = records + kOutStride * (code & ~kColumn);
-    const double sign = (code & kColumn) != 0 ? -1.0 : 1.0;  // f + (-F) is exactly f - F
-    sum.force += sign * Vec3d{o[0], o[1], o[2]};
-    sum.torque += (r - o[3]) * Vec3d{o[4], o[5], o[6]};
-    sum.max_half_overlap = std::max(sum.max_half_overlap, o[3]);
+  r.force = {sum[0], sum[1], sum[2]}, r.torque = {sum[4], sum[5], sum[6]};
+  r.max_half_overlap = sum[3];
+  for (; rec != last; rec += kOutStride) {
+    r.force += Vec3d{rec[0], rec[1], rec[2]};
+    r.torque += Vec3d{rec[4], rec[5], rec[6]};
+    r.max_half_overlap = std::max(r.max_half_overlap, rec[3]);
   }
 #endif
-  return sum;
+  return r;
 }
 
 }  // namespace dem

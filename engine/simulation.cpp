@@ -102,8 +102,6 @@ Simulation::Simulation(const SimulationConfig& config) : config_(config), table_
   const Vec3d e = config_.domain.extent();
   if (!(e.x > 0 && e.y > 0 && e.z > 0)) throw Error("simulation: the domain box has no volume");
   config_.particle_block = std::max<std::size_t>(64, config_.particle_block);
-  config_.pair_block =
-      std::max<std::size_t>(simd_width(), config_.pair_block / simd_width() * simd_width());
   set_threads(config_.threads);
 }
 
@@ -822,8 +820,11 @@ void Simulation::sand_sand(double dt) {
   const PairArrays p = pairs_.arrays();
   const ParamTable t = param_table();
   const KernelKind kind = config_.kernel;
-  for_blocks(p.count, config_.pair_block, [&](std::size_t, std::size_t k0, std::size_t k1) {
-    pair_forces(kind, s, p, t, dt, k0, k1);
+  // One task per particle block: it owns the sums of its particles (views.hpp: route).
+  SandPairs& P = pairs_;
+  for_blocks(store_.size(), P.block(), [&](std::size_t, std::size_t p0, std::size_t p1) {
+    P.clear_sums(p0, p1);
+    pair_forces(kind, s, p, t, dt, P.row_begin(p0), P.row_begin(p1));
   });
   times_.sand_sand += seconds_since(t0);
 }
@@ -911,7 +912,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
   }
   for (std::size_t p = p0; p < p1; ++p) {
     const double r = s.radius[p];
-    const PairSums pair_sum = P.sum_of(p, r);  // its pairs, in entry order (row, then column)
+    const PairSums pair_sum = P.sum_of(p);  // its pairs' records, in order (row, then column)
     Vec3d f = pair_sum.force, t = pair_sum.torque;
     const double half_overlap = pair_sum.max_half_overlap;
     if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
@@ -991,9 +992,7 @@ void Simulation::integrate_bodies_second_half(bool kick) {
 // Diagnostics (not on the hot path)
 
 std::size_t Simulation::sand_contacts() const {
-  std::size_t c = 0;
-  for (std::size_t k = 0; k < pairs_.size(); ++k) c += pairs_.out[kOutStride * k + 3] > 0.0;
-  return c;
+  return pairs_.contacts(store_);
 }
 
 double Simulation::coordination_number() const {

@@ -34,8 +34,10 @@ struct SimulationConfig {
   // none after the first). A measurement knob (`dem bench --sort-every`); not in checkpoints.
   int sort_every = 1;
   int materials = 1;
-  std::size_t particle_block = 2048;  // particles per task
-  std::size_t pair_block = 8192;      // pairs per task
+  // Particles per task, for every per-particle pass and the pair kernel (a block's task owns
+  // its particles' force sums: the summation order, and so the results to round-off, depend on
+  // it, never on the thread count).
+  std::size_t particle_block = 2048;
 };
 
 }  // namespace dem

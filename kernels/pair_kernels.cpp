@@ -92,43 +92,87 @@ ParamsOf<Batch> broadcast_params(const PairParams& q) {
           Batch(q.shear_gamma)};
 }
 
-// The eight lanes of a batch of pair outputs written as eight 8-double records.
-inline void store_outputs(double* o, const PairOutput<Batch>& r) {
+// Record r (8 doubles [f h | t 0]) added into a particle's sum s: s += r, but the largest g/2.
+inline void add_record(double* sum, const double* r) {
+  for (int c = 0; c < 8; ++c) sum[c] = c == 3 ? std::max(sum[c], r[c]) : sum[c] + r[c];
+}
+
+// Pair k's record for j (rec) delivered: into j's sum if it is local, else to its slot.
+inline void deliver_j(const PairArrays& p, std::uint32_t route, std::uint32_t j,
+                      const double* rec) {
+  if (route == kLocal)
+    add_record(p.sums + kOutStride * j, rec);
+  else
+    std::copy(rec, rec + kOutStride, p.out + kOutStride * route);
+}
+
+// The first `lanes` lanes of a batch of pairs delivered in pair order: each pair's record for
+// i into i's sum, then its record for j (f for i, -f for j; t_i, t_j their torques).
+inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uint32_t* jj,
+                    const std::uint32_t* route, std::size_t lanes, const Vec3<Batch>& f,
+                    const Batch& h, const Vec3<Batch>& ti, const Vec3<Batch>& tj) {
 #if XSIMD_WITH_AVX512F
-  // 4 batches -> 8 chunks of 4 (the inverse of load_transposed), twice.
-  auto chunks = [&](const Batch& a, const Batch& b, const Batch& c, const Batch& d,
-                    std::size_t offset) {
+  // 4 batches -> 8 chunks of 4 (the inverse of load_transposed): the chunks of lanes 0 2 | 4 6
+  // in the halves of c02 | c46, of lanes 1 3 | 5 7 in c13 | c57.
+  struct Chunks {
+    __m512d c02, c13, c46, c57;
+  };
+  auto chunks = [](const Batch& a, const Batch& b, const Batch& c, const Batch& d) {
     const __m512d u0 = _mm512_unpacklo_pd(a, b), u1 = _mm512_unpackhi_pd(a, b);  // a0 b0 | a2 b2 ..
     const __m512d u2 = _mm512_unpacklo_pd(c, d), u3 = _mm512_unpackhi_pd(c, d);
     const __m512i even = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11),
                   odd = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
-    const __m512d l02 = _mm512_permutex2var_pd(u0, even, u2),
-                  l46 = _mm512_permutex2var_pd(u0, odd, u2);
-    const __m512d l13 = _mm512_permutex2var_pd(u1, even, u3),
-                  l57 = _mm512_permutex2var_pd(u1, odd, u3);
-    _mm256_store_pd(o + 0 * kOutStride + offset, _mm512_castpd512_pd256(l02));
-    _mm256_store_pd(o + 2 * kOutStride + offset, _mm512_extractf64x4_pd(l02, 1));
-    _mm256_store_pd(o + 4 * kOutStride + offset, _mm512_castpd512_pd256(l46));
-    _mm256_store_pd(o + 6 * kOutStride + offset, _mm512_extractf64x4_pd(l46, 1));
-    _mm256_store_pd(o + 1 * kOutStride + offset, _mm512_castpd512_pd256(l13));
-    _mm256_store_pd(o + 3 * kOutStride + offset, _mm512_extractf64x4_pd(l13, 1));
-    _mm256_store_pd(o + 5 * kOutStride + offset, _mm512_castpd512_pd256(l57));
-    _mm256_store_pd(o + 7 * kOutStride + offset, _mm512_extractf64x4_pd(l57, 1));
+    return Chunks{_mm512_permutex2var_pd(u0, even, u2), _mm512_permutex2var_pd(u1, even, u3),
+                  _mm512_permutex2var_pd(u0, odd, u2), _mm512_permutex2var_pd(u1, odd, u3)};
   };
-  chunks(r.force.x, r.force.y, r.force.z, r.half_overlap, 0);
-  chunks(r.moment.x, r.moment.y, r.moment.z, Batch(0.0), 4);
+  // Lane l's record is the low (or high) 256 bits of a force chunk and of its torque chunk.
+  auto records = [&](const Vec3<Batch>& force, const Vec3<Batch>& torque, __m512d rec[8]) {
+    const Chunks lo = chunks(force.x, force.y, force.z, h);
+    const Chunks hi = chunks(torque.x, torque.y, torque.z, Batch(0.0));
+    constexpr int kLow = _MM_SHUFFLE(1, 0, 1, 0), kHigh = _MM_SHUFFLE(3, 2, 3, 2);
+    rec[0] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kLow);
+    rec[2] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kHigh);
+    rec[1] = _mm512_shuffle_f64x2(lo.c13, hi.c13, kLow);
+    rec[3] = _mm512_shuffle_f64x2(lo.c13, hi.c13, kHigh);
+    rec[4] = _mm512_shuffle_f64x2(lo.c46, hi.c46, kLow);
+    rec[6] = _mm512_shuffle_f64x2(lo.c46, hi.c46, kHigh);
+    rec[5] = _mm512_shuffle_f64x2(lo.c57, hi.c57, kLow);
+    rec[7] = _mm512_shuffle_f64x2(lo.c57, hi.c57, kHigh);
+  };
+  __m512d for_i[8], for_j[8];
+  records(f, ti, for_i);
+  records(-f, tj, for_j);
+  auto add_into = [](double* sum, __m512d r) {  // add_record in one register
+    const __m512d old = _mm512_load_pd(sum);
+    _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, r), 0x08, old, r));
+  };
+  for (std::size_t l = 0; l < lanes; ++l) {
+    add_into(p.sums + kOutStride * ii[l], for_i[l]);
+    if (route[l] == kLocal)  // (a branch-free form, masked load from the slot, was slower)
+      add_into(p.sums + kOutStride * jj[l], for_j[l]);
+    else
+      _mm512_store_pd(p.out + kOutStride * route[l], for_j[l]);
+  }
 #else
-  alignas(64) double v[7][Batch::size];
-  r.force.x.store_aligned(v[0]), r.force.y.store_aligned(v[1]), r.force.z.store_aligned(v[2]);
-  r.half_overlap.store_aligned(v[3]), r.moment.x.store_aligned(v[4]),
-      r.moment.y.store_aligned(v[5]);
-  r.moment.z.store_aligned(v[6]);
-  for (std::size_t l = 0; l < Batch::size; ++l) {
-    double* rec = o + kOutStride * l;
-    for (int c = 0; c < 7; ++c) rec[c] = v[c][l];
-    rec[7] = 0.0;
+  alignas(64) double v[10][Batch::size];
+  f.x.store_aligned(v[0]), f.y.store_aligned(v[1]), f.z.store_aligned(v[2]);
+  h.store_aligned(v[3]), ti.x.store_aligned(v[4]), ti.y.store_aligned(v[5]);
+  ti.z.store_aligned(v[6]), tj.x.store_aligned(v[7]), tj.y.store_aligned(v[8]);
+  tj.z.store_aligned(v[9]);
+  for (std::size_t l = 0; l < lanes; ++l) {
+    const double for_i[8] = {v[0][l], v[1][l], v[2][l], v[3][l], v[4][l], v[5][l], v[6][l], 0.0};
+    const double for_j[8] = {-v[0][l], -v[1][l], -v[2][l], v[3][l], v[7][l], v[8][l], v[9][l], 0.0};
+    add_record(p.sums + kOutStride * ii[l], for_i);
+    deliver_j(p, route[l], jj[l], for_j);
   }
 #endif
+}
+
+// The torques of a pair on i and j: each sphere's arm r - g/2 times M = n x Fs.
+template <class T>
+inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<T>& ti,
+                         Vec3<T>& tj) {
+  ti = (ri - r.half_overlap) * r.moment, tj = (rj - r.half_overlap) * r.moment;
 }
 
 #if XSIMD_WITH_AVX512F
@@ -173,9 +217,14 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
     Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
     const PairOutput<double> out = sphere_sphere_contact(a, b, q, shear, dt);
     p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
-    double* o = p.out + kOutStride * k;
-    o[0] = out.force.x, o[1] = out.force.y, o[2] = out.force.z, o[3] = out.half_overlap;
-    o[4] = out.moment.x, o[5] = out.moment.y, o[6] = out.moment.z, o[7] = 0.0;
+    Vec3d ti, tj;
+    pair_torques(out, a.radius, b.radius, ti, tj);
+    const Vec3d f = out.force;
+    const double h = out.half_overlap;
+    const double for_i[8] = {f.x, f.y, f.z, h, ti.x, ti.y, ti.z, 0.0};
+    const double for_j[8] = {-f.x, -f.y, -f.z, h, tj.x, tj.y, tj.z, 0.0};
+    add_record(p.sums + kOutStride * i, for_i);
+    deliver_j(p, p.route[k], j, for_j);
   }
 }
 
@@ -183,10 +232,11 @@ namespace {
 
 constexpr std::size_t kPrefetchBatches = 2;
 
-// Runs body(i, j, shear_x, shear_y, shear_z, out) on each full batch of W pairs in [begin, end),
-// then on the ragged tail as one padded batch (lanes past the end repeat a valid pair and are
-// not written back). Every pair goes through the same vector code wherever it sits in the list,
-// so a result never depends on the list's length or blocking.
+// Runs body(i, j, shear_x, shear_y, shear_z, route, lanes) on each full batch of W pairs in
+// [begin, end), then on the ragged tail as one padded batch (lanes past the end repeat the
+// tail's first pair; only the first `lanes` lanes are delivered and written back). Every pair
+// goes through the same vector code wherever it sits in the list, so a result never depends on
+// the list's length or blocking.
 // prefetch(k) is told, before the batch at k, of a batch kPrefetchBatches later (within range).
 template <class Body, class Prefetch>
 void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&& body,
@@ -195,22 +245,21 @@ void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&
   const std::size_t vec_end = begin + (end - begin) / W * W;
   for (std::size_t k = begin; k < vec_end; k += W) {
     if (k + (kPrefetchBatches + 1) * W <= vec_end) prefetch(k + kPrefetchBatches * W);
-    body(p.i + k, p.j + k, p.shear_x + k, p.shear_y + k, p.shear_z + k, p.out + kOutStride * k);
+    body(p.i + k, p.j + k, p.shear_x + k, p.shear_y + k, p.shear_z + k, p.route + k, W);
   }
   if (vec_end == end) return;
   const std::size_t n = end - vec_end;
-  alignas(64) std::uint32_t ii[W], jj[W];
-  alignas(64) double sx[W], sy[W], sz[W], out[W * kOutStride];
+  alignas(64) std::uint32_t ii[W], jj[W], route[W];
+  alignas(64) double sx[W], sy[W], sz[W];
   for (std::size_t l = 0; l < W; ++l) {
     const std::size_t k = vec_end + (l < n ? l : 0);
-    ii[l] = p.i[k], jj[l] = p.j[k];
+    ii[l] = p.i[k], jj[l] = p.j[k], route[l] = p.route[k];
     sx[l] = p.shear_x[k], sy[l] = p.shear_y[k], sz[l] = p.shear_z[k];
   }
-  body(ii, jj, sx, sy, sz, out);
+  body(ii, jj, sx, sy, sz, route, n);
   for (std::size_t l = 0; l < n; ++l) {
     const std::size_t k = vec_end + l;
     p.shear_x[k] = sx[l], p.shear_y[k] = sy[l], p.shear_z[k] = sz[l];
-    std::copy(out + kOutStride * l, out + kOutStride * (l + 1), p.out + kOutStride * k);
   }
 }
 
@@ -220,19 +269,21 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
                       std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
-  over_batches(p, begin, end,
-               [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy,
-                   double* sz, double* o) {
-                 const SphereState<Batch> a = load(ii), b = load(jj);
-                 const ParamsOf<Batch> q =
-                     t.uniform ? uniform : gather_params(t, s.material, ii, jj);
-                 Vec3<Batch> shear{Batch::load_aligned(sx), Batch::load_aligned(sy),
-                                   Batch::load_aligned(sz)};
-                 const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
-                 shear.x.store_aligned(sx), shear.y.store_aligned(sy), shear.z.store_aligned(sz);
-                 store_outputs(o, out);
-               },
-               prefetch);
+  over_batches(
+      p, begin, end,
+      [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
+          const std::uint32_t* route, std::size_t lanes) {
+        const SphereState<Batch> a = load(ii), b = load(jj);
+        const ParamsOf<Batch> q = t.uniform ? uniform : gather_params(t, s.material, ii, jj);
+        Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
+                          Batch::load_unaligned(sz)};
+        const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
+        shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
+        Vec3<Batch> ti, tj;
+        pair_torques(out, a.radius, b.radius, ti, tj);
+        deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj);
+      },
+      prefetch);
 }
 
 }  // namespace

@@ -7,7 +7,8 @@ namespace dem {
 
 void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end);
-// begin must be a multiple of simd width; a ragged tail is finished by the scalar loop.
+// Any range: whole batches from begin, a ragged tail as one padded batch. A range run in
+// parallel with others must hold whole particle blocks (route: views.hpp).
 void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end);
 

@@ -21,10 +21,16 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   std::size_t count;
   const std::uint32_t *i, *j;
   double *shear_x, *shear_y, *shear_z;  // shear spring on i (history), N
-  // One 64-byte record per pair: force on i (N) x y z, g/2 (m), moment n x Fs (N) x y z, 0.
-  // One cache line per pair for the gather, which reads each pair twice (once per particle).
+  // What a pair does to each of its particles is one 8-double record [force on it (N) x y z,
+  // g/2 (m) | torque on it (N m) x y z, 0]. The kernel adds i's record into sums (one record
+  // per particle: forces and torques summed, g/2 the largest), and j's there too where
+  // route[k] is kLocal (j in i's particle block, which one task owns); otherwise it writes j's
+  // record to out + kOutStride * route[k], for the gather to add after every block is done.
+  double* sums;
   double* out;
+  const std::uint32_t* route;
 };
+inline constexpr std::uint32_t kLocal = 0xFFFFFFFFu;
 
 struct ParamTable {
   int materials;

@@ -1,6 +1,7 @@
 // A settled bed: statics (the walls carry its weight) and determinism (thread count).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -20,7 +21,6 @@ SimulationConfig bed_config(int threads) {
   c.skin = 0.004;
   c.threads = threads;
   c.particle_block = 128;  // many blocks even in a small bed
-  c.pair_block = 256;
   return c;
 }
 
@@ -118,48 +118,78 @@ TEST(InnerList, PruningChangesNothingBitwise) {
 namespace dem {
 namespace {
 
-TEST(Gather, SumsEveryPairOfAParticleInPairOrder) {
-  // The gather's view of the pair list (one run of entries per particle: its row, then its
-  // column) sums exactly what a plain pass over the pair list gives: +F where the particle is
-  // i and -F where it is j, each in pair order; the torque (r - g/2) M of every pair it is in;
-  // the largest half overlap.
+TEST(Gather, EveryPairReachesBothParticlesOnce) {
+  // A pair whose j is in i's particle block is summed in the kernel (kLocal); any other has one
+  // slot among j's, each particle's slots in pair order and holding nothing else. The gather
+  // adds a particle's slots to its sum, in order.
   Simulation sim(bed_config(2));
   fill_bed(sim, 600, 11);
   sim.set_local_damping(0.5);
   sim.step(8000);  // fallen and in contact, lists rebuilt and re-selected on the way
   const SandPairs& P = sim.pairs();
   const ParticleStore& s = sim.particles();
-  const std::size_t n = s.size();
-  std::vector<Vec3d> force(n), torque(n);
-  std::vector<double> largest(n, 0.0);
-  std::vector<int> seen(n, 0);
-  for (int side = 0; side < 2; ++side)  // rows first (p is i), then columns (p is j)
-    for (std::size_t k = 0; k < P.size(); ++k) {
-      const std::size_t p = side == 0 ? P.i[k] : P.j[k];
-      const double* o = P.out.data() + kOutStride * k;
-      const double sign = side == 0 ? 1.0 : -1.0;
-      for (int c = 0; c < 3; ++c) (&force[p].x)[c] += sign * o[c];
-      for (int c = 0; c < 3; ++c)
-        (&torque[p].x)[c] = std::fma(s.radius[p] - o[3], o[4 + c], (&torque[p].x)[c]);
-      largest[p] = std::max(largest[p], o[3]);
-      ++seen[p];
+  const std::size_t n = s.size(), block = sim.config().particle_block;
+  ASSERT_EQ(P.block(), block);
+  std::vector<std::size_t> next(n);
+  for (std::size_t p = 0; p < n; ++p) next[p] = P.slot_begin(p);
+  std::size_t routed = 0;
+  for (std::size_t k = 0; k < P.size(); ++k) {
+    const std::size_t i = P.i[k], j = P.j[k];
+    if (i / block == j / block) {
+      EXPECT_EQ(P.route(k), kLocal) << k;
+      continue;
     }
+    EXPECT_EQ(P.route(k), next[j]++) << k;
+    ++routed;
+  }
   std::size_t with_pairs = 0;
   for (std::size_t p = 0; p < n; ++p) {
-    const PairSums got = P.sum_of(p, s.radius[p]);
-    EXPECT_EQ(got.force.x, force[p].x) << p;  // the same additions in the same order
-    EXPECT_EQ(got.force.y, force[p].y) << p;
-    EXPECT_EQ(got.force.z, force[p].z) << p;
-    const double scale = 1e-12 * (1.0 + std::sqrt(norm2(torque[p])));
-    EXPECT_NEAR(got.torque.x, torque[p].x, scale) << p;
-    EXPECT_NEAR(got.torque.y, torque[p].y, scale) << p;
-    EXPECT_NEAR(got.torque.z, torque[p].z, scale) << p;
-    EXPECT_EQ(got.max_half_overlap, largest[p]) << p;
-    EXPECT_EQ(P.entry_begin(p + 1) - P.entry_begin(p), std::size_t(seen[p])) << p;
-    with_pairs += seen[p] > 0;
+    EXPECT_EQ(next[p], P.slot_begin(p + 1)) << p;  // the slots hold nothing else
+    const double* sum = P.sum_record(p);
+    PairSums want{{sum[0], sum[1], sum[2]}, {sum[4], sum[5], sum[6]}, sum[3]};
+    for (std::size_t q = P.slot_begin(p); q < P.slot_begin(p + 1); ++q) {
+      const double* r = P.slot_record(q);
+      want.force += Vec3d{r[0], r[1], r[2]}, want.torque += Vec3d{r[4], r[5], r[6]};
+      want.max_half_overlap = std::max(want.max_half_overlap, r[3]);
+    }
+    const PairSums got = P.sum_of(p);
+    EXPECT_EQ(got.force.x, want.force.x) << p;  // the same additions in the same order
+    EXPECT_EQ(got.force.y, want.force.y) << p;
+    EXPECT_EQ(got.force.z, want.force.z) << p;
+    EXPECT_EQ(got.torque.x, want.torque.x) << p;
+    EXPECT_EQ(got.torque.y, want.torque.y) << p;
+    EXPECT_EQ(got.torque.z, want.torque.z) << p;
+    EXPECT_EQ(got.max_half_overlap, want.max_half_overlap) << p;
+    with_pairs += got.max_half_overlap > 0.0;
   }
-  EXPECT_EQ(P.entry_count(), 2 * P.size());
-  EXPECT_GT(with_pairs, n / 2);  // a bed in contact, not an empty list
+  EXPECT_EQ(P.slot_count(), routed);
+  EXPECT_GT(routed, P.size() / 20);  // blocks of 128: many pairs cross a block boundary
+  EXPECT_GT(with_pairs, n / 4);      // grains in contact, not an empty list
+}
+
+TEST(Gather, BlockSizeChangesOnlyTheRoundOff) {
+  // Blocks of 64 (most pairs cross a block boundary: slots) and of 4096 (one block: every pair
+  // summed in the kernel) give the same motion to round-off: no pair lost or counted twice.
+  auto run = [](std::size_t block) {
+    SimulationConfig c = bed_config(2);
+    c.particle_block = block;
+    Simulation sim(c);
+    fill_bed(sim, 600, 5);
+    sim.set_local_damping(0.5);
+    sim.step(8000);  // fallen and in contact
+    return test::state_by_id(sim);
+  };
+  const auto a = run(64), b = run(4096);
+  ASSERT_EQ(a.size(), b.size());
+  double vscale = 0, worst = 0;
+  for (std::size_t i = 0; i < a.size(); i += 15)
+    for (int c = 3; c < 6; ++c) {  // velocities
+      vscale = std::max(vscale, std::abs(a[i + c]));
+      worst = std::max(worst, std::abs(a[i + c] - b[i + c]));
+    }
+  ASSERT_GT(vscale, 0.1);
+  EXPECT_LE(worst, 1e-9 * vscale);
+  EXPECT_GT(worst, 0.0);  // the sums were added in another order: not the same run twice
 }
 
 }  // namespace

@@ -24,7 +24,6 @@ SimulationConfig config(int threads) {
   c.skin = 0.004;
   c.threads = threads;
   c.particle_block = 128;
-  c.pair_block = 256;
   c.materials = 2;
   return c;
 }

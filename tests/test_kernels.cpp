@@ -1,10 +1,12 @@
 // Scalar reference kernel versus the xsimd kernel on one evaluation of the same state.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
 #include "engine/simulation.hpp"
+#include "kernels/kinematics.hpp"
 #include "kernels/pair_kernels.hpp"
 #include "support.hpp"
 
@@ -35,7 +37,14 @@ struct RandomPairs {  // random spheres and a pair list with sheared history
       a->resize(np);
       for (auto& v : *a) v = 20 * u(rng);  // some over the Coulomb limit, some below
     }
-    out.assign(kOutStride * np, 0.0);
+    // every third pair's record for j goes to a slot (as if j were in another block), in
+    // reverse pair order so that a slot mix-up shows; the others are added into j's sum
+    std::uint32_t slots = 0;
+    route.assign(np, kLocal);
+    for (std::size_t k = np; k-- > 0;)
+      if (k % 3 == 0) route[k] = slots++;
+    sums.assign(kOutStride * n, 0.0);
+    out.assign(kOutStride * slots, 0.0);
   }
   SphereArrays spheres() {
     packed.assign(kPackedStride * x.size(), 0.0);
@@ -50,12 +59,13 @@ struct RandomPairs {  // random spheres and a pair list with sheared history
     return a;
   }
   PairArrays pairs() {
-    return {pi.size(), pi.data(), pj.data(), sx.data(), sy.data(), sz.data(), out.data()};
+    return {pi.size(), pi.data(),   pj.data(),  sx.data(),   sy.data(),
+            sz.data(), sums.data(), out.data(), route.data()};
   }
   AlignedVector<double> x, y, z, vx, vy, vz, wx, wy, wz, r, im, packed;
   AlignedVector<std::uint16_t> mat;
-  AlignedVector<std::uint32_t> pi, pj;
-  AlignedVector<double> sx, sy, sz, out;
+  AlignedVector<std::uint32_t> pi, pj, route;
+  AlignedVector<double> sx, sy, sz, sums, out;
 };
 
 void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b, double scale,
@@ -80,24 +90,87 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
       pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
       pair_forces(kind, b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
       double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0;
-      for (std::size_t k = 0; k < a.pi.size(); ++k) {
-        const double* u = &a.out[kOutStride * k];
-        const double* v = &b.out[kOutStride * k];
-        for (int c = 0; c < 3; ++c) {
-          fscale = std::max(fscale, std::abs(u[c])), mscale = std::max(mscale, std::abs(u[4 + c]));
-          fworst = std::max(fworst, std::abs(u[c] - v[c])),
-          mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
+      for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
+        for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
+          const double* u = u_all->data() + k;
+          const double* v = v_all->data() + k;
+          for (int c = 0; c < 3; ++c) {
+            fscale = std::max(fscale, std::abs(u[c])),
+            mscale = std::max(mscale, std::abs(u[4 + c]));
+            fworst = std::max(fworst, std::abs(u[c] - v[c])),
+            mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
+          }
+          hworst = std::max(hworst, std::abs(u[3] - v[3]));
         }
-        hworst = std::max(hworst, std::abs(u[3] - v[3]));
-      }
       ASSERT_GT(fscale, 1.0);
       EXPECT_LE(fworst, 1e-12 * fscale) << "force";
-      EXPECT_LE(mworst, 1e-12 * mscale) << "moment";
+      EXPECT_LE(mworst, 1e-12 * mscale) << "torque";
       EXPECT_LE(hworst, 1e-15) << "half overlap";
       for (auto [u, v, name] :
            {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
         expect_close(*u, *v, fscale, name);
     }
+}
+
+TEST(Kernels, DeliverEachPairToBothParticlesInPairOrder) {
+  // A plain pass over the pairs with the law itself: the record [F, g/2, (ri - g/2) M, 0] added
+  // into i's sum, [-F, g/2, (rj - g/2) M, 0] into j's or written to the pair's slot, sums taking
+  // the largest g/2. The scalar kernel is this pass (bitwise); the vector kernels agree to
+  // round-off.
+  RandomPairs ref(1500, 7);
+  ref.mat.assign(ref.mat.size(), 0);
+  const PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05);
+  const ParamTable t{1, &p0, true};
+  const double dt = 2e-5;
+  std::size_t touching = 0;
+  for (std::size_t k = 0; k < ref.pi.size(); ++k) {
+    const std::uint32_t i = ref.pi[k], j = ref.pj[k];
+    auto sphere = [&](std::uint32_t q) {
+      return SphereState<double>{{ref.x[q], ref.y[q], ref.z[q]},
+                                 {ref.vx[q], ref.vy[q], ref.vz[q]},
+                                 {ref.wx[q], ref.wy[q], ref.wz[q]},
+                                 ref.r[q],
+                                 ref.im[q]};
+    };
+    Vec3d shear{ref.sx[k], ref.sy[k], ref.sz[k]};
+    const PairOutput<double> o =
+        sphere_sphere_contact(sphere(i), sphere(j), params_of(p0), shear, dt);
+    ref.sx[k] = shear.x, ref.sy[k] = shear.y, ref.sz[k] = shear.z;
+    const double h = o.half_overlap;
+    touching += h > 0.0;
+    const Vec3d ti = (ref.r[i] - h) * o.moment, tj = (ref.r[j] - h) * o.moment;
+    const double for_i[8] = {o.force.x, o.force.y, o.force.z, h, ti.x, ti.y, ti.z, 0.0};
+    const double for_j[8] = {-o.force.x, -o.force.y, -o.force.z, h, tj.x, tj.y, tj.z, 0.0};
+    auto add = [](double* sum, const double* rec) {
+      for (int c = 0; c < 8; ++c) sum[c] = c == 3 ? std::max(sum[c], rec[c]) : sum[c] + rec[c];
+    };
+    add(&ref.sums[kOutStride * i], for_i);
+    if (ref.route[k] == kLocal)
+      add(&ref.sums[kOutStride * j], for_j);
+    else
+      std::copy(for_j, for_j + 8, &ref.out[kOutStride * ref.route[k]]);
+    if (h > 0.0) {  // the normal part of the force on i points away from j
+      const double along = (ref.x[j] - ref.x[i]) * o.force.x + (ref.y[j] - ref.y[i]) * o.force.y +
+                           (ref.z[j] - ref.z[i]) * o.force.z;
+      EXPECT_LE(along, 1e-12 * (1.0 + std::sqrt(norm2(o.force)))) << k;
+    }
+  }
+  ASSERT_GT(touching, 100u);
+  for (KernelKind kind : {KernelKind::scalar, KernelKind::simd, KernelKind::packed}) {
+    SCOPED_TRACE(to_string(kind));
+    RandomPairs a(1500, 7);
+    a.mat.assign(a.mat.size(), 0);
+    pair_forces(kind, a.spheres(), a.pairs(), t, dt, 0, a.pi.size());
+    double scale = 0, worst = 0;
+    for (auto [u, v] : {std::pair{&ref.sums, &a.sums}, std::pair{&ref.out, &a.out}})
+      for (std::size_t c = 0; c < u->size(); ++c) {
+        if (kind == KernelKind::scalar) EXPECT_EQ((*u)[c], (*v)[c]) << c;
+        scale = std::max(scale, std::abs((*u)[c]));
+        worst = std::max(worst, std::abs((*u)[c] - (*v)[c]));
+      }
+    EXPECT_LE(worst, 1e-12 * scale);
+    ASSERT_GT(scale, 1.0);
+  }
 }
 
 TEST(Kernels, EngineStepAgreesBetweenKernels) {
