@@ -219,23 +219,32 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
               j.begin() + std::ptrdiff_t(offset_[b]));
   });
   // Rows (pairs where p is i): the row lengths were recorded in row_ during the search.
-  std::partial_sum(row_.begin(), row_.end(), row_.begin());
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p)
-      std::fill(i.begin() + std::ptrdiff_t(row_[p]), i.begin() + std::ptrdiff_t(row_[p + 1]),
-                std::uint32_t(p));
-  });
   // Routes: what a pair does to j is added in the kernel when j is in i's block (the task that
-  // owns i owns j), else written to a slot of j's, each particle's slots in pair order.
+  // owns i owns j; j > i, so j is in it when j < p1), else written to a slot of j's, each
+  // particle's slots in pair order. The blocks here are those the kernel runs on.
   const std::size_t np = size();
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
   block_ = block;
-  auto local = [&](std::size_t k) { return i[k] / block == j[k] / block; };
+  std::partial_sum(row_.begin(), row_.end(), row_.begin());
+  if (block_cross_.size() < nb) block_cross_.resize(nb);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    auto& cross = block_cross_[b];
+    cross.clear();
+    for (std::size_t p = p0; p < p1; ++p)
+      for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) {
+        i[k] = std::uint32_t(p);
+        route_[k] = kLocal;
+        if (j[k] >= p1) cross.push_back(std::uint32_t(k));
+      }
+  });
+  // the slots, over the crossing pairs only (in pair order: block by block)
   slot_.assign(n + 1, 0);
-  for (std::size_t k = 0; k < np; ++k) slot_[j[k] + 1] += !local(k);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
   std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
   fill_.assign(slot_.begin(), slot_.end() - 1);
-  for (std::size_t k = 0; k < np; ++k) route_[k] = local(k) ? kLocal : fill_[j[k]]++;
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) route_[k] = fill_[j[k]]++;
   sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
 

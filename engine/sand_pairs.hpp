@@ -89,6 +89,7 @@ class SandPairs {
   AlignedVector<std::uint32_t> outer_j_;
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
   std::vector<ScratchVector<std::uint32_t>> block_j_;
+  std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
   std::vector<std::size_t> offset_;
 };
 
