@@ -49,7 +49,7 @@ void SandPairs::resize(std::size_t n) {
   for (auto* a : {&i, &j, &route_})
     if (a->capacity() < n) a->reserve(room);
   for (auto* a : {&i, &j, &route_}) a->resize(n);
-  for (auto* a : {&shear_x, &shear_y, &shear_z}) a->assign(n, 0.0);
+  for (auto* a : {&shear_x, &shear_y, &shear_z}) a->resize(n);  // zeroed in select's row pass
 }
 
 // Unsorted particles: each particle visits its 27 cells and tests their members.
@@ -233,6 +233,7 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
     for (std::size_t p = p0; p < p1; ++p)
       for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) {
         i[k] = std::uint32_t(p);
+        shear_x[k] = shear_y[k] = shear_z[k] = 0.0;  // the carried springs are restored below
         route_[k] = kLocal;
         if (j[k] >= p1) cross.push_back(std::uint32_t(k));
       }
