@@ -57,7 +57,8 @@ inline T dashpot_coefficient(const T& beta, const T& gamma, const T& contact_mas
 
 // Rotate the stored shear force into the current tangent plane, keeping its magnitude.
 template <class T>
-inline Vec3<T> rotate_into_tangent_plane(const Vec3<T>& shear, const Vec3<T>& normal) {
+[[gnu::always_inline]] inline Vec3<T> rotate_into_tangent_plane(const Vec3<T>& shear,
+                                                                const Vec3<T>& normal) {
   const T along = dot(shear, normal);
   const Vec3<T> projected = shear - along * normal;
   const T old2 = norm2(shear);
@@ -70,8 +71,9 @@ inline Vec3<T> rotate_into_tangent_plane(const Vec3<T>& shear, const Vec3<T>& no
 // One contact, one step. Reads the contact point, the coefficients and the stored shear spring;
 // updates the shear spring (zeroed when the contact is open); returns the force on self.
 template <class T>
-inline ContactForce<T> linear_contact(const ContactPoint<T>& c, const ContactCoefficients<T>& k,
-                                      Vec3<T>& shear_spring, const T& dt) {
+[[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,
+                                                             const ContactCoefficients<T>& k,
+                                                             Vec3<T>& shear_spring, const T& dt) {
   using simd::select;
   const auto touching = c.overlap > T(0.0);
   const T vn = dot(c.relative_velocity, c.normal);  // > 0: separating

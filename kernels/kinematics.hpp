@@ -31,10 +31,14 @@ struct PairOutput {
 };
 
 // Ball-ball. Contact point in the middle of the overlap: arm_a = ra - g/2 along n (a -> b).
+// Always inlined (with the law): called out of line, its 8-lane states and outputs went through
+// the stack; inlined, the pair kernel was 6 % faster (docs/PERFORMANCE.md).
 template <class T>
-inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a, const SphereState<T>& b,
-                                           const ParamsOf<T>& p, Vec3<T>& shear_spring,
-                                           const T& dt) {
+[[gnu::always_inline]] inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a,
+                                                                  const SphereState<T>& b,
+                                                                  const ParamsOf<T>& p,
+                                                                  Vec3<T>& shear_spring,
+                                                                  const T& dt) {
   const Vec3<T> branch = b.position - a.position;
   const T distance = simd::max(simd::sqrt(norm2(branch)), T(1e-300));
   const Vec3<T> n = (T(1.0) / distance) * branch;
