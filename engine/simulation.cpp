@@ -233,7 +233,7 @@ void Simulation::set_threads(int threads) {
     tbb::flow::make_edge(kick_drift, neighbours);
     tbb::flow::make_edge(neighbours, bodies);
     auto& sand_sand = G.node([this] { this->sand_sand(config_.time_step); });
-    auto& gather = G.node([this] { this->gather_kick(true, config_.time_step); });
+    auto& gather = G.node([this] { this->gather_kick(true, config_.time_step, fuse_drift_); });
     tbb::flow::make_edge(neighbours, sand_sand);
     tbb::flow::make_edge(sand_sand, gather);
     tbb::flow::make_edge(bodies, gather);
@@ -483,29 +483,48 @@ void Simulation::evaluate_initial_forces() {
              [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
   body_contacts(0.0);
   sand_sand(0.0);
-  gather_kick(false, 0.0);
+  gather_kick(false, 0.0, false);
   forces_valid_ = true;
 }
 
 void Simulation::step(std::uint64_t n) {
   ensure_ready();
+  drift_done_ = false;
   for (std::uint64_t s = 0; s < n; ++s) {
     Graph& G = *graph_;
+    // The next step's kick and drift fused into this step's gather, block by block, when no one
+    // looks at the state in between (no observer due, not the last step): the same operations
+    // on the same values, so the same state bitwise; one pass over the particles fewer.
+    fuse_drift_ = s + 1 < n && !observer_due(steps_ + 1);
     G.arena.execute([&] {
       G.start->try_put(tbb::flow::continue_msg());
       G.g->wait_for_all();
     });
+    drift_done_ = fuse_drift_;
     if (G.error) {
       std::exception_ptr e = G.error;
       G.error = nullptr;
       lists_valid_ = forces_valid_ = false;
+      drift_done_ = false;
       std::rethrow_exception(e);
     }
     time_ += config_.time_step;
     ++steps_;
-    check_finite();
+    try {
+      check_finite();
+    } catch (...) {
+      drift_done_ = false;  // (the state may then be the next drift ahead: reported as unstable)
+      throw;
+    }
     notify_observers();
   }
+  drift_done_ = false;
+}
+
+bool Simulation::observer_due(std::uint64_t step) const {
+  for (const auto& [every, f] : observers_)
+    if (step % every == 0) return true;
+  return false;
 }
 
 void Simulation::rebuild_now(Ordering ordering) {
@@ -567,82 +586,95 @@ void Simulation::check_finite() const {
 }
 
 void Simulation::kick_drift() {
+  if (drift_done_) return;  // the previous step's gather did it (step(): fused)
   const auto t0 = Clock::now();
+  begin_drift();
+  for_blocks(store_.size(), config_.particle_block,
+             [&](std::size_t b, std::size_t p0, std::size_t p1) { kick_drift_block(b, p0, p1); });
+  advance_walls_and_bodies();
+  times_.integrate += seconds_since(t0);
+}
+
+void Simulation::begin_drift() {
+  block_drift2_.assign(block_count(store_.size(), config_.particle_block), 0.0);
+  block_inner_drift2_.assign(block_drift2_.size(), 0.0);
+}
+
+void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1) {
   const double dt = config_.time_step, half = 0.5 * dt;
   ParticleStore& s = store_;
-  block_drift2_.assign(block_count(s.size(), config_.particle_block), 0.0);
-  block_inner_drift2_.assign(block_drift2_.size(), 0.0);
   // Eight particles at a time, the block's last few one by one with the same operations
   // (explicit fused multiply-adds in both), so a particle's result never depends on its lane.
   // The two loops are written out: one generic body for both (tried) made this pass 10-30 %
   // slower (docs/PERFORMANCE.md).
   using simd::Batch;
   constexpr std::size_t W = Batch::size;
-  for_blocks(s.size(), config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    Batch drift2_lanes(0.0), inner2_lanes(0.0);
-    const auto larger = [](const Batch& u, const Batch& v) {  // std::max(u, v), lane by lane
-      return xsimd::select(u < v, v, u);
+  Batch drift2_lanes(0.0), inner2_lanes(0.0);
+  const auto larger = [](const Batch& u, const Batch& v) {  // std::max(u, v), lane by lane
+    return xsimd::select(u < v, v, u);
+  };
+  const Batch bhalf(half), bdt(dt), zero(0.0);
+  std::size_t i = p0;
+  for (; i + W <= p1; i += W) {
+    const auto ld = [&](const AlignedVector<double>& a) {
+      return Batch::load_unaligned(a.data() + i);
     };
-    const Batch bhalf(half), bdt(dt), zero(0.0);
-    std::size_t i = p0;
-    for (; i + W <= p1; i += W) {
-      const auto ld = [&](const AlignedVector<double>& a) {
-        return Batch::load_unaligned(a.data() + i);
-      };
-      const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
-      const Batch vx = xsimd::fma(ld(s.fx), im, ld(s.vx)), vy = xsimd::fma(ld(s.fy), im, ld(s.vy)),
-                  vz = xsimd::fma(ld(s.fz), im, ld(s.vz));  // v(t+dt/2)
-      const Batch wx = xsimd::fma(ld(s.tx), ii, ld(s.wx)), wy = xsimd::fma(ld(s.ty), ii, ld(s.wy)),
-                  wz = xsimd::fma(ld(s.tz), ii, ld(s.wz));
-      const Batch x = xsimd::fma(vx, bdt, ld(s.x)), y = xsimd::fma(vy, bdt, ld(s.y)),
-                  z = xsimd::fma(vz, bdt, ld(s.z));  // x(t+dt)
-      alignas(64) double lane[9][W];
-      const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
-      AlignedVector<double>* arrays[9] = {&s.x,  &s.y,  &s.z,  &s.vx, &s.vy,
-                                          &s.vz, &s.wx, &s.wy, &s.wz};
-      for (int f = 0; f < 9; ++f)
-        fields[f]->store_unaligned(arrays[f]->data() + i), fields[f]->store_aligned(lane[f]);
-      for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
-        double* k = packed_.data() + kPackedStride * (i + l);
-        k[0] = lane[0][l], k[1] = lane[1][l], k[2] = lane[2][l];
-        k[4] = lane[3][l], k[5] = lane[4][l], k[6] = lane[5][l];
-        k[8] = lane[6][l], k[9] = lane[7][l], k[10] = lane[8][l];
-      }
-      const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
-      drift2_lanes = larger(drift2_lanes, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
-      const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
-      alignas(64) double keep[W];
-      for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
-      const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
-      inner2_lanes =
-          larger(inner2_lanes, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+    const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
+    const Batch vx = xsimd::fma(ld(s.fx), im, ld(s.vx)), vy = xsimd::fma(ld(s.fy), im, ld(s.vy)),
+                vz = xsimd::fma(ld(s.fz), im, ld(s.vz));  // v(t+dt/2)
+    const Batch wx = xsimd::fma(ld(s.tx), ii, ld(s.wx)), wy = xsimd::fma(ld(s.ty), ii, ld(s.wy)),
+                wz = xsimd::fma(ld(s.tz), ii, ld(s.wz));
+    const Batch x = xsimd::fma(vx, bdt, ld(s.x)), y = xsimd::fma(vy, bdt, ld(s.y)),
+                z = xsimd::fma(vz, bdt, ld(s.z));  // x(t+dt)
+    alignas(64) double lane[9][W];
+    const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
+    AlignedVector<double>* arrays[9] = {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
+    for (int f = 0; f < 9; ++f)
+      fields[f]->store_unaligned(arrays[f]->data() + i), fields[f]->store_aligned(lane[f]);
+    for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
+      double* k = packed_.data() + kPackedStride * (i + l);
+      k[0] = lane[0][l], k[1] = lane[1][l], k[2] = lane[2][l];
+      k[4] = lane[3][l], k[5] = lane[4][l], k[6] = lane[5][l];
+      k[8] = lane[6][l], k[9] = lane[7][l], k[10] = lane[8][l];
     }
-    alignas(64) double d2[W], i2[W];
-    drift2_lanes.store_aligned(d2), inner2_lanes.store_aligned(i2);
-    double drift2 = 0.0, inner2 = 0.0;
-    for (std::size_t l = 0; l < W; ++l)
-      drift2 = std::max(drift2, d2[l]), inner2 = std::max(inner2, i2[l]);
-    for (; i < p1; ++i) {
-      const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
-      s.vx[i] = std::fma(s.fx[i], im, s.vx[i]), s.vy[i] = std::fma(s.fy[i], im, s.vy[i]),
-      s.vz[i] = std::fma(s.fz[i], im, s.vz[i]);  // v(t+dt/2)
-      s.wx[i] = std::fma(s.tx[i], ii, s.wx[i]), s.wy[i] = std::fma(s.ty[i], ii, s.wy[i]),
-      s.wz[i] = std::fma(s.tz[i], ii, s.wz[i]);
-      s.x[i] = std::fma(s.vx[i], dt, s.x[i]), s.y[i] = std::fma(s.vy[i], dt, s.y[i]),
-      s.z[i] = std::fma(s.vz[i], dt, s.z[i]);  // x(t+dt)
-      double* k = packed_.data() + kPackedStride * i;
-      k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i];
-      k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
-      const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
-      drift2 = std::max(drift2, std::fma(dz, dz, std::fma(dy, dy, dx * dx)));
-      const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
-                   iz = s.z[i] - inner_ref_z_[i];
-      const double inner = std::fma(iz, iz, std::fma(iy, iy, ix * ix));
-      inner2 = std::max(inner2, keep_all_[i] != 0 ? 0.0 : inner);
-    }
-    block_inner_drift2_[b] = inner2;
-    block_drift2_[b] = drift2;
-  });
+    const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
+    drift2_lanes = larger(drift2_lanes, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
+    const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
+    alignas(64) double keep[W];
+    for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
+    const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
+    inner2_lanes =
+        larger(inner2_lanes, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+  }
+  alignas(64) double d2[W], i2[W];
+  drift2_lanes.store_aligned(d2), inner2_lanes.store_aligned(i2);
+  double drift2 = 0.0, inner2 = 0.0;
+  for (std::size_t l = 0; l < W; ++l)
+    drift2 = std::max(drift2, d2[l]), inner2 = std::max(inner2, i2[l]);
+  for (; i < p1; ++i) {
+    const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
+    s.vx[i] = std::fma(s.fx[i], im, s.vx[i]), s.vy[i] = std::fma(s.fy[i], im, s.vy[i]),
+    s.vz[i] = std::fma(s.fz[i], im, s.vz[i]);  // v(t+dt/2)
+    s.wx[i] = std::fma(s.tx[i], ii, s.wx[i]), s.wy[i] = std::fma(s.ty[i], ii, s.wy[i]),
+    s.wz[i] = std::fma(s.tz[i], ii, s.wz[i]);
+    s.x[i] = std::fma(s.vx[i], dt, s.x[i]), s.y[i] = std::fma(s.vy[i], dt, s.y[i]),
+    s.z[i] = std::fma(s.vz[i], dt, s.z[i]);  // x(t+dt)
+    double* k = packed_.data() + kPackedStride * i;
+    k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i];
+    k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
+    const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
+    drift2 = std::max(drift2, std::fma(dz, dz, std::fma(dy, dy, dx * dx)));
+    const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
+                 iz = s.z[i] - inner_ref_z_[i];
+    const double inner = std::fma(iz, iz, std::fma(iy, iy, ix * ix));
+    inner2 = std::max(inner2, keep_all_[i] != 0 ? 0.0 : inner);
+  }
+  block_inner_drift2_[b] = inner2;
+  block_drift2_[b] = drift2;
+}
+
+void Simulation::advance_walls_and_bodies() {
+  const double dt = config_.time_step, half = 0.5 * dt;
   for (auto& p : planes_) p.point += dt * p.velocity;  // moving walls (loading plates)
   for (auto& b : bodies_) {
     if (!b.kinematic) {
@@ -651,7 +683,6 @@ void Simulation::kick_drift() {
     }
     b.position += dt * b.velocity;
   }
-  times_.integrate += seconds_since(t0);
 }
 
 bool Simulation::body_lists_stale() const {
@@ -885,7 +916,7 @@ void Simulation::begin_gather() {
   block_max_overlap_.assign(blocks, {0.0, kNone});
 }
 
-void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
+void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_next) {
   const auto tg = Clock::now();
   ParticleStore& s = store_;
   const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
@@ -944,6 +975,11 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt) {
   block_first_out_[blk] = first_out;
   block_max_overlap_[blk] = worst;
   block_gather_seconds_[blk] = seconds_since(tg);
+  if (drift_next) {  // the next step's kick and drift of this block, its data still in cache
+    const auto td = Clock::now();
+    kick_drift_block(blk, p0, p1);
+    block_drift_seconds_[blk] = seconds_since(td);
+  }
 }
 
 void Simulation::end_gather(bool kick) {
@@ -964,11 +1000,20 @@ void Simulation::end_gather(bool kick) {
   times_.gather += (gather_s - wall_s) / double(config_.threads);
 }
 
-void Simulation::gather_kick(bool kick, double dt) {
+void Simulation::gather_kick(bool kick, double dt, bool drift_next) {
   begin_gather();
-  for_blocks(store_.size(), config_.particle_block,
-             [&](std::size_t blk, std::size_t, std::size_t) { gather_block(blk, kick, dt); });
+  if (drift_next) begin_drift();
+  block_drift_seconds_.assign(block_first_bad_.size(), 0.0);
+  for_blocks(store_.size(), config_.particle_block, [&](std::size_t blk, std::size_t, std::size_t) {
+    gather_block(blk, kick, dt, drift_next);
+  });
   end_gather(kick);
+  if (drift_next) {
+    advance_walls_and_bodies();
+    double drift_s = 0.0;
+    for (const double t : block_drift_seconds_) drift_s += t;
+    times_.integrate += drift_s / double(config_.threads);
+  }
 }
 
 void Simulation::integrate_bodies_second_half(bool kick) {

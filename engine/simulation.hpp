@@ -9,8 +9,10 @@
 //                                                      gravity, local damping, v += F dt/2m)
 //
 // Contact forces use x(t+dt) and v(t+dt/2): the shear increment ks*vt*dt is the exact relative
-// tangential displacement of the step. Every sum has a fixed order (per-pair outputs gathered
-// by particle), so the state is bitwise the same for any thread count.
+// tangential displacement of the step. Every sum has a fixed order (the pair list's, per
+// particle block: sand_pairs.hpp), so the state is bitwise the same for any thread count.
+// Within step(n), each gather block also does the next step's kick_drift for its particles
+// while they are in cache (when no observer is due in between): the same state bitwise.
 #include <array>
 #include <chrono>
 #include <cstdint>
@@ -146,7 +148,11 @@ class Simulation {
   void ensure_ready();
   void check_time_step() const;
   void evaluate_initial_forces();
-  void kick_drift();
+  void kick_drift();  // the step's first half kick and drift, unless the last gather did them
+  void begin_drift();
+  void kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1);
+  void advance_walls_and_bodies();  // moving walls and large bodies: first half kick, drift
+  bool observer_due(std::uint64_t step) const;
   void neighbours();
   void rebuild(Ordering ordering, const Histories* given = nullptr);
   void validate_restored_state(const SimulationState& st) const;
@@ -158,9 +164,11 @@ class Simulation {
   bool body_lists_stale() const;
   void sand_sand(double dt);
   void body_contacts(double dt);
-  void gather_kick(bool kick, double dt);  // every block, after the kernel over the whole list
+  // every block, after the kernel over the whole list; drift_next: each block then does the
+  // next step's kick and drift (step() fuses them when nothing looks at the state in between)
+  void gather_kick(bool kick, double dt, bool drift_next);
   void begin_gather();
-  void gather_block(std::size_t blk, bool kick, double dt);
+  void gather_block(std::size_t blk, bool kick, double dt, bool drift_next);
   void end_gather(bool kick);
   void integrate_bodies_second_half(bool kick);
   SphereArrays sphere_arrays() const;
@@ -192,6 +200,9 @@ class Simulation {
   std::vector<Vec3d> block_wall_reaction_;    // per gather block x wall: force of its sand
   std::vector<double> block_wall_seconds_;    // per gather block: time in the sand-wall law
   std::vector<double> block_gather_seconds_;  // per gather block: its time, walls included
+  std::vector<double> block_drift_seconds_;   // per gather block: the fused kick and drift
+  bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
+  bool drift_done_ = false;  // ... and so the next step's kick_drift has nothing to do
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius

@@ -68,6 +68,33 @@ TEST(Determinism, OneAndTwoThreadsBitwiseIdentical) {
   }
 }
 
+TEST(Determinism, StepsTakenOneByOneOrTogetherAreBitwiseIdentical) {
+  // step(n) fuses each step's gather with the next step's kick and drift (unless an observer is
+  // due in between): the same operations, so the same state as n calls of step(1), with a
+  // falling large body and contacts forming on the way.
+  auto run = [](int how) {
+    Simulation sim(bed_config(2));
+    fill_bed(sim, 400, 4);
+    const BodyId body =
+        sim.add_large_sphere({{0.2, 0.2, 0.6}, {0.0, 0.0, -2.0}, {}, 0.06, 50.0, 0});
+    sim.set_local_damping(0.3);
+    int seen = 0;
+    if (how == 2) sim.add_observer(7, [&](const Simulation&) { ++seen; });
+    if (how == 1)
+      for (int k = 0; k < 3000; ++k) sim.step(1);
+    else
+      sim.step(3000);
+    if (how == 2) EXPECT_EQ(seen, 3000 / 7);
+    std::vector<double> state = test::state_by_id(sim);
+    const Vec3d b = sim.body(body).position, v = sim.body(body).velocity;
+    state.insert(state.end(), {b.x, b.y, b.z, v.x, v.y, v.z});
+    return state;
+  };
+  const auto together = run(0);
+  EXPECT_EQ(together, run(1));
+  EXPECT_EQ(together, run(2));
+}
+
 TEST(Determinism, SameRunTwiceWithOrderingOff) {
   auto run = [] {
     SimulationConfig c = bed_config(2);
