@@ -66,8 +66,97 @@ void WallContacts::build(const ParticleStore& s, const std::vector<Plane>& plane
   }
 }
 
+namespace {
+
+using simd::Batch;
+constexpr std::size_t W = Batch::size;
+
+// Lanes [0, W) of a batch of entries: the particle states, from the packed rows where there
+// are some (one or two cache lines per particle, hot from the pair kernel) or the arrays.
+SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
+  alignas(64) double v[11][W];
+  for (std::size_t l = 0; l < W; ++l) {
+    const std::uint32_t q = p[l];
+    if (s.packed != nullptr) {  // [x y z r | vx vy vz 1/m | wx wy wz 0]
+      const double* k = s.packed + kPackedStride * q;
+      const double f[11] = {k[0], k[1], k[2], k[4], k[5], k[6], k[8], k[9], k[10], k[3], k[7]};
+      for (int c = 0; c < 11; ++c) v[c][l] = f[c];
+      continue;
+    }
+    const double f[11] = {s.x[q],  s.y[q],  s.z[q],  s.vx[q],     s.vy[q],      s.vz[q],
+                          s.wx[q], s.wy[q], s.wz[q], s.radius[q], s.inv_mass[q]};
+    for (int c = 0; c < 11; ++c) v[c][l] = f[c];
+  }
+  auto b = [&](int c) { return Batch::load_aligned(v[c]); };
+  return {{b(0), b(1), b(2)}, {b(3), b(4), b(5)}, {b(6), b(7), b(8)}, b(9), b(10)};
+}
+
+}  // namespace
+
 void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
                            const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
+  // Planes only (no disc, whose rim needs its own geometry): W entries at a time through the
+  // same templated law, the ragged tail as one padded batch (its extra lanes repeat its first
+  // entry and are not stored), so an entry's result never depends on where it sits.
+  const bool planes_only =
+      std::all_of(planes.begin(), planes.end(), [](const Plane& w) { return w.radius == 0.0; });
+  if (!planes_only) return compute_scalar(s, planes, t, dt, begin, end);
+  for (std::size_t e0 = begin; e0 < end; e0 += W) {
+    const std::size_t n = std::min(W, end - e0);
+    alignas(64) std::uint32_t p[W];
+    alignas(64) double v[18][W];  // plane point, normal, velocity; parameters; shear spring
+    for (std::size_t l = 0; l < W; ++l) {
+      const std::size_t e = e0 + (l < n ? l : 0);
+      p[l] = particle[e];
+      const Plane& w = planes[wall[e]];
+      const PairParams& q = t.pairs[s.material[p[l]] * t.materials + w.material];
+      const double f[18] = {w.point.x,
+                            w.point.y,
+                            w.point.z,
+                            w.normal.x,
+                            w.normal.y,
+                            w.normal.z,
+                            w.velocity.x,
+                            w.velocity.y,
+                            w.velocity.z,
+                            q.stiffness.kn0,
+                            q.stiffness.ks0,
+                            q.stiffness.estar,
+                            q.stiffness.inv_kappa,
+                            q.friction,
+                            q.normal_beta,
+                            q.shear_beta,
+                            q.normal_gamma,
+                            q.shear_gamma};
+      for (int c = 0; c < 18; ++c) v[c][l] = f[c];
+    }
+    alignas(64) double sh[3][W];
+    for (std::size_t l = 0; l < W; ++l) {
+      const std::size_t e = e0 + (l < n ? l : 0);
+      sh[0][l] = shear_x[e], sh[1][l] = shear_y[e], sh[2][l] = shear_z[e];
+    }
+    auto b = [&](int c) { return Batch::load_aligned(v[c]); };
+    const SphereState<Batch> a = load_spheres(s, p);
+    const ParamsOf<Batch> q{{b(9), b(10), b(11), b(12)}, b(13), b(14), b(15), b(16), b(17)};
+    Vec3<Batch> shear{Batch::load_aligned(sh[0]), Batch::load_aligned(sh[1]),
+                      Batch::load_aligned(sh[2])};
+    const PairOutput<Batch> out = sphere_plane_contact(a, {b(0), b(1), b(2)}, {b(3), b(4), b(5)}, q,
+                                                       shear, Batch(dt), {b(6), b(7), b(8)});
+    const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
+    auto put = [&](const Batch& x, AlignedVector<double>& to) {  // the batch's first n lanes
+      alignas(64) double lane[W];
+      x.store_aligned(lane);
+      std::copy(lane, lane + n, to.data() + e0);
+    };
+    put(shear.x, shear_x), put(shear.y, shear_y), put(shear.z, shear_z);
+    put(out.force.x, force_x), put(out.force.y, force_y), put(out.force.z, force_z);
+    put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
+  }
+}
+
+void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
+                                  const ParamTable& t, double dt, std::size_t begin,
+                                  std::size_t end) {
   for (std::size_t e = begin; e < end; ++e) {
     const std::uint32_t p = particle[e];
     const Plane& w = planes[wall[e]];

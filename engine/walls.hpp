@@ -56,10 +56,13 @@ class WallContacts {
   // Entries for centres within r + skin of a plane, sorted by particle then wall.
   void build(const ParticleStore& s, const std::vector<Plane>& planes, double skin,
              const std::vector<WallShear>& history, std::size_t block);
-  // Forces on the particles of entries [begin, end) (scalar law); the gather calls it for the
-  // entries of each particle block just before it sums them (the entries are still in cache).
+  // Forces on the particles of entries [begin, end); the gather calls it for the entries of
+  // each particle block just before it sums them (the entries are still in cache). Vector law
+  // when every wall is a whole plane, else (a disc among them) the scalar one for every entry.
   void compute(const SphereArrays& s, const std::vector<Plane>& planes, const ParamTable& t,
                double dt, std::size_t begin, std::size_t end);
+  void compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes, const ParamTable& t,
+                      double dt, std::size_t begin, std::size_t end);
   // Force of the sand of entries [begin, end) on each wall, subtracted from per_wall in entry
   // order (deterministic).
   void subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const;
