@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <sstream>
 
 #include "errors.hpp"
 #include "morton.hpp"
@@ -10,14 +11,20 @@
 
 namespace dem {
 
-void CellGrid::configure(const Box& box, double min_cell_size) {
+void CellGrid::configure(const Box& box, double min_cell_size, double max_cells) {
   if (!(min_cell_size > 0.0)) throw Error("cell grid: cell size must be positive");
   box_ = box;
   const Vec3d e = box.extent();
   auto count = [&](double len) { return std::max(1, int(std::floor(len / min_cell_size))); };
   nx_ = count(e.x), ny_ = count(e.y), nz_ = count(e.z);
   const double cells = double(nx_) * ny_ * nz_;
-  if (cells > 2.0e8) throw Error("cell grid: domain too large for the sand size (over 2e8 cells)");
+  if (cells > max_cells) {
+    std::ostringstream m;
+    m << "cell grid: the domain box needs " << cells << " cells of " << min_cell_size << " m ("
+      << nx_ << " x " << ny_ << " x " << nz_ << "), more than the " << max_cells
+      << " allowed for its grains: the domain is far too large for the sand size";
+    throw Error(m.str());
+  }
   // Cells at least min_cell_size on every axis: the largest size that tiles the box.
   cell_ = std::max({e.x / nx_, e.y / ny_, e.z / nz_});
   if (cell_ < min_cell_size) cell_ = min_cell_size;

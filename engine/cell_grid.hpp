@@ -14,7 +14,11 @@ namespace dem {
 
 class CellGrid {
  public:
-  void configure(const Box& box, double min_cell_size);
+  // Cells of at least min_cell_size tiling the box; refuses (dem::Error) a grid of more than
+  // max_cells cells (a domain far too large for the sand: the grid's tables and its Morton
+  // ranking grow with the cells, not with the grains).
+  void configure(const Box& box, double min_cell_size, double max_cells);
+  void clear() { *this = CellGrid{}; }  // unconfigured: cells() == 0
 
   std::array<int, 3> coords(double x, double y, double z) const;
   std::uint32_t rank(int ix, int iy, int iz) const { return rank_[linear(ix, iy, iz)]; }

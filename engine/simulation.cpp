@@ -199,8 +199,7 @@ Simulation::Simulation(const SimulationState& st, int threads)
   body_pair_shear_ = BodyPairShear(st.body_pair_shear.begin(), st.body_pair_shear.end());
   for (std::size_t i = 0; i < store_.size(); ++i)
     max_sand_radius_ = std::max(max_sand_radius_, store_.radius[i]);
-  if (max_sand_radius_ > 0.0)
-    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+  if (max_sand_radius_ > 0.0) configure_grid();
   snapshot_positions(ref_x_, ref_y_, ref_z_);
   time_ = st.time;
   steps_ = st.steps;
@@ -278,7 +277,7 @@ ParticleId Simulation::add_sphere(const SphereSpec& s) {
   ref_x_.push_back(s.position.x), ref_y_.push_back(s.position.y), ref_z_.push_back(s.position.z);
   if (s.radius > max_sand_radius_) {
     max_sand_radius_ = s.radius;
-    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+    grid_.clear();  // configured for the largest grain when the run starts (ensure_ready)
   }
   lists_valid_ = false;
   step_checked_ = false;
@@ -458,12 +457,18 @@ void Simulation::ensure_ready() {
     check_time_step();
     step_checked_ = true;
   }
-  if (store_.size() > 0 && max_sand_radius_ > 0.0 && grid_.cells() == 0)
-    grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin);
+  if (store_.size() > 0 && max_sand_radius_ > 0.0 && grid_.cells() == 0) configure_grid();
   graph_->arena.execute([&] {
     if (!lists_valid_) rebuild(config_.ordering);
     if (!forces_valid_) evaluate_initial_forces();
   });
+}
+
+void Simulation::configure_grid() {
+  // At most 64 cells per grain (a settled bed has about one per 4 grains; a tall or wide empty
+  // domain a few times more), and never fewer than 2^22 allowed.
+  const double max_cells = std::max(4194304.0, 64.0 * double(store_.size()));
+  grid_.configure(config_.domain, 2.0 * max_sand_radius_ + config_.skin, max_cells);
 }
 
 void Simulation::pack_kinematics(std::size_t begin, std::size_t end) {

@@ -146,6 +146,7 @@ class Simulation {
   struct Graph;
   void invalidate_forces() { forces_valid_ = false; }
   void ensure_ready();
+  void configure_grid();  // cells for the largest grain, sized against the number of grains
   void check_time_step() const;
   void evaluate_initial_forces();
   void kick_drift();  // the step's first half kick and drift, unless the last gather did them

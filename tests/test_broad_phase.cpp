@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <string>
 
+#include "engine/errors.hpp"
 #include "engine/simulation.hpp"
 
 namespace dem {
@@ -67,6 +69,30 @@ TEST_P(BroadPhase, EqualsBruteForceWhileParticlesMove) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, BroadPhase, ::testing::Values(1u, 2u, 3u, 4u));
+
+TEST(BroadPhase, DomainFarTooLargeForTheSandIsRefused) {
+  // 100 grains of 1 cm in a 60 m box would need ~2.7e10 cells of 2.4 cm: refused when the run
+  // starts, with the numbers, before any table is allocated (and at once, not after a sort of
+  // the cells); the same grains in a 1 m box run.
+  auto run = [](double side) {
+    SimulationConfig c;
+    c.domain = {{0, 0, 0}, {side, side, side}};
+    c.skin = 0.004;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.1, 0.1));
+    for (int k = 0; k < 100; ++k)
+      sim.add_sphere({{0.05 + 0.03 * (k % 10), 0.05 + 0.03 * (k / 10), 0.05}, {}, {}, 0.01, 2600});
+    sim.step(1);
+  };
+  EXPECT_NO_THROW(run(1.0));
+  try {
+    run(60.0);
+    FAIL() << "a 60 m box for 100 one-centimetre grains was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("far too large for the sand size"), std::string::npos)
+        << e.what();
+  }
+}
 
 TEST(BroadPhase, LargeBodyDoesNotInflateTheCells) {
   SimulationConfig c;
