@@ -80,9 +80,9 @@ TEST(BroadPhase, DomainFarTooLargeForTheSandIsRefused) {
     c.skin = 0.004;
     Simulation sim(c);
     sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.1, 0.1));
-    for (int k = 0; k < 100; ++k)
-      sim.add_sphere(
-          {{0.05 + 0.03 * (k % 10), 0.05 + 0.03 * double(k / 10), 0.05}, {}, {}, 0.01, 2600});
+    for (int row = 0; row < 10; ++row)
+      for (int col = 0; col < 10; ++col)
+        sim.add_sphere({{0.05 + 0.03 * col, 0.05 + 0.03 * row, 0.05}, {}, {}, 0.01, 2600});
     sim.step(1);
   };
   EXPECT_NO_THROW(run(1.0));
