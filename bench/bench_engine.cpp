@@ -37,11 +37,7 @@ void BM_PairKernel(benchmark::State& state) {
     pair_forces(kind, a, p, t, 0.0, pairs.row_begin(p0), pairs.row_begin(p1));
   };
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): benchmark idiom
-    if (threads == 1)
-      for (std::size_t p0 = 0; p0 < s.size(); p0 += pairs.block())
-        block(0, p0, std::min(s.size(), p0 + pairs.block()));
-    else
-      arena.execute([&] { for_blocks(s.size(), pairs.block(), block); });
+    arena.execute([&] { for_blocks(s.size(), pairs.block(), block); });
     benchmark::ClobberMemory();
   }
   state.counters["pairs_per_s"] =

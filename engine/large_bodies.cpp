@@ -68,11 +68,7 @@ void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& 
   for (std::size_t e = 0; e < size(); ++e) {
     const std::uint32_t p = sand[e];
     const LargeBody& lb = bodies[body[e]];
-    const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
-                                {s.vx[p], s.vy[p], s.vz[p]},
-                                {s.wx[p], s.wy[p], s.wz[p]},
-                                s.radius[p],
-                                s.inv_mass[p]};
+    const SphereState<double> a = sphere_at(s, p);
     const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
     const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
     Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};

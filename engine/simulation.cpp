@@ -494,7 +494,7 @@ void Simulation::evaluate_initial_forces() {
 
 void Simulation::step(std::uint64_t n) {
   ensure_ready();
-  drift_done_ = false;
+  drift_done_ = false;  // the only reset needed: the last step of a call never fuses
   for (std::uint64_t s = 0; s < n; ++s) {
     Graph& G = *graph_;
     // The next step's kick and drift fused into this step's gather, block by block, when no one
@@ -510,20 +510,13 @@ void Simulation::step(std::uint64_t n) {
       std::exception_ptr e = G.error;
       G.error = nullptr;
       lists_valid_ = forces_valid_ = false;
-      drift_done_ = false;
       std::rethrow_exception(e);
     }
     time_ += config_.time_step;
     ++steps_;
-    try {
-      check_finite();
-    } catch (...) {
-      drift_done_ = false;  // (the state may then be the next drift ahead: reported as unstable)
-      throw;
-    }
+    check_finite();  // (after a fused step that fails, the state is the next drift ahead)
     notify_observers();
   }
-  drift_done_ = false;
 }
 
 bool Simulation::observer_due(std::uint64_t step) const {

@@ -160,11 +160,7 @@ void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane
   for (std::size_t e = begin; e < end; ++e) {
     const std::uint32_t p = particle[e];
     const Plane& w = planes[wall[e]];
-    const SphereState<double> a{{s.x[p], s.y[p], s.z[p]},
-                                {s.vx[p], s.vy[p], s.vz[p]},
-                                {s.wx[p], s.wy[p], s.wz[p]},
-                                s.radius[p],
-                                s.inv_mass[p]};
+    const SphereState<double> a = sphere_at(s, p);
     const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
     Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
     double gap;

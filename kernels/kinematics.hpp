@@ -3,6 +3,7 @@
 // Each returns the ContactPoint the law needs plus the lever arms for the torques.
 #include "contact_law.hpp"
 #include "contact_params.hpp"
+#include "views.hpp"
 
 namespace dem {
 
@@ -11,6 +12,15 @@ struct SphereState {
   Vec3<T> position, velocity, spin;
   T radius, inv_mass;
 };
+
+// Particle p's state from the store's arrays (the scalar contact loops).
+inline SphereState<double> sphere_at(const SphereArrays& s, std::uint32_t p) {
+  return {{s.x[p], s.y[p], s.z[p]},
+          {s.vx[p], s.vy[p], s.vz[p]},
+          {s.wx[p], s.wy[p], s.wz[p]},
+          s.radius[p],
+          s.inv_mass[p]};
+}
 
 template <class T>
 struct ParamsOf {  // PairParams with every member broadcast/gathered to T
