@@ -28,6 +28,11 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--sort-every", o.sort_every,
                  "Morton re-sort at every N-th neighbour rebuild (1: each; 0: only the first)")
       ->check(CLI::NonNegativeNumber);
+  cmd.add_option("--partial-share", o.partial_share,
+                 "partial rebuilds (only the grains that moved a quarter skin searched again) "
+                 "while those searched since the last full rebuild are at most this share of the "
+                 "grains; 0: every rebuild full")
+      ->check(CLI::Range(0.0, 1.0));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_option("--rock-radius", o.rock_radius, "rock radius, m (mass scales as the peers' rock)")
@@ -65,12 +70,13 @@ int run_bench(const BenchOptions& o) {
     return 0;
   }
   sim->set_sort_every(o.sort_every);
+  sim->set_partial_share(o.partial_share);
   if (o.ordering == "shuffled")
     sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
   if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
   sim->step(std::uint64_t(o.warmup));
-  const auto rebuilds0 = sim->rebuilds(), body0 = sim->body_list_rebuilds(),
-             prunes0 = sim->prunes();
+  const auto rebuilds0 = sim->rebuilds(), partial0 = sim->partial_rebuilds(),
+             body0 = sim->body_list_rebuilds(), prunes0 = sim->prunes();
   sim->reset_phase_times();
   const auto t0 = std::chrono::steady_clock::now();
   sim->step(std::uint64_t(o.steps));
@@ -79,12 +85,12 @@ int run_bench(const BenchOptions& o) {
   const double pps = double(sim->particle_count()) * o.steps / wall;
   const PhaseTimes& p = sim->phase_times();
   const double cpp = sim->coordination_number();
-  const auto rebuilds = sim->rebuilds() - rebuilds0,
+  const auto rebuilds = sim->rebuilds() - rebuilds0, partial = sim->partial_rebuilds() - partial0,
              body_rebuilds = sim->body_list_rebuilds() - body0;
   if (o.json) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
-        "\"rebuilds\": %llu, "
+        "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"partial_share\": %g, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
@@ -93,11 +99,12 @@ int run_bench(const BenchOptions& o) {
         "\"sand_sand\": %.4f, \"walls\": "
         "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
-        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)body_rebuilds,
-        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
-        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
-        p.neighbours, p.rebuild, p.sand_sand, p.walls, p.bodies, p.gather);
+        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial, o.partial_share,
+        (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
+        sim->candidate_count(), o.threads, o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
+        sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(),
+        simd_width(), p.integrate, p.neighbours, p.rebuild, p.sand_sand, p.walls, p.bodies,
+        p.gather);
     return 0;
   }
   std::printf(
@@ -111,11 +118,10 @@ int run_bench(const BenchOptions& o) {
               o.kernel != "scalar" ? simd_width() : std::size_t(1), o.ordering.c_str(),
               sim->config().inner_skin);
   std::printf(
-      "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds, %llu inner-list "
-      "selections, %llu "
-      "body-list rebuilds\n",
-      ms, pps, (unsigned long long)rebuilds, (unsigned long long)(sim->prunes() - prunes0),
-      (unsigned long long)body_rebuilds);
+      "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (+ %llu partial), %llu "
+      "inner-list selections, %llu body-list rebuilds\n",
+      ms, pps, (unsigned long long)rebuilds, (unsigned long long)partial,
+      (unsigned long long)(sim->prunes() - prunes0), (unsigned long long)body_rebuilds);
   std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", peak_rss_mb(),
               peak_rss_mb() * 1048576.0 / double(sim->particle_count()));
   std::printf("  phase       time (s)   %%step   (busy time; contact phases run concurrently)\n");

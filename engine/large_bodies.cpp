@@ -22,13 +22,13 @@ std::vector<BodyShear> BodyContacts::carry_history(
 }
 
 void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,
-                         const std::vector<LargeBody>& bodies, double skin,
+                         double binned_drift, const std::vector<LargeBody>& bodies, double skin,
                          const std::vector<BodyShear>& history) {
   std::vector<std::pair<std::uint32_t, std::uint32_t>> entries;
   const auto& order = grid.order();
   for (std::size_t b = 0; b < bodies.size(); ++b) {
     const LargeBody& body_b = bodies[b];
-    const double reach = body_b.radius + max_sand_radius + skin;
+    const double reach = body_b.radius + max_sand_radius + skin + binned_drift;
     const auto lo = grid.coords(body_b.position.x - reach, body_b.position.y - reach,
                                 body_b.position.z - reach);
     const auto hi = grid.coords(body_b.position.x + reach, body_b.position.y + reach,

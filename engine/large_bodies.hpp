@@ -46,8 +46,10 @@ class BodyContacts {
  public:
   std::size_t size() const { return sand.size(); }
   std::vector<BodyShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
+  // The grains within r + R + skin of a body, found in `grid`, binned where the grains were up
+  // to binned_drift ago (the search reaches that much further).
   void build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,
-             const std::vector<LargeBody>& bodies, double skin,
+             double binned_drift, const std::vector<LargeBody>& bodies, double skin,
              const std::vector<BodyShear>& history);
   void compute(const SphereArrays& s, const std::vector<LargeBody>& bodies, const ParamTable& t,
                double dt);

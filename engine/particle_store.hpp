@@ -41,4 +41,11 @@ struct ParticleStore {
   double mass(std::size_t i) const { return 1.0 / inv_mass[i]; }
 };
 
+// Where the neighbour lists saw each particle (its position when it was last listed, which a
+// partial rebuild keeps for the particles it does not search again), with the radii.
+struct ListedCentres {
+  const double *x, *y, *z, *radius;
+  Vec3d position(std::size_t i) const { return {x[i], y[i], z[i]}; }
+};
+
 }  // namespace dem

@@ -185,6 +185,143 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
   select(s, inner_skin, keep_all, history, block);
 }
 
+void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
+                        double skin, const ParticleStore& s, double inner_skin,
+                        const std::uint8_t* keep_all, std::size_t block) {
+  const std::size_t n = s.size(), nb = block_count(n, block);
+  const auto& order = grid.order();
+  // 1. The moved particles searched again: each pair once, as (row, column) = (min, max); a
+  // pair of two moved particles is taken by the search of the smaller index.
+  if (block_found_.size() < nb) block_found_.resize(nb);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    auto& found = block_found_[b];
+    found.clear();
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (moved[p] == 0) continue;
+      const double xp = at.x[p], yp = at.y[p], zp = at.z[p], rp = at.radius[p] + skin;
+      grid.for_each_neighbour_cell(grid.coords(xp, yp, zp), [&](std::uint32_t r) {
+        for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
+          const std::uint32_t q = order[m];
+          if (q == p || (moved[q] != 0 && q < p)) continue;
+          const double dx = at.x[q] - xp, dy = at.y[q] - yp, dz = at.z[q] - zp;
+          const double reach = rp + at.radius[q];
+          if (dx * dx + dy * dy + dz * dz < reach * reach)
+            found.emplace_back(std::min(std::uint32_t(p), q), std::max(std::uint32_t(p), q));
+        }
+      });
+    }
+  });
+  // 2. The found pairs by row (a counting sort in block order; each row sorted by j below).
+  added_row_.assign(n + 1, 0);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const auto& [row, col] : block_found_[b]) ++added_row_[row + 1];
+  std::partial_sum(added_row_.begin(), added_row_.end(), added_row_.begin());
+  added_j_.resize(added_row_[n]);
+  fill_.assign(added_row_.begin(), added_row_.end() - 1);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const auto& [row, col] : block_found_[b]) added_j_[fill_[row]++] = col;
+  // 3. Each new row: the kept pairs (neither particle moved) merged with the found ones.
+  fresh_row_.assign(n + 1, 0);
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p) {
+      const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
+      const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
+      std::sort(first, last);
+      std::size_t kept = 0;
+      if (moved[p] == 0)
+        for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k)
+          kept += moved[outer_j_[k]] == 0;
+      fresh_row_[p + 1] = std::uint32_t(kept + std::size_t(last - first));
+    }
+  });
+  std::partial_sum(fresh_row_.begin(), fresh_row_.end(), fresh_row_.begin());
+  if (fresh_j_.capacity() < fresh_row_[n]) fresh_j_.reserve(fresh_row_[n] + fresh_row_[n] / 8);
+  fresh_j_.resize(fresh_row_[n]);
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p) {
+      std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1];
+      std::size_t c = added_row_[p], at_k = fresh_row_[p];
+      const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
+      while (true) {
+        while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
+        if (a == a_end && c == c_end) break;
+        if (c == c_end || (a < a_end && outer_j_[a] < added_j_[c]))
+          fresh_j_[at_k++] = outer_j_[a++];
+        else
+          fresh_j_[at_k++] = added_j_[c++];
+      }
+    }
+  });
+  outer_row_.swap(fresh_row_);
+  outer_j_.swap(fresh_j_);
+  reselect(s, inner_skin, keep_all, block);
+}
+
+void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+                         std::size_t block) {
+  const std::size_t n = s.size(), nb = block_count(n, block);
+  std::vector<std::uint32_t>& new_row = fresh_row_;  // scratch here
+  new_row.assign(n + 1, 0);
+  if (block_j_.size() < nb) block_j_.resize(nb);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    auto& lj = block_j_[b];
+    lj.clear();
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
+      const bool all_p = keep_all != nullptr && keep_all[p] != 0;
+      const std::size_t start = lj.size();
+      lj.resize(start + (outer_row_[p + 1] - outer_row_[p]));
+      std::size_t count = start;
+      for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k) {  // branch-free append
+        const std::uint32_t q = outer_j_[k];
+        const double dx = s.x[q] - xi, dy = s.y[q] - yi, dz = s.z[q] - zi, reach = ri + s.radius[q];
+        lj[count] = q;
+        const bool keep = all_p || (keep_all != nullptr && keep_all[q] != 0);
+        count += keep | (dx * dx + dy * dy + dz * dz < reach * reach);
+      }
+      lj.resize(count);
+      new_row[p + 1] = std::uint32_t(count - start);
+    }
+  });
+  std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
+  const std::size_t np = new_row[n];
+  if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
+  for (auto* a : {&spare_i_, &spare_j_, &route_})
+    if (a->capacity() < np) a->reserve(np + np / 8);
+  for (auto* a : {&spare_x_, &spare_y_, &spare_z_})
+    if (a->capacity() < np) a->reserve(np + np / 8);
+  spare_i_.resize(np), spare_j_.resize(np), route_.resize(np);
+  spare_x_.resize(np), spare_y_.resize(np), spare_z_.resize(np);
+  block_ = block;
+  if (block_cross_.size() < nb) block_cross_.resize(nb);
+  // Each new row written with its springs: the old row is sorted by j too, so one walk along
+  // it finds every pair that stays (a pair that leaves is open: its spring is zero).
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    auto& cross = block_cross_[b];
+    cross.clear();
+    std::size_t from = 0;  // in the block's scratch
+    for (std::size_t p = p0; p < p1; ++p) {
+      std::size_t old = row_[p];
+      const std::size_t old_end = row_[p + 1];
+      for (std::size_t k = new_row[p]; k < new_row[p + 1]; ++k) {
+        const std::uint32_t q = block_j_[b][from++];
+        while (old < old_end && j[old] < q) ++old;
+        const bool kept = old < old_end && j[old] == q;
+        spare_i_[k] = std::uint32_t(p), spare_j_[k] = q;
+        spare_x_[k] = kept ? shear_x[old] : 0.0;
+        spare_y_[k] = kept ? shear_y[old] : 0.0;
+        spare_z_[k] = kept ? shear_z[old] : 0.0;
+        route_[k] = kLocal;
+        if (q >= p1) cross.push_back(std::uint32_t(k));
+      }
+    }
+  });
+  i.swap(spare_i_), j.swap(spare_j_);
+  shear_x.swap(spare_x_), shear_y.swap(spare_y_), shear_z.swap(spare_z_);
+  row_.swap(new_row);
+  assign_slots(n, nb);
+}
+
 void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                        const std::vector<CarriedShear>& history, std::size_t block) {
   const std::size_t n = s.size(), nb = block_count(n, block);
@@ -238,16 +375,7 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
         if (j[k] >= p1) cross.push_back(std::uint32_t(k));
       }
   });
-  // the slots, over the crossing pairs only (in pair order: block by block)
-  slot_.assign(n + 1, 0);
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
-  std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
-  fill_.assign(slot_.begin(), slot_.end() - 1);
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) route_[k] = fill_[j[k]]++;
-  sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
-  out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
+  assign_slots(n, nb);
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {
@@ -261,6 +389,19 @@ void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uin
       shear_x[k] = c.sx, shear_y[k] = c.sy, shear_z[k] = c.sz;
     }
   });
+}
+
+// The slots, over the crossing pairs only (in pair order: block by block).
+void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
+  slot_.assign(n + 1, 0);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
+  std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
+  fill_.assign(slot_.begin(), slot_.end() - 1);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) route_[k] = fill_[j[k]]++;
+  sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
+  out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
 }
 
 void SandPairs::clear_sums(std::size_t p0, std::size_t p1) {

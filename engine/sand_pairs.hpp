@@ -13,6 +13,7 @@
 // do not depend on the thread count.
 #include <algorithm>
 #include <cstdint>
+#include <utility>
 #include <vector>
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
@@ -46,6 +47,18 @@ class SandPairs {
   void build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
              const std::uint8_t* keep_all, const std::vector<CarriedShear>& history,
              std::size_t block);
+  // Partial rebuild: the outer pairs of every moved particle are dropped and searched again in
+  // `grid` (binned at the listed centres `at`, which are the current positions of the moved
+  // particles), the pairs of two unmoved particles kept, so that the outer list is what a
+  // search at the listed centres would give (every pair with listed distance < ri + rj + skin,
+  // each row sorted by j); then the inner list is re-selected (reselect).
+  void refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
+               double skin, const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+               std::size_t block);
+  // select() for a list in the same particle order: the springs are taken over from the old
+  // inner list row by row (no history carried out and looked up).
+  void reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+                std::size_t block);
   // Re-selects the inner list from the outer one, same order: the pairs with d < ri + rj +
   // inner_skin, and every outer pair of a particle flagged in keep_all (may be null).
   void select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
@@ -79,6 +92,7 @@ class SandPairs {
 
  private:
   void resize(std::size_t n);
+  void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
@@ -91,6 +105,12 @@ class SandPairs {
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
   std::vector<std::size_t> offset_;
+  // partial rebuild scratch: the pairs found per block, as (row, column); their CSR by row; the
+  // new outer list before it replaces the old
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> block_found_;
+  std::vector<std::uint32_t> added_row_, added_j_, fresh_row_;
+  AlignedVector<std::uint32_t> fresh_j_, spare_i_, spare_j_;
+  AlignedVector<double> spare_x_, spare_y_, spare_z_;
 };
 
 inline PairSums SandPairs::sum_of(std::size_t p) const {

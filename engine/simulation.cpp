@@ -704,10 +704,13 @@ void Simulation::neighbours() {
     wall_drift = std::max(wall_drift, std::sqrt(norm2(planes_[w].point - planes_at_rebuild_[w])));
   if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin) {
     const auto r0 = Clock::now();
-    const bool resort =
-        config_.sort_every == 1 ||
-        (config_.sort_every > 0 && rebuilds_ % std::uint64_t(config_.sort_every) == 0);
-    rebuild(resort ? config_.ordering : Ordering::none);  // sort_every: a measurement knob
+    // a moving wall needs every grain listed again against it; the sand, only the moved grains
+    if (2.0 * wall_drift > config_.skin || !rebuild_partially()) {
+      const bool resort =
+          config_.sort_every == 1 ||
+          (config_.sort_every > 0 && rebuilds_ % std::uint64_t(config_.sort_every) == 0);
+      rebuild(resort ? config_.ordering : Ordering::none);  // sort_every: a measurement knob
+    }
     times_.rebuild += seconds_since(r0);
   } else {
     if (2.0 * inner_drift_ > config_.inner_skin) prune();
@@ -744,10 +747,9 @@ void Simulation::prune() {
   steps_since_selection_ = 0;
   save_inner_reference();
   if (!pruning_active_ && !was_active) return;  // the inner list is the outer list: nothing to do
-  pairs_.carry_history({}, pair_history_);
   flag_fast_particles();
-  pairs_.select(store_, pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(),
-                pair_history_, config_.particle_block);
+  pairs_.reselect(store_, pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(),
+                  config_.particle_block);
   ++prunes_;
 }
 
@@ -809,25 +811,92 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
                [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
     sand_drift_ = 0.0;
     for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
-    body_contacts_.build(grid_, s, max_sand_radius_, bodies_, config_.body_skin, body_history);
+    body_contacts_.build(grid_, s, max_sand_radius_, 0.0, bodies_, config_.body_skin, body_history);
     flag_fast_particles();
     pairs_.build(grid_, s, config_.skin, pruning_active_ ? config_.inner_skin : config_.skin,
                  keep_all_.data(), pair_history_, config_.particle_block);
     save_inner_reference();
-    wall_contacts_.build(s, planes_, config_.skin, wall_history, config_.particle_block);
+    snapshot_positions(ref_x_, ref_y_, ref_z_);  // every grain listed where it is
+    searched_since_full_ = 0;
+    wall_contacts_.build(listed_centres(), n, planes_, config_.skin, wall_history,
+                         config_.particle_block);
     planes_at_rebuild_.clear();
     for (const Plane& p : planes_) planes_at_rebuild_.push_back(p.point);
-    snapshot_positions(ref_x_, ref_y_, ref_z_);
   }
   ++rebuilds_;
   lists_valid_ = true;
 }
 
+ListedCentres Simulation::listed_centres() const {
+  return {ref_x_.data(), ref_y_.data(), ref_z_.data(), store_.radius.data()};
+}
+
+// The skin is used up: the grains that moved more than partial_drift x skin since they were
+// listed are listed again where they are now, and only they are searched; the others keep
+// their pairs and listed centres. Valid as a full rebuild is: every grain stays within half
+// the skin of its listed centre until the next one, so a pair not listed (listed distance >=
+// ri + rj + skin) cannot touch. The inner list is re-selected as at a full rebuild (in the
+// same order, the springs taken over row by row), the moved grains' wall entries are made
+// again, and the bodies' lists are rebuilt from the grid binned at the listed centres.
+bool Simulation::rebuild_partially() {
+  const std::size_t n = store_.size(), block = config_.particle_block;
+  if (!(config_.partial_share > 0.0) || n == 0) return false;
+  const ParticleStore& s = store_;
+  const double limit = config_.partial_drift * config_.skin;
+  const std::size_t nb = block_count(n, block);
+  moved_.resize(n);
+  block_moved_.assign(nb, 0);
+  block_still2_.assign(nb, 0.0);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t count = 0;
+    double still2 = 0.0;
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double dx = s.x[p] - ref_x_[p], dy = s.y[p] - ref_y_[p], dz = s.z[p] - ref_z_[p];
+      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
+      const bool m = d2 > limit * limit;
+      moved_[p] = m, count += m;
+      if (!m) still2 = std::max(still2, d2);
+    }
+    block_moved_[b] = count, block_still2_[b] = still2;
+  });
+  const std::size_t moved =
+      std::accumulate(block_moved_.begin(), block_moved_.end(), std::size_t(0));
+  if (double(searched_since_full_ + moved) > config_.partial_share * double(n)) return false;
+  searched_since_full_ += moved;
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p)
+      if (moved_[p] != 0) ref_x_[p] = s.x[p], ref_y_[p] = s.y[p], ref_z_[p] = s.z[p];
+  });
+  sand_drift_ = std::sqrt(*std::max_element(block_still2_.begin(), block_still2_.end()));
+  const ListedCentres at = listed_centres();
+  grid_.bin(at.x, at.y, at.z, n);
+  list_bodies();  // before the fast flags: they include the bodies' candidates
+  flag_fast_particles();
+  pairs_.refresh(grid_, at, moved_.data(), config_.skin, s,
+                 pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(), block);
+  save_inner_reference();
+  wall_contacts_.refresh(at, n, moved_.data(), planes_, config_.skin, block);
+  ++partial_rebuilds_;
+  return true;
+}
+
+void Simulation::set_partial_share(double share) {
+  if (!(share >= 0.0 && share <= 1.0))
+    throw Error("partial_share must be in [0, 1] (0: every rebuild is a full one)");
+  config_.partial_share = share;
+}
+
 void Simulation::rebuild_body_lists() {
+  list_bodies();
+  ++body_rebuilds_;
+}
+
+void Simulation::list_bodies() {
   const auto history = body_contacts_.carry_history({});  // same sand order: no mapping
   for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = sand_drift_;
-  body_contacts_.build(grid_, store_, max_sand_radius_, bodies_, config_.body_skin, history);
-  ++body_rebuilds_;
+  // the grid is binned at the listed centres, which the grains are within sand_drift_ of
+  body_contacts_.build(grid_, store_, max_sand_radius_, sand_drift_, bodies_, config_.body_skin,
+                       history);
 }
 
 SphereArrays Simulation::sphere_arrays() const {

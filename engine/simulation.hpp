@@ -87,6 +87,7 @@ class Simulation {
   void set_local_damping(double alpha) { config_.local_damping = alpha; }
   void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
   void set_sort_every(int n) { config_.sort_every = n; }  // see SimulationConfig::sort_every
+  void set_partial_share(double share);                   // see SimulationConfig::partial_share
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;
@@ -111,7 +112,8 @@ class Simulation {
   const SimulationConfig& config() const { return config_; }
   double time() const { return time_; }
   std::uint64_t steps() const { return steps_; }
-  std::uint64_t rebuilds() const { return rebuilds_; }
+  std::uint64_t rebuilds() const { return rebuilds_; }  // full rebuilds (grid search of all)
+  std::uint64_t partial_rebuilds() const { return partial_rebuilds_; }  // the moved grains only
   std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
   std::uint64_t prunes() const { return prunes_; }  // inner-list re-selections (no grid search)
   std::size_t candidate_count() const { return pairs_.candidate_count(); }  // outer list
@@ -156,12 +158,15 @@ class Simulation {
   bool observer_due(std::uint64_t step) const;
   void neighbours();
   void rebuild(Ordering ordering, const Histories* given = nullptr);
+  bool rebuild_partially();  // false: too many grains moved (a full rebuild is due)
+  ListedCentres listed_centres() const;
   void validate_restored_state(const SimulationState& st) const;
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
   void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
                           AlignedVector<double>& z) const;
-  void rebuild_body_lists();  // the large bodies' candidate lists only
+  void rebuild_body_lists();  // the large bodies' candidate lists only (counted)
+  void list_bodies();         // ... not counted (within a partial rebuild)
   bool body_lists_stale() const;
   void sand_sand(double dt);
   void body_contacts(double dt);
@@ -194,7 +199,7 @@ class Simulation {
   std::vector<Vec3d> planes_at_rebuild_;  // wall positions at the last rebuild (moving walls)
   std::vector<LargeBody> bodies_;
   AlignedVector<double> packed_;  // per particle [x y z r | v 1/m | w 0] for the packed kernel
-  AlignedVector<double> ref_x_, ref_y_, ref_z_;  // positions at the last sand rebuild
+  AlignedVector<double> ref_x_, ref_y_, ref_z_;  // where each grain was last listed
   std::vector<double> block_drift2_;             // max squared drift per particle block
   static constexpr std::size_t kNone = ~std::size_t(0);
   std::vector<Vec3d> body_wall_reaction_;     // force of the large bodies on each wall
@@ -228,10 +233,17 @@ class Simulation {
   AlignedVector<std::uint16_t> scratch_m_;
   AlignedVector<ParticleId> scratch_i_;
   double sand_drift_ = 0.0;  // max drift since the last rebuild, m
+  // partial rebuilds: which grains moved more than partial_drift x skin (per grain), the
+  // count per block and the largest drift of the others; grains searched again since the
+  // last full rebuild
+  AlignedVector<std::uint8_t> moved_;
+  std::vector<std::size_t> block_moved_;
+  std::vector<double> block_still2_;
+  std::size_t searched_since_full_ = 0;
   double max_sand_radius_ = 0.0;
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
   double time_ = 0.0;
-  std::uint64_t steps_ = 0, rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
+  std::uint64_t steps_ = 0, rebuilds_ = 0, partial_rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;
   std::unique_ptr<Graph> graph_;

@@ -33,6 +33,16 @@ struct SimulationConfig {
   // Morton re-sorting at the rebuilds the skin triggers: every sort_every-th (1: every one; 0:
   // none after the first). A measurement knob (`dem bench --sort-every`); not in checkpoints.
   int sort_every = 1;
+  // Partial rebuilds. When the skin is used up, only the grains that moved more than
+  // partial_drift x skin since they were last listed are searched again (the others keep their
+  // pairs and their listed position: a pair's gap closes by at most the two drifts, each under
+  // half the skin), as long as the grains searched again since the last full rebuild stay within
+  // partial_share of all; otherwise the full rebuild, with its Morton re-sort. 0: always full.
+  // Physics unchanged: every contact is in the lists either way (only the particle order, and
+  // so the round-off, differs where a full rebuild would re-sort). A measurement knob (`dem
+  // bench --partial-share`); not in checkpoints.
+  double partial_drift = 0.25;
+  double partial_share = 0.1;
   int materials = 1;
   // Particles per task, for every per-particle pass and the pair kernel (a block's task owns
   // its particles' force sums: the summation order, and so the results to round-off, depend on

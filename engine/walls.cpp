@@ -31,18 +31,45 @@ std::vector<WallShear> WallContacts::carry_history(
   return out;
 }
 
-void WallContacts::build(const ParticleStore& s, const std::vector<Plane>& planes, double skin,
-                         const std::vector<WallShear>& history, std::size_t block) {
-  const std::size_t n = s.size(), nb = block_count(n, block);
-  std::vector<std::vector<std::pair<std::uint32_t, std::uint16_t>>> local(nb);
+void WallContacts::build(const ListedCentres& at, std::size_t n, const std::vector<Plane>& planes,
+                         double skin, const std::vector<WallShear>& history, std::size_t block) {
+  std::vector<std::vector<Entry>> local(block_count(n, block));
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p)
-      for (std::size_t w = 0; w < planes.size(); ++w) {
-        double gap;
-        planes[w].seen_from(s.position(p), gap);
-        if (gap < s.radius[p] + skin) local[b].push_back({std::uint32_t(p), std::uint16_t(w)});
-      }
+    for (std::size_t p = p0; p < p1; ++p) list_particle(at, p, planes, skin, local[b]);
   });
+  assign(local, history);
+}
+
+void WallContacts::refresh(const ListedCentres& at, std::size_t n, const std::uint8_t* moved,
+                           const std::vector<Plane>& planes, double skin, std::size_t block) {
+  const std::vector<WallShear> history = carry_history({});
+  std::vector<std::vector<Entry>> local(block_count(n, block));
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t e = first_entry_of(std::uint32_t(p0));
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (moved[p] != 0) {
+        list_particle(at, p, planes, skin, local[b]);
+        continue;
+      }
+      while (e < size() && particle[e] < p) ++e;
+      for (; e < size() && particle[e] == p; ++e) local[b].push_back({particle[e], wall[e]});
+    }
+  });
+  assign(local, history);
+}
+
+void WallContacts::list_particle(const ListedCentres& at, std::size_t p,
+                                 const std::vector<Plane>& planes, double skin,
+                                 std::vector<Entry>& out) {
+  for (std::size_t w = 0; w < planes.size(); ++w) {
+    double gap;
+    planes[w].seen_from(at.position(p), gap);
+    if (gap < at.radius[p] + skin) out.push_back({std::uint32_t(p), std::uint16_t(w)});
+  }
+}
+
+void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
+                          const std::vector<WallShear>& history) {
   std::size_t total = 0;
   for (auto& l : local) total += l.size();
   particle.resize(total), wall.resize(total);

@@ -2,6 +2,7 @@
 // Rigid planar walls (axis-aligned box faces or general planes) and the sand-wall contact list.
 #include <cmath>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "aligned.hpp"
@@ -53,9 +54,13 @@ class WallContacts {
   std::size_t size() const { return particle.size(); }
   // new_of_old empty: the order is unchanged
   std::vector<WallShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
-  // Entries for centres within r + skin of a plane, sorted by particle then wall.
-  void build(const ParticleStore& s, const std::vector<Plane>& planes, double skin,
+  // Entries for the n listed centres within r + skin of a plane, sorted by particle then wall.
+  void build(const ListedCentres& at, std::size_t n, const std::vector<Plane>& planes, double skin,
              const std::vector<WallShear>& history, std::size_t block);
+  // Partial rebuild: the moved particles' entries made again at their listed centres, the
+  // others' kept; every kept contact keeps its spring.
+  void refresh(const ListedCentres& at, std::size_t n, const std::uint8_t* moved,
+               const std::vector<Plane>& planes, double skin, std::size_t block);
   // Forces on the particles of entries [begin, end); the gather calls it for the entries of
   // each particle block just before it sums them (the entries are still in cache). Vector law
   // when every wall is a whole plane, else (a disc among them) the scalar one for every entry.
@@ -72,6 +77,12 @@ class WallContacts {
   AlignedVector<std::uint16_t> wall;
   AlignedVector<double> shear_x, shear_y, shear_z, force_x, force_y, force_z, torque_x, torque_y,
       torque_z;
+
+ private:
+  using Entry = std::pair<std::uint32_t, std::uint16_t>;  // particle, wall
+  static void list_particle(const ListedCentres& at, std::size_t p,
+                            const std::vector<Plane>& planes, double skin, std::vector<Entry>& out);
+  void assign(const std::vector<std::vector<Entry>>& local, const std::vector<WallShear>& history);
 };
 
 }  // namespace dem

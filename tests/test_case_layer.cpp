@@ -222,7 +222,7 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "')); assert all(k in d for k in ('ms_per_step','particle_steps_per_s',"
       "'contacts_per_particle','rebuilds','threads','kernel','particles')), d; "
       "assert d['particles']==1800 and d['threads']==2 and d['kernel']=='packed', d; "
-      "assert d['rebuilds']>0 and d['rock'] and d['ms_per_step']>0, d; "
+      "assert d['rebuilds']+d['partial_rebuilds']>0 and d['rock'] and d['ms_per_step']>0, d; "
       "assert all(k in d['phases_s'] for k in "
       "('rebuild','sand_sand','walls','bodies','integrate')) "
       "and d['phases_s']['rebuild']>0, d\"";
