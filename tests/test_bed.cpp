@@ -221,3 +221,73 @@ TEST(Gather, BlockSizeChangesOnlyTheRoundOff) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+// A piled bed with a large sphere dropped into it: contacts of every kind, with shear history,
+// and many partial rebuilds (partial_share 1: partial whenever the grains searched again since
+// the last full rebuild are fewer than all). Returns the state and the body's, and the rebuilds
+// while the body falls.
+std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial) {
+  Simulation sim(c);
+  fill_bed(sim, 1200, 5);
+  sim.set_local_damping(0.5);
+  sim.step(10000);  // fallen and piled up
+  sim.set_local_damping(0.02);
+  double top = 0.0;
+  for (std::size_t p = 0; p < sim.particle_count(); ++p)
+    top = std::max(top, sim.particles().z[p] + sim.particles().radius[p]);
+  const BodyId rock = sim.add_large_sphere(
+      {{0.2, 0.2, top + 0.065}, {0.2, 0.0, -1.0}, {}, 0.06, 0.5, 0, false, 0.0});
+  const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds();
+  sim.step(1500);
+  *full = sim.rebuilds() - full0, *partial = sim.partial_rebuilds() - partial0;
+  std::vector<double> state = test::state_by_id(sim);
+  const LargeBody& b = sim.body(rock);
+  for (const Vec3d& q : {b.position, b.velocity, b.spin})
+    state.insert(state.end(), {q.x, q.y, q.z});
+  EXPECT_GT(sim.sand_contacts(), 400u);
+  EXPECT_LT(b.position.z, top);  // into the bed
+  return state;
+}
+
+TEST(PartialRebuild, ChangesNothingBitwiseInTheSameOrder) {
+  // A partial rebuild searches only the grains that moved a quarter skin; the lists still hold
+  // every contact (and every spring), so with the particle order kept (no Morton re-sort, which
+  // a full rebuild would do) the run is the one full rebuilds give, bit for bit, with fewer
+  // grid searches of the whole bed.
+  SimulationConfig c = bed_config(2);
+  c.ordering = Ordering::none;
+  std::uint64_t full_only = 0, none = 0, full = 0, partial = 0;
+  c.partial_share = 0.0;
+  const auto reference = rock_into_bed(c, &full_only, &none);
+  c.partial_share = 1.0;
+  const auto with_partial = rock_into_bed(c, &full, &partial);
+  std::printf("rock falling: %llu full rebuilds; with partial ones: %llu full + %llu partial\n",
+              (unsigned long long)full_only, (unsigned long long)full, (unsigned long long)partial);
+  EXPECT_EQ(none, 0u);
+  EXPECT_GT(partial, 10u);
+  EXPECT_LT(full, full_only);
+  ASSERT_EQ(reference.size(), with_partial.size());
+  std::size_t differing = 0;
+  for (std::size_t k = 0; k < reference.size(); ++k) differing += reference[k] != with_partial[k];
+  EXPECT_EQ(differing, 0u);
+}
+
+TEST(PartialRebuild, OneAndTwoThreadsBitwiseIdentical) {
+  // With the Morton order (re-sorted at the full rebuilds only) and partial rebuilds between.
+  std::uint64_t full1 = 0, partial1 = 0, full2 = 0, partial2 = 0;
+  SimulationConfig c = bed_config(1);
+  c.partial_share = 1.0;
+  const auto one = rock_into_bed(c, &full1, &partial1);
+  c.threads = 2;
+  const auto two = rock_into_bed(c, &full2, &partial2);
+  EXPECT_GT(partial1, 10u);
+  EXPECT_EQ(partial1, partial2);
+  EXPECT_EQ(full1, full2);
+  EXPECT_EQ(one, two);
+}
+
+}  // namespace
+}  // namespace dem

@@ -2,6 +2,7 @@
 // in random polydisperse boxes (radius ratio 2) with one sphere 20x the largest grain.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <random>
 #include <string>
 
@@ -93,6 +94,52 @@ TEST(BroadPhase, DomainFarTooLargeForTheSandIsRefused) {
     EXPECT_NE(std::string(e.what()).find("far too large for the sand size"), std::string::npos)
         << e.what();
   }
+}
+
+TEST(BroadPhase, PartialRebuildsMissNoOverlap) {
+  // Grains at rest (placed apart), one in fifty thrown at up to 1 m/s and a body ploughing through:
+  // the rebuilds search only the grains that moved, and the lists still hold every overlap.
+  std::mt19937_64 rng(7);
+  SimulationConfig c;
+  c.stop_outside_domain = false;
+  c.max_overlap_fraction = 1e9;
+  c.domain = {{0, 0, 0}, {0.6, 0.5, 0.4}};
+  c.gravity = {0, 0, 0};
+  c.time_step = 1e-4;
+  c.skin = 0.005;
+  c.body_skin = 0.02;
+  c.particle_block = 64;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(500.0, 50.0, 0.5));
+  std::uniform_real_distribution<double> ux(0, 0.6), uy(0, 0.5), uz(0, 0.4), ur(0.01, 0.02),
+      uv(-1.0, 1.0), u01(0.0, 1.0);
+  std::vector<std::pair<Vec3d, double>> placed;
+  while (placed.size() < 1500) {  // random positions, no overlaps
+    const Vec3d x{ux(rng), uy(rng), uz(rng)};
+    const double r = ur(rng);
+    bool clear = norm2(x - Vec3d{0.3, 0.25, 0.35}) > (0.06 + r) * (0.06 + r);  // the body's room
+    for (const auto& [y, q] : placed) clear = clear && norm2(x - y) > (r + q) * (r + q);
+    if (!clear) continue;
+    placed.emplace_back(x, r);
+    const bool thrown = u01(rng) < 0.02;
+    const Vec3d v = thrown ? Vec3d{uv(rng), uv(rng), uv(rng)} : Vec3d{};
+    sim.add_sphere({x, v, {}, r, 2600, 0});
+  }
+  sim.add_large_sphere({{0.3, 0.25, 0.35}, {0.0, 0.0, -1.5}, {}, 0.06, 50.0, 0, true});
+  std::size_t most_sand = 0, most_body = 0;
+  for (int round = 0; round < 8; ++round) {
+    sim.step(round == 0 ? 1 : 40);
+    const OverlapSet got = sim.overlaps(), want = brute_force(sim);
+    EXPECT_EQ(got.sand_sand, want.sand_sand) << "round " << round;
+    EXPECT_EQ(got.sand_body, want.sand_body) << "round " << round;
+    most_sand = std::max(most_sand, want.sand_sand.size());
+    most_body = std::max(most_body, want.sand_body.size());
+  }
+  EXPECT_GT(most_sand, 10u);
+  EXPECT_GT(most_body, 3u);
+  std::printf("%llu full and %llu partial rebuilds\n", (unsigned long long)sim.rebuilds(),
+              (unsigned long long)sim.partial_rebuilds());
+  EXPECT_GT(sim.partial_rebuilds(), 2 * sim.rebuilds());
 }
 
 TEST(BroadPhase, LargeBodyDoesNotInflateTheCells) {
