@@ -1,5 +1,6 @@
 #pragma once
 // Cache-line aligned storage for the hot arrays (one per field, as SIMD loads want them).
+#include <algorithm>
 #include <cstddef>
 #include <cstdlib>
 #include <memory>
@@ -58,5 +59,20 @@ struct UninitAllocator : std::allocator<T> {
 
 template <class T>
 using ScratchVector = std::vector<T, UninitAllocator<T>>;
+
+// Makes v's storage hold `count` elements with every page touched, its size unchanged: the first
+// touch of a page costs ~14 us on the target VMs, so buffers that later passes fill are touched
+// where the time is spent anyway (a full rebuild), not in the first pass that needs them. Storage
+// already that large is taken as touched; growing, it takes a quarter more (so that a list that
+// breathes by a few pairs does not move to fresh pages at every rebuild).
+template <class V>
+void prefault(V& v, std::size_t count) {
+  if (v.capacity() >= count) return;
+  const std::size_t size = v.size(), room = count + count / 4;
+  v.reserve(room);
+  v.resize(room);
+  std::fill(v.begin() + std::ptrdiff_t(size), v.end(), typename V::value_type{});
+  v.resize(size);
+}
 
 }  // namespace dem

@@ -43,11 +43,12 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
 }
 
 void SandPairs::resize(std::size_t n) {
-  const std::size_t room = n + n / 8;  // headroom: the list breathes by a few percent per rebuild
-  for (auto* a : {&shear_x, &shear_y, &shear_z})
-    if (a->capacity() < n) a->reserve(room);
-  for (auto* a : {&i, &j, &route_})
-    if (a->capacity() < n) a->reserve(room);
+  // headroom (the list breathes by a few percent per rebuild), touched here: the re-selections
+  // swap these arrays with the spare ones they write into
+  const std::size_t room = n + n / 8;
+  for (auto* a : {&i, &j, &route_, &spare_i_, &spare_j_}) prefault(*a, room);
+  for (auto* a : {&shear_x, &shear_y, &shear_z, &spare_x_, &spare_y_, &spare_z_})
+    prefault(*a, room);
   for (auto* a : {&i, &j, &route_}) a->resize(n);
   for (auto* a : {&shear_x, &shear_y, &shear_z}) a->resize(n);  // zeroed in select's row pass
 }
@@ -175,7 +176,13 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
       grid.is_sorted() ? search_by_cell(grid, s, skin) : search_by_particle(grid, s, skin, block);
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
-  if (outer_j_.capacity() < offset_[nb]) outer_j_.reserve(offset_[nb] + offset_[nb] / 8);
+  // what a partial rebuild's outer rows are written into too (per block, then the whole list)
+  const std::size_t room = offset_[nb] + offset_[nb] / 8;
+  prefault(outer_j_, room), prefault(fresh_j_, room);
+  const std::size_t blocks = block_count(n, block);
+  for (auto* v : {&fresh_row_, &inner_row_, &added_row_}) prefault(*v, n + 1);
+  if (block_outer_.size() < blocks) block_outer_.resize(blocks);
+  for (auto& row : block_outer_) prefault(row, 2 * room / blocks);
   outer_j_.resize(offset_[nb]);
   for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
     std::copy(block_j_[b].begin(), block_j_[b].end(),
@@ -220,47 +227,62 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   fill_.assign(added_row_.begin(), added_row_.end() - 1);
   for (std::size_t b = 0; b < nb; ++b)
     for (const auto& [row, col] : block_found_[b]) added_j_[fill_[row]++] = col;
-  // 3. Each new row: the kept pairs (neither particle moved) merged with the found ones.
+  // 3. Each new outer row (the kept pairs, neither particle moved, merged with the found ones)
+  // made in the block's scratch and selected from at once; then the scratch becomes the list.
+  if (block_outer_.size() < nb) block_outer_.resize(nb);
   fresh_row_.assign(n + 1, 0);
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p) {
-      const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
-      const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
-      std::sort(first, last);
-      std::size_t kept = 0;
-      if (moved[p] == 0)
-        for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k)
-          kept += moved[outer_j_[k]] == 0;
-      fresh_row_[p + 1] = std::uint32_t(kept + std::size_t(last - first));
+  reselect_from(s, inner_skin, keep_all, block, [&](std::size_t b, std::size_t p) {
+    auto& row = block_outer_[b];
+    if (p == b * block) row.clear();
+    const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
+    const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
+    std::sort(first, last);
+    const std::size_t start = row.size();
+    row.resize(start + (outer_row_[p + 1] - outer_row_[p]) + std::size_t(last - first));
+    std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1], at_k = start;
+    std::size_t c = added_row_[p];
+    const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
+    if (c == c_end) {  // nothing found for this row (most rows): the kept pairs, branch-free
+      for (; a < a_end; ++a) row[at_k] = outer_j_[a], at_k += moved[outer_j_[a]] == 0;
     }
+    while (true) {
+      while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
+      if (a == a_end && c == c_end) break;
+      if (c == c_end || (a < a_end && outer_j_[a] < added_j_[c]))
+        row[at_k++] = outer_j_[a++];
+      else
+        row[at_k++] = added_j_[c++];
+    }
+    row.resize(at_k);
+    fresh_row_[p + 1] = std::uint32_t(at_k - start);
+    return std::pair<const std::uint32_t*, const std::uint32_t*>(row.data() + start,
+                                                                 row.data() + at_k);
   });
   std::partial_sum(fresh_row_.begin(), fresh_row_.end(), fresh_row_.begin());
-  if (fresh_j_.capacity() < fresh_row_[n]) fresh_j_.reserve(fresh_row_[n] + fresh_row_[n] / 8);
+  prefault(fresh_j_, fresh_row_[n] + fresh_row_[n] / 8);
   fresh_j_.resize(fresh_row_[n]);
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p) {
-      std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1];
-      std::size_t c = added_row_[p], at_k = fresh_row_[p];
-      const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
-      while (true) {
-        while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
-        if (a == a_end && c == c_end) break;
-        if (c == c_end || (a < a_end && outer_j_[a] < added_j_[c]))
-          fresh_j_[at_k++] = outer_j_[a++];
-        else
-          fresh_j_[at_k++] = added_j_[c++];
-      }
-    }
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t) {
+    std::copy(block_outer_[b].begin(), block_outer_[b].end(),
+              fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p0]));
   });
   outer_row_.swap(fresh_row_);
   outer_j_.swap(fresh_j_);
-  reselect(s, inner_skin, keep_all, block);
 }
 
 void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                          std::size_t block) {
+  reselect_from(s, inner_skin, keep_all, block, [&](std::size_t, std::size_t p) {
+    return std::pair<const std::uint32_t*, const std::uint32_t*>(
+        outer_j_.data() + outer_row_[p], outer_j_.data() + outer_row_[p + 1]);
+  });
+}
+
+template <class OuterRow>
+void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
+                              const std::uint8_t* keep_all, std::size_t block,
+                              OuterRow&& outer_row) {
   const std::size_t n = s.size(), nb = block_count(n, block);
-  std::vector<std::uint32_t>& new_row = fresh_row_;  // scratch here
+  std::vector<std::uint32_t>& new_row = inner_row_;
   new_row.assign(n + 1, 0);
   if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
@@ -269,11 +291,12 @@ void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::u
     for (std::size_t p = p0; p < p1; ++p) {
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
       const bool all_p = keep_all != nullptr && keep_all[p] != 0;
+      const auto [first, last] = outer_row(b, p);
       const std::size_t start = lj.size();
-      lj.resize(start + (outer_row_[p + 1] - outer_row_[p]));
+      lj.resize(start + std::size_t(last - first));
       std::size_t count = start;
-      for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k) {  // branch-free append
-        const std::uint32_t q = outer_j_[k];
+      for (const std::uint32_t* at = first; at != last; ++at) {  // branch-free append
+        const std::uint32_t q = *at;
         const double dx = s.x[q] - xi, dy = s.y[q] - yi, dz = s.z[q] - zi, reach = ri + s.radius[q];
         lj[count] = q;
         const bool keep = all_p || (keep_all != nullptr && keep_all[q] != 0);
@@ -286,10 +309,8 @@ void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::u
   std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
   const std::size_t np = new_row[n];
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
-  for (auto* a : {&spare_i_, &spare_j_, &route_})
-    if (a->capacity() < np) a->reserve(np + np / 8);
-  for (auto* a : {&spare_x_, &spare_y_, &spare_z_})
-    if (a->capacity() < np) a->reserve(np + np / 8);
+  for (auto* a : {&spare_i_, &spare_j_, &route_}) prefault(*a, np + np / 8);
+  for (auto* a : {&spare_x_, &spare_y_, &spare_z_}) prefault(*a, np + np / 8);
   spare_i_.resize(np), spare_j_.resize(np), route_.resize(np);
   spare_x_.resize(np), spare_y_.resize(np), spare_z_.resize(np);
   block_ = block;

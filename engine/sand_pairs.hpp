@@ -93,6 +93,11 @@ class SandPairs {
  private:
   void resize(std::size_t n);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
+  // reselect() from the outer rows outer_row(block, p) gives ([first, last) of p's row, in
+  // order; called for each block's particles in order, by the block's task)
+  template <class OuterRow>
+  void reselect_from(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+                     std::size_t block, OuterRow&& outer_row);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
@@ -108,7 +113,8 @@ class SandPairs {
   // partial rebuild scratch: the pairs found per block, as (row, column); their CSR by row; the
   // new outer list before it replaces the old
   std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> block_found_;
-  std::vector<std::uint32_t> added_row_, added_j_, fresh_row_;
+  std::vector<std::uint32_t> added_row_, added_j_, fresh_row_, inner_row_;
+  std::vector<ScratchVector<std::uint32_t>> block_outer_;  // a block's new outer rows
   AlignedVector<std::uint32_t> fresh_j_, spare_i_, spare_j_;
   AlignedVector<double> spare_x_, spare_y_, spare_z_;
 };

@@ -815,6 +815,7 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
     flag_fast_particles();
     pairs_.build(grid_, s, config_.skin, pruning_active_ ? config_.inner_skin : config_.skin,
                  keep_all_.data(), pair_history_, config_.particle_block);
+    prefault(pair_history_, pairs_.size() + pairs_.size() / 8);  // the next full rebuild's
     save_inner_reference();
     snapshot_positions(ref_x_, ref_y_, ref_z_);  // every grain listed where it is
     searched_since_full_ = 0;
