@@ -42,6 +42,20 @@ void WallContacts::build(const ListedCentres& at, std::size_t n, const std::vect
 
 void WallContacts::refresh(const ListedCentres& at, std::size_t n, const std::uint8_t* moved,
                            const std::vector<Plane>& planes, double skin, std::size_t block) {
+  // Nothing to do unless a moved particle had an entry or gets one (the usual case: the grains
+  // that move are away from the walls).
+  std::vector<std::uint8_t> touched(block_count(n, block), 0);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t e = first_entry_of(std::uint32_t(p0));
+    std::vector<Entry> scratch;
+    for (std::size_t p = p0; p < p1 && touched[b] == 0; ++p) {
+      if (moved[p] == 0) continue;
+      while (e < size() && particle[e] < p) ++e;
+      list_particle(at, p, planes, skin, scratch);
+      touched[b] = (e < size() && particle[e] == p) || !scratch.empty();
+    }
+  });
+  if (std::find(touched.begin(), touched.end(), 1) == touched.end()) return;
   const std::vector<WallShear> history = carry_history({});
   std::vector<std::vector<Entry>> local(block_count(n, block));
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {

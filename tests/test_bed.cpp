@@ -275,6 +275,49 @@ TEST(PartialRebuild, ChangesNothingBitwiseInTheSameOrder) {
   EXPECT_EQ(differing, 0u);
 }
 
+TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {
+  // No gravity, grains at rest away from the walls, and the one nearest each of five walls
+  // thrown at it: only partial rebuilds list them against the walls (the grains thrown are few),
+  // and each bounces as with full rebuilds, bit for bit (particle order kept).
+  auto run = [](double share, std::uint64_t* partial) {
+    SimulationConfig c = bed_config(2);
+    c.ordering = Ordering::none;
+    c.gravity = {0.0, 0.0, 0.0};
+    c.partial_share = share;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+    sim.add_box_walls(c.domain, true);
+    for (const auto& s :
+         test::lattice_spheres(400, {{0.05, 0.05, 0.05}, {0.35, 0.35, 0.8}}, kRmin, kRmax, 6))
+      sim.add_sphere(s);
+    const Vec3d towards[5] = {{0, 0, -1}, {-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}};
+    std::vector<ParticleId> thrown;
+    for (const Vec3d& d : towards) {  // the grain nearest the wall the direction d points at
+      std::size_t best = 0;
+      for (std::size_t p = 1; p < sim.particle_count(); ++p)
+        if (dot(sim.particles().position(p), d) > dot(sim.particles().position(best), d)) best = p;
+      thrown.push_back(sim.particles().id[best]);
+      sim.set_velocity(thrown.back(), 1.5 * d);
+    }
+    std::vector<double> back(thrown.size(), 0.0);  // the fastest each came back from its wall
+    sim.add_observer(10, [&](const Simulation& s) {
+      for (std::size_t k = 0; k < thrown.size(); ++k)
+        back[k] = std::max(back[k], -dot(s.velocity(thrown[k]), towards[k]));
+    });
+    sim.step(3000);  // the farthest wall is 0.13 m away
+    *partial = sim.partial_rebuilds();
+    for (std::size_t k = 0; k < thrown.size(); ++k)
+      EXPECT_GT(back[k], 0.5) << "grain " << thrown[k] << " did not bounce";
+    return test::state_by_id(sim);
+  };
+  std::uint64_t none = 0, partial = 0;
+  const auto reference = run(0.0, &none);
+  const auto with_partial = run(1.0, &partial);
+  EXPECT_EQ(none, 0u);
+  EXPECT_GT(partial, 10u);
+  EXPECT_EQ(reference, with_partial);
+}
+
 TEST(PartialRebuild, OneAndTwoThreadsBitwiseIdentical) {
   // With the Morton order (re-sorted at the full rebuilds only) and partial rebuilds between.
   std::uint64_t full1 = 0, partial1 = 0, full2 = 0, partial2 = 0;
