@@ -177,6 +177,40 @@ TEST(CaseLayer, SameSummaryTwiceAndForOneAndTwoThreads) {
   EXPECT_EQ(ra, results_of(c));
 }
 
+// The timing counters and the engine's fingerprint of a run's summary.json.
+std::string run_counts(const fs::path& out) {
+  const std::string probe = (out / "counts.txt").string();
+  const std::string cmd = "/usr/bin/python3 -c \"import json; s=json.load(open('" +
+                          (out / "summary.json").string() +
+                          "')); t=s['timing']; print(t['impacts_run'], t['impacts_reused'], "
+                          "s['engine'])\" > " +
+                          probe;
+  if (std::system(cmd.c_str()) != 0) return "summary.json unreadable";
+  return read_file(probe);
+}
+
+TEST(CaseLayer, ImpactsAreReusedOnlyForTheSameBedGrainByGrain) {
+  // A second run reuses the stored impacts; a bed of the same specification but not the same
+  // grains (prepared again by another engine, here moved by a nanometre) runs them again.
+  const fs::path out = scratch("reuse"), other_cache = scratch("reuse_cache");
+  ASSERT_EQ(run(tiny_run(out, "--no-figures")), 0);
+  const std::string first = run_counts(out);
+  ASSERT_EQ(first.substr(0, 4), "3 0 ") << first;
+  EXPECT_EQ(first.size(), std::string("3 0 ").size() + 16 + 1) << "a 16-digit fingerprint";
+  ASSERT_EQ(run(tiny_run(out, "--no-figures")), 0);
+  EXPECT_EQ(run_counts(out), "0 3 " + first.substr(4)) << "the same bed and engine: reused";
+  for (const auto& e : fs::directory_iterator(cache())) {  // the same bed, one grain moved
+    if (e.path().extension() != ".ckpt") continue;
+    Checkpoint cp = read_checkpoint(e.path().string());
+    cp.state.store.x[0] += 1e-9;
+    write_checkpoint((other_cache / e.path().filename()).string(), cp.state, cp.metadata);
+  }
+  const std::string moved = "run " + kCases + "/tiny_impacts.toml --quiet --no-figures --cache " +
+                            other_cache.string() + " --out " + out.string();
+  ASSERT_EQ(run(moved), 0);
+  EXPECT_EQ(run_counts(out), first) << "another bed: run again";
+}
+
 TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
   const fs::path out = scratch("study");
   std::string log;

@@ -12,6 +12,7 @@
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
 #include "engine/files.hpp"
+#include "engine_fingerprint.hpp"
 #include "plot_script.hpp"
 #include "vtk_output.hpp"
 
@@ -92,6 +93,7 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
   const ImpactCase& first = variants.front();
   CaseResult res;
   res.name = first.name, res.file = first.file, res.version = DEM_VERSION_STRING;
+  res.engine = kEngineFingerprint;
   res.variants = variants;
   res.threads = o.threads > 0 ? o.threads : first.run.threads;
   fs::create_directories(o.out_dir);
@@ -117,8 +119,12 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
           ? load_or_prepare_bed(first.bed, res.threads,
                                 o.cache_dir.empty() ? default_cache_dir() : o.cache_dir, say)
           : load_bed_file(o.bed_file, first.bed, res.threads);
+  // A stored impact is reused only for the same bed, grain by grain (a bed prepared again by
+  // another engine is another bed), and the same engine.
   const std::string bed_identity =
-      o.bed_file.empty() ? first.bed.key() : "file:" + hex(fnv1a64(read_file(o.bed_file)));
+      (o.bed_file.empty() ? first.bed.key() + "|state:" + hex(fnv1a64(read_file(bed.checkpoint)))
+                          : "file:" + hex(fnv1a64(read_file(o.bed_file)))) +
+      "|engine:" + kEngineFingerprint;
   say(std::string(bed.reused ? "bed: reused " : "bed: prepared ") + bed.checkpoint + " (" +
       std::to_string(bed.report.particles) + " grains, porosity " + short_num(bed.report.porosity) +
       ", surface " + short_num(bed.report.surface_m) + " m)");
@@ -293,6 +299,7 @@ std::string summary_json(const CaseResult& r) {
   root.insert("case", r.name);
   root.insert("file", r.file);
   root.insert("version", r.version);
+  root.insert("engine", r.engine);
   toml::table bed{{"particles", std::int64_t(r.bed.particles)},
                   {"depth_m", r.bed.surface_m},
                   {"coordination", r.bed.coordination},

@@ -35,6 +35,7 @@ struct SeriesResult {
 
 struct CaseResult {
   std::string name, file, version;
+  std::string engine;  // the engine's fingerprint (a hash of its sources): results are its own
   BedReport bed;
   std::string bed_checkpoint;
   double dt = 0;
