@@ -53,6 +53,14 @@ void SandPairs::resize(std::size_t n) {
   for (auto* a : {&shear_x, &shear_y, &shear_z}) a->resize(n);  // zeroed in select's row pass
 }
 
+// The outer list's rows as select_rows reads them.
+auto SandPairs::outer_rows() const {
+  return [this](std::size_t, std::size_t p) {
+    return std::pair<const std::uint32_t*, const std::uint32_t*>(
+        outer_j_.data() + outer_row_[p], outer_j_.data() + outer_row_[p + 1]);
+  };
+}
+
 // Unsorted particles: each particle visits its 27 cells and tests their members.
 std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                           std::size_t block) {
@@ -271,19 +279,17 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
 
 void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                          std::size_t block) {
-  reselect_from(s, inner_skin, keep_all, block, [&](std::size_t, std::size_t p) {
-    return std::pair<const std::uint32_t*, const std::uint32_t*>(
-        outer_j_.data() + outer_row_[p], outer_j_.data() + outer_row_[p + 1]);
-  });
+  reselect_from(s, inner_skin, keep_all, block, outer_rows());
 }
 
+// The inner rows into each block's scratch (block_j_), row lengths into lengths[p + 1]: the
+// outer pairs with d < ri + rj + inner_skin, and every outer pair of a particle in keep_all.
 template <class OuterRow>
-void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
-                              const std::uint8_t* keep_all, std::size_t block,
-                              OuterRow&& outer_row) {
+void SandPairs::select_rows(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+                            std::size_t block, OuterRow&& outer_row,
+                            std::vector<std::uint32_t>& lengths) {
   const std::size_t n = s.size(), nb = block_count(n, block);
-  std::vector<std::uint32_t>& new_row = inner_row_;
-  new_row.assign(n + 1, 0);
+  lengths.assign(n + 1, 0);
   if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
@@ -303,9 +309,18 @@ void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
         count += keep | (dx * dx + dy * dy + dz * dz < reach * reach);
       }
       lj.resize(count);
-      new_row[p + 1] = std::uint32_t(count - start);
+      lengths[p + 1] = std::uint32_t(count - start);
     }
   });
+}
+
+template <class OuterRow>
+void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
+                              const std::uint8_t* keep_all, std::size_t block,
+                              OuterRow&& outer_row) {
+  const std::size_t n = s.size(), nb = block_count(n, block);
+  std::vector<std::uint32_t>& new_row = inner_row_;
+  select_rows(s, inner_skin, keep_all, block, outer_row, new_row);
   std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
   const std::size_t np = new_row[n];
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
@@ -346,28 +361,7 @@ void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
 void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                        const std::vector<CarriedShear>& history, std::size_t block) {
   const std::size_t n = s.size(), nb = block_count(n, block);
-  row_.assign(n + 1, 0);
-  if (block_j_.size() < nb) block_j_.resize(nb);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    auto& lj = block_j_[b];
-    lj.clear();
-    for (std::size_t p = p0; p < p1; ++p) {
-      const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
-      const bool all_p = keep_all != nullptr && keep_all[p] != 0;
-      const std::size_t start = lj.size();
-      lj.resize(start + (outer_row_[p + 1] - outer_row_[p]));
-      std::size_t count = start;
-      for (std::size_t k = outer_row_[p]; k < outer_row_[p + 1]; ++k) {  // branch-free append
-        const std::uint32_t q = outer_j_[k];
-        const double dx = s.x[q] - xi, dy = s.y[q] - yi, dz = s.z[q] - zi, reach = ri + s.radius[q];
-        lj[count] = q;
-        const bool keep = all_p || (keep_all != nullptr && keep_all[q] != 0);
-        count += keep | (dx * dx + dy * dy + dz * dz < reach * reach);
-      }
-      lj.resize(count);
-      row_[p + 1] = std::uint32_t(count - start);
-    }
-  });
+  select_rows(s, inner_skin, keep_all, block, outer_rows(), row_);
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   resize(offset_[nb]);

@@ -96,6 +96,10 @@ class SandPairs {
   // reselect() from the outer rows outer_row(block, p) gives ([first, last) of p's row, in
   // order; called for each block's particles in order, by the block's task)
   template <class OuterRow>
+  void select_rows(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
+                   std::size_t block, OuterRow&& outer_row, std::vector<std::uint32_t>& lengths);
+  auto outer_rows() const;
+  template <class OuterRow>
   void reselect_from(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
                      std::size_t block, OuterRow&& outer_row);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
