@@ -34,14 +34,19 @@ void fill_bed(Simulation& sim, std::size_t n, std::uint32_t seed) {
 TEST(SettledBed, WallsCarryTheWeight) {
   Simulation sim(bed_config(2));
   fill_bed(sim, 1000, 3);
-  cases::settle(sim, 3.0, 1e-9, 0.5, 200);  // strong local damping while settling, then none
-  sim.step(200);                            // the reaction of an undamped bed
+  // Strong local damping until the bed is at rest (grains still shift now and then after 3 s:
+  // when that happens is a matter of the trajectory's last bits), then none.
+  const double settle_time = cases::settle(sim, 6.0, 1e-8, 0.5, 200);
+  ASSERT_LT(sim.energies().kinetic_sand, 1e-8 * double(sim.particle_count()))
+      << "not at rest after " << settle_time << " s";
+  sim.step(200);  // the reaction of an undamped bed
   double weight = 0;
   for (std::size_t i = 0; i < sim.particle_count(); ++i) weight += 9.8 * sim.particles().mass(i);
   Vec3d carried{};
   for (std::size_t w = 0; w < sim.walls().size(); ++w) carried += sim.wall_force(w);
-  std::printf("walls carry %.5f of the weight (%zu spheres, coordination %.2f)\n",
-              -carried.z / weight, sim.particle_count(), sim.coordination_number());
+  std::printf(
+      "walls carry %.5f of the weight (%zu spheres, coordination %.2f, at rest after %.2f s)\n",
+      -carried.z / weight, sim.particle_count(), sim.coordination_number(), settle_time);
   EXPECT_NEAR(-carried.z / weight, 1.0, 0.005) << "kinetic energy " << sim.energies().kinetic_sand;
   EXPECT_NEAR(carried.x / weight, 0.0, 1e-3);
   EXPECT_GT(sim.coordination_number(), 3.0);
