@@ -843,25 +843,7 @@ bool Simulation::rebuild_partially() {
   const std::size_t n = store_.size(), block = config_.particle_block;
   if (!(config_.partial_share > 0.0) || n == 0) return false;
   const ParticleStore& s = store_;
-  const double limit = config_.partial_drift * config_.skin;
-  const std::size_t nb = block_count(n, block);
-  moved_.resize(n);
-  block_moved_.assign(nb, 0);
-  block_still2_.assign(nb, 0.0);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    std::size_t count = 0;
-    double still2 = 0.0;
-    for (std::size_t p = p0; p < p1; ++p) {
-      const double dx = s.x[p] - ref_x_[p], dy = s.y[p] - ref_y_[p], dz = s.z[p] - ref_z_[p];
-      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
-      const bool m = d2 > limit * limit;
-      moved_[p] = m, count += m;
-      if (!m) still2 = std::max(still2, d2);
-    }
-    block_moved_[b] = count, block_still2_[b] = still2;
-  });
-  const std::size_t moved =
-      std::accumulate(block_moved_.begin(), block_moved_.end(), std::size_t(0));
+  const std::size_t moved = flag_moved_grains();
   if (double(searched_since_full_ + moved) > config_.partial_share * double(n)) return false;
   searched_since_full_ += moved;
   for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
@@ -879,6 +861,30 @@ bool Simulation::rebuild_partially() {
   wall_contacts_.refresh(at, n, moved_.data(), planes_, config_.skin, block);
   ++partial_rebuilds_;
   return true;
+}
+
+// moved_[p]: grain p has moved more than partial_drift x skin since it was listed; returns how
+// many have. block_still2_: per block, the largest squared drift of the others.
+std::size_t Simulation::flag_moved_grains() {
+  const ParticleStore& s = store_;
+  const std::size_t n = s.size(), block = config_.particle_block, nb = block_count(n, block);
+  const double limit = config_.partial_drift * config_.skin;
+  moved_.resize(n);
+  block_moved_.assign(nb, 0);
+  block_still2_.assign(nb, 0.0);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t count = 0;
+    double still2 = 0.0;
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double dx = s.x[p] - ref_x_[p], dy = s.y[p] - ref_y_[p], dz = s.z[p] - ref_z_[p];
+      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
+      const bool m = d2 > limit * limit;
+      moved_[p] = m, count += m;
+      if (!m) still2 = std::max(still2, d2);
+    }
+    block_moved_[b] = count, block_still2_[b] = still2;
+  });
+  return std::accumulate(block_moved_.begin(), block_moved_.end(), std::size_t(0));
 }
 
 void Simulation::set_partial_share(double share) {

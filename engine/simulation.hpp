@@ -159,6 +159,7 @@ class Simulation {
   void neighbours();
   void rebuild(Ordering ordering, const Histories* given = nullptr);
   bool rebuild_partially();  // false: too many grains moved (a full rebuild is due)
+  std::size_t flag_moved_grains();
   ListedCentres listed_centres() const;
   void validate_restored_state(const SimulationState& st) const;
   void prune();  // re-select the inner pair list from the outer one
