@@ -76,7 +76,8 @@ int run_bench(const BenchOptions& o) {
   if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), partial0 = sim->partial_rebuilds(),
-             body0 = sim->body_list_rebuilds(), prunes0 = sim->prunes();
+             relisted0 = sim->grains_relisted(), body0 = sim->body_list_rebuilds(),
+             prunes0 = sim->prunes();
   sim->reset_phase_times();
   const auto t0 = std::chrono::steady_clock::now();
   sim->step(std::uint64_t(o.steps));
@@ -86,25 +87,28 @@ int run_bench(const BenchOptions& o) {
   const PhaseTimes& p = sim->phase_times();
   const double cpp = sim->coordination_number();
   const auto rebuilds = sim->rebuilds() - rebuilds0, partial = sim->partial_rebuilds() - partial0,
+             relisted = sim->grains_relisted() - relisted0,
              body_rebuilds = sim->body_list_rebuilds() - body0;
   if (o.json) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
-        "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"partial_share\": %g, "
+        "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
+        "\"partial_share\": %g, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
         "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"rebuild\": %.4f, "
+        "\"partial_rebuild\": %.4f, "
         "\"sand_sand\": %.4f, \"walls\": "
         "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}}\n",
-        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial, o.partial_share,
-        (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
-        sim->candidate_count(), o.threads, o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
-        sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(),
-        simd_width(), p.integrate, p.neighbours, p.rebuild, p.sand_sand, p.walls, p.bodies,
-        p.gather);
+        ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
+        (unsigned long long)relisted, o.partial_share, (unsigned long long)body_rebuilds,
+        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
+        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
+        o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
+        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather);
     return 0;
   }
   std::printf(
@@ -131,6 +135,7 @@ int run_bench(const BenchOptions& o) {
   row("integrate", p.integrate);
   row("neighbours", p.neighbours);
   row("  rebuild", p.rebuild);
+  row("   partial", p.partial_rebuild);
   row("sand-sand", p.sand_sand);
   row("walls", p.walls);
   row("bodies", p.bodies);

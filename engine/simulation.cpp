@@ -705,7 +705,9 @@ void Simulation::neighbours() {
   if (2.0 * sand_drift_ > config_.skin || 2.0 * wall_drift > config_.skin) {
     const auto r0 = Clock::now();
     // a moving wall needs every grain listed again against it; the sand, only the moved grains
-    if (2.0 * wall_drift > config_.skin || !rebuild_partially()) {
+    if (2.0 * wall_drift <= config_.skin && rebuild_partially()) {
+      times_.partial_rebuild += seconds_since(r0);
+    } else {
       const bool resort =
           config_.sort_every == 1 ||
           (config_.sort_every > 0 && rebuilds_ % std::uint64_t(config_.sort_every) == 0);
@@ -846,6 +848,7 @@ bool Simulation::rebuild_partially() {
   const std::size_t moved = flag_moved_grains();
   if (double(searched_since_full_ + moved) > config_.partial_share * double(n)) return false;
   searched_since_full_ += moved;
+  grains_relisted_ += moved;
   for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
     for (std::size_t p = p0; p < p1; ++p)
       if (moved_[p] != 0) ref_x_[p] = s.x[p], ref_y_[p] = s.y[p], ref_z_[p] = s.z[p];

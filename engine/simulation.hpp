@@ -48,7 +48,8 @@ struct LargeSphereSpec {
 
 struct PhaseTimes {  // seconds of busy time per phase, summed over steps
   double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
-  double rebuild = 0;  // the part of `neighbours` spent rebuilding the lists
+  double rebuild = 0;          // the part of `neighbours` spent rebuilding the lists
+  double partial_rebuild = 0;  // the part of `rebuild` spent in partial rebuilds
 };
 
 struct Energies {  // J
@@ -114,6 +115,7 @@ class Simulation {
   std::uint64_t steps() const { return steps_; }
   std::uint64_t rebuilds() const { return rebuilds_; }  // full rebuilds (grid search of all)
   std::uint64_t partial_rebuilds() const { return partial_rebuilds_; }  // the moved grains only
+  std::uint64_t grains_relisted() const { return grains_relisted_; }    // by partial rebuilds
   std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
   std::uint64_t prunes() const { return prunes_; }  // inner-list re-selections (no grid search)
   std::size_t candidate_count() const { return pairs_.candidate_count(); }  // outer list
@@ -245,6 +247,7 @@ class Simulation {
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
   double time_ = 0.0;
   std::uint64_t steps_ = 0, rebuilds_ = 0, partial_rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
+  std::uint64_t grains_relisted_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;
   std::unique_ptr<Graph> graph_;
