@@ -1,11 +1,15 @@
 // `dem bench`: the like-for-like timing run against the peers (same bed, same model).
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <string>
+#include <vector>
 
 #include "cases/lib/bench_bed.hpp"
 #include "commands.hpp"
+#include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
 #include "kernels/pair_kernels.hpp"
 
@@ -55,6 +59,25 @@ double peak_rss_mb() {
   getrusage(RUSAGE_SELF, &u);
   return double(u.ru_maxrss) / 1024.0;
 }
+
+// FNV-1a over every grain's id, position, velocity and spin, in id order (the store's order
+// changes at rebuilds): two runs end in the same state bitwise exactly when their digests agree,
+// so kernels, thread counts and code changes can be compared from the command line.
+std::uint64_t state_digest(const Simulation& sim) {
+  const ParticleStore& s = sim.particles();
+  std::vector<std::uint32_t> by_id(s.size());
+  for (std::uint32_t p = 0; p < s.size(); ++p) by_id[p] = p;
+  std::sort(by_id.begin(), by_id.end(), [&](auto a, auto b) { return s.id[a] < s.id[b]; });
+  std::string bytes;
+  bytes.reserve(s.size() * (sizeof(ParticleId) + 9 * sizeof(double)));
+  for (const std::uint32_t p : by_id) {
+    bytes.append(reinterpret_cast<const char*>(&s.id[p]), sizeof(ParticleId));
+    for (const double v :
+         {s.x[p], s.y[p], s.z[p], s.vx[p], s.vy[p], s.vz[p], s.wx[p], s.wy[p], s.wz[p]})
+      bytes.append(reinterpret_cast<const char*>(&v), sizeof v);
+  }
+  return fnv1a64(bytes);
+}
 }  // namespace
 
 int run_bench(const BenchOptions& o) {
@@ -102,13 +125,14 @@ int run_bench(const BenchOptions& o) {
         "\"partial_rebuild\": %.4f, "
         "\"sand_sand\": %.4f, \"walls\": "
         "%.4f, "
-        "\"bodies\": %.4f, \"gather\": %.4f}}\n",
+        "\"bodies\": %.4f, \"gather\": %.4f}, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
         o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
-        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather);
+        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather,
+        (unsigned long long)state_digest(*sim));
     return 0;
   }
   std::printf(
@@ -128,6 +152,8 @@ int run_bench(const BenchOptions& o) {
       (unsigned long long)(sim->prunes() - prunes0), (unsigned long long)body_rebuilds);
   std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", peak_rss_mb(),
               peak_rss_mb() * 1048576.0 / double(sim->particle_count()));
+  std::printf("  final state digest %016llx (FNV-1a of ids, positions, velocities, spins)\n",
+              (unsigned long long)state_digest(*sim));
   std::printf("  phase       time (s)   %%step   (busy time; contact phases run concurrently)\n");
   auto row = [&](const char* n, double t) {
     std::printf("  %-10s %9.4f  %6.1f\n", n, t, 100.0 * t / wall);

@@ -82,6 +82,11 @@ class SandPairs {
   void clear_sums(std::size_t p0, std::size_t p1);
   // Particle p's sum and then its slots, in order: force, torque, largest g/2.
   PairSums sum_of(std::size_t p) const;
+  // The same as one record [f g/2 | t 0] at into (64-byte aligned).
+  void record_sum(std::size_t p, double* into) const;
+#if XSIMD_WITH_AVX512F
+  __m512d summed_record(std::size_t p) const;  // the same in a register
+#endif
   // Pairs in contact (g > 0) at the particles' current positions.
   std::size_t contacts(const ParticleStore& s) const;
 
@@ -123,32 +128,48 @@ class SandPairs {
   AlignedVector<double> spare_x_, spare_y_, spare_z_;
 };
 
-inline PairSums SandPairs::sum_of(std::size_t p) const {
-  const double* sum = sum_record(p);
+#if XSIMD_WITH_AVX512F
+// A record is one 8-lane register [f g/2 | t 0]: one add per slot, the largest g/2 in lane 3.
+inline __m512d SandPairs::summed_record(std::size_t p) const {
   const double* rec = slot_record(slot_begin(p));
   const double* const last = slot_record(slot_begin(p + 1));
-  PairSums r;
-#if XSIMD_WITH_AVX512F
-  // A record is one 8-lane register [f g/2 | t 0]: one add per slot, the largest g/2 in lane 3.
-  __m512d acc = _mm512_load_pd(sum);
+  __m512d acc = _mm512_load_pd(sum_record(p));
   for (; rec != last; rec += kOutStride) {
     const __m512d x = _mm512_load_pd(rec);
     acc = _mm512_mask_max_pd(_mm512_add_pd(acc, x), 0x08, acc, x);
   }
-  alignas(32) double f[4], t[4];  // [f g/2] and [t 0] (GCC 12 mis-stored one 8-double copy)
+  return acc;
+}
+#endif
+
+inline void SandPairs::record_sum(std::size_t p, double* into) const {
+#if XSIMD_WITH_AVX512F
+  _mm512_store_pd(into, summed_record(p));
+#else
+  const double* rec = slot_record(slot_begin(p));
+  const double* const last = slot_record(slot_begin(p + 1));
+  std::copy(sum_record(p), sum_record(p) + kOutStride, into);
+  for (; rec != last; rec += kOutStride)
+    for (std::size_t c = 0; c < kOutStride; ++c)
+      into[c] = c == 3 ? std::max(into[c], rec[c]) : into[c] + rec[c];
+#endif
+}
+
+inline PairSums SandPairs::sum_of(std::size_t p) const {
+#if XSIMD_WITH_AVX512F
+  // Stored as two 256-bit halves: read back from one 8-double store, GCC 12 gave a wrong
+  // torque.x here (its register permutes for the aggregate;
+  // Gather.EveryPairReachesBothParticlesOnce).
+  const __m512d acc = summed_record(p);
+  alignas(32) double f[4], t[4];  // [f g/2] and [t 0]
   _mm256_store_pd(f, _mm512_castpd512_pd256(acc));
   _mm256_store_pd(t, _mm512_extractf64x4_pd(acc, 1));
-  r.force = {f[0], f[1], f[2]}, r.torque = {t[0], t[1], t[2]}, r.max_half_overlap = f[3];
+  return {{f[0], f[1], f[2]}, {t[0], t[1], t[2]}, f[3]};
 #else
-  r.force = {sum[0], sum[1], sum[2]}, r.torque = {sum[4], sum[5], sum[6]};
-  r.max_half_overlap = sum[3];
-  for (; rec != last; rec += kOutStride) {
-    r.force += Vec3d{rec[0], rec[1], rec[2]};
-    r.torque += Vec3d{rec[4], rec[5], rec[6]};
-    r.max_half_overlap = std::max(r.max_half_overlap, rec[3]);
-  }
+  alignas(64) double r[kOutStride];
+  record_sum(p, r);
+  return {{r[0], r[1], r[2]}, {r[4], r[5], r[6]}, r[3]};
 #endif
-  return r;
 }
 
 }  // namespace dem

@@ -13,6 +13,7 @@
 
 #include "kernels/kinematics.hpp"
 #include "kernels/pair_kernels.hpp"
+#include "kernels/transpose.hpp"
 #include "parallel.hpp"
 
 namespace dem {
@@ -624,17 +625,25 @@ void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1)
                 wz = xsimd::fma(ld(s.tz), ii, ld(s.wz));
     const Batch x = xsimd::fma(vx, bdt, ld(s.x)), y = xsimd::fma(vy, bdt, ld(s.y)),
                 z = xsimd::fma(vz, bdt, ld(s.z));  // x(t+dt)
-    alignas(64) double lane[9][W];
     const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
     AlignedVector<double>* arrays[9] = {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
-    for (int f = 0; f < 9; ++f)
-      fields[f]->store_unaligned(arrays[f]->data() + i), fields[f]->store_aligned(lane[f]);
+    for (int f = 0; f < 9; ++f) fields[f]->store_unaligned(arrays[f]->data() + i);
+    double* const rows = packed_.data() + kPackedStride * i;  // [x y z r | v 1/m | w 0]
+#if XSIMD_WITH_AVX512F
+    simd::store_transposed(x, y, z, ld(s.radius), [&](int l) { return rows + kPackedStride * l; });
+    simd::store_transposed(vx, vy, vz, ld(s.inv_mass),
+                           [&](int l) { return rows + kPackedStride * l + 4; });
+    simd::store_transposed(wx, wy, wz, zero, [&](int l) { return rows + kPackedStride * l + 8; });
+#else
+    alignas(64) double lane[9][W];
+    for (int f = 0; f < 9; ++f) fields[f]->store_aligned(lane[f]);
     for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
-      double* k = packed_.data() + kPackedStride * (i + l);
+      double* k = rows + kPackedStride * l;
       k[0] = lane[0][l], k[1] = lane[1][l], k[2] = lane[2][l];
       k[4] = lane[3][l], k[5] = lane[4][l], k[6] = lane[5][l];
       k[8] = lane[6][l], k[9] = lane[7][l], k[10] = lane[8][l];
     }
+#endif
     const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
     drift2_lanes = larger(drift2_lanes, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
     const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
@@ -1018,20 +1027,97 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
     W.subtract_reactions(we, we_end, block_wall_reaction_.data() + blk * walls);
     block_wall_seconds_[blk] = seconds_since(tw);
   }
-  for (std::size_t p = p0; p < p1; ++p) {
-    const double r = s.radius[p];
-    const PairSums pair_sum = P.sum_of(p);  // its pairs' records, in order (row, then column)
-    Vec3d f = pair_sum.force, t = pair_sum.torque;
-    const double half_overlap = pair_sum.max_half_overlap;
-    if (2.0 * half_overlap > worst.first * r) worst = {2.0 * half_overlap / r, p};
+  // A particle's contacts summed into one record [f g/2 | t 0]: its pairs' records in order
+  // (row, then column), then its wall entries, then its large-body entries.
+  const auto contact_record = [&](std::size_t p, double* rec) {
+    P.record_sum(p, rec);
     for (; we < W.size() && W.particle[we] == p; ++we) {
-      f += Vec3d{W.force_x[we], W.force_y[we], W.force_z[we]};
-      t += Vec3d{W.torque_x[we], W.torque_y[we], W.torque_z[we]};
+      rec[0] += W.force_x[we], rec[1] += W.force_y[we], rec[2] += W.force_z[we];
+      rec[4] += W.torque_x[we], rec[5] += W.torque_y[we], rec[6] += W.torque_z[we];
     }
     for (; be < B.size() && B.sand[be] == p; ++be) {
-      f += Vec3d{B.force_x[be], B.force_y[be], B.force_z[be]};
-      t += Vec3d{B.torque_x[be], B.torque_y[be], B.torque_z[be]};
+      rec[0] += B.force_x[be], rec[1] += B.force_y[be], rec[2] += B.force_z[be];
+      rec[4] += B.torque_x[be], rec[5] += B.torque_y[be], rec[6] += B.torque_z[be];
     }
+  };
+  // Eight (the SIMD width) particles at a time, the block's last few one by one with the same
+  // operations in the same order (no fused multiply-adds in either), so that a particle's result
+  // never depends on its lane. Overlap ratios are compared as 2 g/2 / r in both.
+  using simd::Batch;
+  constexpr std::size_t L = Batch::size;
+  const std::size_t vec_end = p0 + (p1 - p0) / L * L;
+  {
+    const Batch bhalf(half), balpha(alpha), zero(0.0), one(1.0);
+    const Batch gx(g.x), gy(g.y), gz(g.z);
+    const auto damped = [&](const Batch& f, const Batch& v) {  // locally_damped, lane by lane
+      const Batch sign = xsimd::select(v > zero, one, zero) - xsimd::select(v < zero, one, zero);
+      return f - balpha * xsimd::abs(f) * sign;
+    };
+    Batch worst_ratio(0.0), worst_at(-1.0);
+    alignas(64) double lane_index[L];
+    for (std::size_t l = 0; l < L; ++l) lane_index[l] = double(l);
+    const Batch lanes = Batch::load_aligned(lane_index);
+    for (std::size_t i = p0; i < vec_end; i += L) {
+      alignas(64) double rec[L * kOutStride];
+      for (std::size_t l = 0; l < L; ++l) contact_record(i + l, rec + kOutStride * l);
+      Batch c[8];
+      simd::load_records_transposed(rec, c);
+      const auto ld = [&](const AlignedVector<double>& a) {
+        return Batch::load_unaligned(a.data() + i);
+      };
+      const Batch r = ld(s.radius), inv_m = ld(s.inv_mass);
+      const Batch ratio = (Batch(2.0) * c[3]) / r;
+      const auto larger = ratio > worst_ratio;
+      worst_ratio = xsimd::select(larger, ratio, worst_ratio);
+      worst_at = xsimd::select(larger, Batch(double(i)) + lanes, worst_at);
+      const Batch mass = one / inv_m;
+      Batch fx = c[0] + mass * gx, fy = c[1] + mass * gy, fz = c[2] + mass * gz;
+      Batch tx = c[4], ty = c[5], tz = c[6];
+      const Batch vx = ld(s.vx), vy = ld(s.vy), vz = ld(s.vz);
+      const Batch wx = ld(s.wx), wy = ld(s.wy), wz = ld(s.wz);
+      if (alpha > 0.0) {
+        fx = damped(fx, vx), fy = damped(fy, vy), fz = damped(fz, vz);
+        tx = damped(tx, wx), ty = damped(ty, wy), tz = damped(tz, wz);
+      }
+      const Batch im = inv_m * bhalf, ii = ld(s.inv_inertia) * bhalf;
+      const Batch v1x = vx + fx * im, v1y = vy + fy * im, v1z = vz + fz * im;  // v(t+dt)
+      const Batch w1x = wx + tx * ii, w1y = wy + ty * ii, w1z = wz + tz * ii;
+      const Batch* fields[12] = {&fx, &fy, &fz, &tx, &ty, &tz, &v1x, &v1y, &v1z, &w1x, &w1y, &w1z};
+      AlignedVector<double>* arrays[12] = {&s.fx, &s.fy, &s.fz, &s.tx, &s.ty, &s.tz,
+                                           &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
+      for (int f = 0; f < 12; ++f) fields[f]->store_unaligned(arrays[f]->data() + i);
+      const Batch x = ld(s.x), y = ld(s.y), z = ld(s.z);
+      const Batch all = x + y + z + v1x + v1y + v1z + w1x + w1y + w1z;
+      const auto finite = (all - all) == zero;  // inf - inf and NaN - NaN are NaN
+      const auto out = x < Batch(dom.lower.x - margin) || x > Batch(dom.upper.x + margin) ||
+                       y < Batch(dom.lower.y - margin) || y > Batch(dom.upper.y + margin) ||
+                       z < Batch(dom.lower.z - margin);
+      if (!xsimd::all(finite) || (guard_domain && xsimd::any(out))) {  // rare: find the lane
+        alignas(64) double bad[L], outside[L];
+        xsimd::select(finite, zero, one).store_aligned(bad);
+        xsimd::select(out, one, zero).store_aligned(outside);
+        for (std::size_t l = 0; l < L; ++l) {
+          if (bad[l] != 0.0 && first_bad == kNone) first_bad = i + l;
+          if (outside[l] != 0.0 && guard_domain && first_out == kNone) first_out = i + l;
+        }
+      }
+    }
+    alignas(64) double ratios[L], at[L];
+    worst_ratio.store_aligned(ratios), worst_at.store_aligned(at);
+    for (std::size_t l = 0; l < L; ++l) {  // the largest ratio, at its first particle
+      const auto p = std::size_t(at[l]);
+      if (at[l] >= 0.0 &&
+          (ratios[l] > worst.first || (ratios[l] == worst.first && p < worst.second)))
+        worst = {ratios[l], p};
+    }
+  }
+  for (std::size_t p = vec_end; p < p1; ++p) {
+    alignas(64) double rec[kOutStride];
+    contact_record(p, rec);
+    const double r = s.radius[p];
+    const double ratio = (2.0 * rec[3]) / r;
+    if (ratio > worst.first) worst = {ratio, p};
+    Vec3d f{rec[0], rec[1], rec[2]}, t{rec[4], rec[5], rec[6]};
     f += (1.0 / s.inv_mass[p]) * g;
     const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
     if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);

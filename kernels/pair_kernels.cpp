@@ -6,6 +6,7 @@
 
 #include "engine/errors.hpp"
 #include "kinematics.hpp"
+#include "transpose.hpp"
 
 namespace dem {
 
@@ -112,23 +113,10 @@ inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uin
                     const std::uint32_t* route, std::size_t lanes, const Vec3<Batch>& f,
                     const Batch& h, const Vec3<Batch>& ti, const Vec3<Batch>& tj) {
 #if XSIMD_WITH_AVX512F
-  // 4 batches -> 8 chunks of 4 (the inverse of load_transposed): the chunks of lanes 0 2 | 4 6
-  // in the halves of c02 | c46, of lanes 1 3 | 5 7 in c13 | c57.
-  struct Chunks {
-    __m512d c02, c13, c46, c57;
-  };
-  auto chunks = [](const Batch& a, const Batch& b, const Batch& c, const Batch& d) {
-    const __m512d u0 = _mm512_unpacklo_pd(a, b), u1 = _mm512_unpackhi_pd(a, b);  // a0 b0 | a2 b2 ..
-    const __m512d u2 = _mm512_unpacklo_pd(c, d), u3 = _mm512_unpackhi_pd(c, d);
-    const __m512i even = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11),
-                  odd = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
-    return Chunks{_mm512_permutex2var_pd(u0, even, u2), _mm512_permutex2var_pd(u1, even, u3),
-                  _mm512_permutex2var_pd(u0, odd, u2), _mm512_permutex2var_pd(u1, odd, u3)};
-  };
   // Lane l's record is the low (or high) 256 bits of a force chunk and of its torque chunk.
   auto records = [&](const Vec3<Batch>& force, const Vec3<Batch>& torque, __m512d rec[8]) {
-    const Chunks lo = chunks(force.x, force.y, force.z, h);
-    const Chunks hi = chunks(torque.x, torque.y, torque.z, Batch(0.0));
+    const simd::Chunks lo = simd::to_chunks(force.x, force.y, force.z, h);
+    const simd::Chunks hi = simd::to_chunks(torque.x, torque.y, torque.z, Batch(0.0));
     constexpr int kLow = _MM_SHUFFLE(1, 0, 1, 0), kHigh = _MM_SHUFFLE(3, 2, 3, 2);
     rec[0] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kLow);
     rec[2] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kHigh);
@@ -176,32 +164,13 @@ inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<
 }
 
 #if XSIMD_WITH_AVX512F
-// Eight particles' 4-double chunks (packed + 12*idx + offset) transposed into 4 batches.
-inline void load_transposed(const double* packed, const std::uint32_t* idx, std::size_t offset,
-                            Batch out[4]) {
-  auto ld = [&](int l) { return _mm256_load_pd(packed + kPackedStride * idx[l] + offset); };
-  const __m512d t0 =
-      _mm512_insertf64x4(_mm512_castpd256_pd512(ld(0)), ld(4), 1);  // a0 b0 c0 d0 | a4 ..
-  const __m512d t1 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(1)), ld(5), 1);
-  const __m512d t2 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(2)), ld(6), 1);
-  const __m512d t3 = _mm512_insertf64x4(_mm512_castpd256_pd512(ld(3)), ld(7), 1);
-  const __m512d u0 = _mm512_unpacklo_pd(t0, t1);  // a0 a1 c0 c1 | a4 a5 c4 c5
-  const __m512d u1 = _mm512_unpackhi_pd(t0, t1);  // b0 b1 d0 d1 | b4 b5 d4 d5
-  const __m512d u2 = _mm512_unpacklo_pd(t2, t3);  // a2 a3 c2 c3 | a6 a7 c6 c7
-  const __m512d u3 = _mm512_unpackhi_pd(t2, t3);
-  const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13),
-                hi = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
-  out[0] = Batch(_mm512_permutex2var_pd(u0, lo, u2));
-  out[1] = Batch(_mm512_permutex2var_pd(u1, lo, u3));
-  out[2] = Batch(_mm512_permutex2var_pd(u0, hi, u2));
-  out[3] = Batch(_mm512_permutex2var_pd(u1, hi, u3));
-}
-
 inline SphereState<Batch> load_packed_sphere(const double* packed, const std::uint32_t* idx) {
+  // Eight particles' rows (packed + 12 * idx) as three 4-double chunks, transposed.
   Batch a[4], b[4], c[4];
-  load_transposed(packed, idx, 0, a);  // x y z r
-  load_transposed(packed, idx, 4, b);  // vx vy vz 1/m
-  load_transposed(packed, idx, 8, c);  // wx wy wz 0
+  auto row = [&](int l) { return packed + kPackedStride * idx[l]; };
+  simd::load_transposed([&](int l) { return row(l); }, a);      // x y z r
+  simd::load_transposed([&](int l) { return row(l) + 4; }, b);  // vx vy vz 1/m
+  simd::load_transposed([&](int l) { return row(l) + 8; }, c);  // wx wy wz 0
   return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
 }
 #endif
