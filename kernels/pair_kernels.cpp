@@ -232,27 +232,39 @@ void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&
   }
 }
 
-// The law on one batch, whatever the loader of the particle states.
+// The law on one batch, whatever the loader of the particle states. A uniform table is
+// broadcast once and read in place (a copy per batch had GCC call memcpy and spill the batch
+// around the call).
 template <class Loader, class Prefetch>
 void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
-  over_batches(
-      p, begin, end,
-      [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
-          const std::uint32_t* route, std::size_t lanes) {
-        const SphereState<Batch> a = load(ii), b = load(jj);
-        const ParamsOf<Batch> q = t.uniform ? uniform : gather_params(t, s.material, ii, jj);
-        Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
-                          Batch::load_unaligned(sz)};
-        const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
-        shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
-        Vec3<Batch> ti, tj;
-        pair_torques(out, a.radius, b.radius, ti, tj);
-        deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj);
-      },
-      prefetch);
+  auto run = [&](auto&& params) {
+    over_batches(
+        p, begin, end,
+        [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
+            const std::uint32_t* route, std::size_t lanes) {
+          const SphereState<Batch> a = load(ii), b = load(jj);
+          const ParamsOf<Batch>& q = params(ii, jj);
+          Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
+                            Batch::load_unaligned(sz)};
+          const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
+          shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
+          Vec3<Batch> ti, tj;
+          pair_torques(out, a.radius, b.radius, ti, tj);
+          deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj);
+        },
+        prefetch);
+  };
+  if (t.uniform)
+    run([&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
+      return uniform;
+    });
+  else
+    run([&](const std::uint32_t* ii, const std::uint32_t* jj) {
+      return gather_params(t, s.material, ii, jj);
+    });
 }
 
 }  // namespace
