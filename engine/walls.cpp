@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "kernels/kinematics.hpp"
+#include "kernels/transpose.hpp"
 #include "parallel.hpp"
 
 namespace dem {
@@ -115,6 +116,16 @@ constexpr std::size_t W = Batch::size;
 // Lanes [0, W) of a batch of entries: the particle states, from the packed rows where there
 // are some (one or two cache lines per particle, hot from the pair kernel) or the arrays.
 SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
+#if XSIMD_WITH_AVX512F
+  if (s.packed != nullptr) {  // [x y z r | vx vy vz 1/m | wx wy wz 0], transposed in registers
+    Batch a[4], b[4], c[4];
+    auto row = [&](int l) { return s.packed + kPackedStride * p[l]; };
+    simd::load_transposed([&](int l) { return row(l); }, a);
+    simd::load_transposed([&](int l) { return row(l) + 4; }, b);
+    simd::load_transposed([&](int l) { return row(l) + 8; }, c);
+    return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
+  }
+#endif
   alignas(64) double v[11][W];
   for (std::size_t l = 0; l < W; ++l) {
     const std::uint32_t q = p[l];
@@ -132,6 +143,71 @@ SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
   return {{b(0), b(1), b(2)}, {b(3), b(4), b(5)}, {b(6), b(7), b(8)}, b(9), b(10)};
 }
 
+// The planes' point, normal and velocity as nine per-plane tables (plane w in lane w), and
+// each lane's entry picked from them by its wall index: one permute per field when the planes
+// fit in a batch, else a lookup per lane.
+struct PlaneTables {
+  std::size_t count;
+  alignas(64) double field[9][W];
+  const std::vector<Plane>* planes;
+
+  explicit PlaneTables(const std::vector<Plane>& ps) : count(ps.size()), field{}, planes(&ps) {
+    for (std::size_t w = 0; w < ps.size() && w < W; ++w) {
+      const Plane& q = ps[w];
+      const double f[9] = {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
+                           q.normal.z, q.velocity.x, q.velocity.y, q.velocity.z};
+      for (int c = 0; c < 9; ++c) field[c][w] = f[c];
+    }
+  }
+  void pick(const std::uint16_t* wall, std::size_t e0, std::size_t n, Batch out[9]) const {
+#if XSIMD_WITH_AVX512F
+    if (count <= W) {
+      alignas(64) std::int64_t idx[W];
+      for (std::size_t l = 0; l < W; ++l) idx[l] = wall[e0 + (l < n ? l : 0)];
+      const __m512i i = _mm512_load_si512(idx);
+      for (int c = 0; c < 9; ++c)
+        out[c] = Batch(_mm512_permutexvar_pd(i, _mm512_load_pd(field[c])));
+      return;
+    }
+#endif
+    alignas(64) double v[9][W];
+    for (std::size_t l = 0; l < W; ++l) {
+      const Plane& q = (*planes)[wall[e0 + (l < n ? l : 0)]];
+      const double f[9] = {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
+                           q.normal.z, q.velocity.x, q.velocity.y, q.velocity.z};
+      for (int c = 0; c < 9; ++c) v[c][l] = f[c];
+    }
+    for (int c = 0; c < 9; ++c) out[c] = Batch::load_aligned(v[c]);
+  }
+};
+
+// The lanes' contact parameters: broadcast from a uniform table, else looked up per lane.
+ParamsOf<Batch> lane_params(const ParamTable& t, const SphereArrays& s,
+                            const std::vector<Plane>& planes, const std::uint32_t* p,
+                            const std::uint16_t* wall, std::size_t e0, std::size_t n) {
+  alignas(64) double v[9][W];
+  for (std::size_t l = 0; l < W; ++l) {
+    const PairParams& q =
+        t.pairs[s.material[p[l]] * t.materials + planes[wall[e0 + (l < n ? l : 0)]].material];
+    const double f[9] = {q.stiffness.kn0,       q.stiffness.ks0, q.stiffness.estar,
+                         q.stiffness.inv_kappa, q.friction,      q.normal_beta,
+                         q.shear_beta,          q.normal_gamma,  q.shear_gamma};
+    for (int c = 0; c < 9; ++c) v[c][l] = f[c];
+  }
+  auto b = [&](int c) { return Batch::load_aligned(v[c]); };
+  return {{b(0), b(1), b(2), b(3)}, b(4), b(5), b(6), b(7), b(8)};
+}
+
+ParamsOf<Batch> broadcast(const PairParams& q) {
+  return {{Batch(q.stiffness.kn0), Batch(q.stiffness.ks0), Batch(q.stiffness.estar),
+           Batch(q.stiffness.inv_kappa)},
+          Batch(q.friction),
+          Batch(q.normal_beta),
+          Batch(q.shear_beta),
+          Batch(q.normal_gamma),
+          Batch(q.shear_gamma)};
+}
+
 }  // namespace
 
 void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
@@ -142,47 +218,28 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
   const bool planes_only =
       std::all_of(planes.begin(), planes.end(), [](const Plane& w) { return w.radius == 0.0; });
   if (!planes_only) return compute_scalar(s, planes, t, dt, begin, end);
+  const PlaneTables tables(planes);
+  const ParamsOf<Batch> uniform = broadcast(t.pairs[0]);
   for (std::size_t e0 = begin; e0 < end; e0 += W) {
     const std::size_t n = std::min(W, end - e0);
     alignas(64) std::uint32_t p[W];
-    alignas(64) double v[18][W];  // plane point, normal, velocity; parameters; shear spring
-    for (std::size_t l = 0; l < W; ++l) {
-      const std::size_t e = e0 + (l < n ? l : 0);
-      p[l] = particle[e];
-      const Plane& w = planes[wall[e]];
-      const PairParams& q = t.pairs[s.material[p[l]] * t.materials + w.material];
-      const double f[18] = {w.point.x,
-                            w.point.y,
-                            w.point.z,
-                            w.normal.x,
-                            w.normal.y,
-                            w.normal.z,
-                            w.velocity.x,
-                            w.velocity.y,
-                            w.velocity.z,
-                            q.stiffness.kn0,
-                            q.stiffness.ks0,
-                            q.stiffness.estar,
-                            q.stiffness.inv_kappa,
-                            q.friction,
-                            q.normal_beta,
-                            q.shear_beta,
-                            q.normal_gamma,
-                            q.shear_gamma};
-      for (int c = 0; c < 18; ++c) v[c][l] = f[c];
-    }
+    for (std::size_t l = 0; l < W; ++l) p[l] = particle[e0 + (l < n ? l : 0)];
+    Batch pl[9];  // plane point, normal, velocity
+    tables.pick(wall.data(), e0, n, pl);
     alignas(64) double sh[3][W];
     for (std::size_t l = 0; l < W; ++l) {
       const std::size_t e = e0 + (l < n ? l : 0);
       sh[0][l] = shear_x[e], sh[1][l] = shear_y[e], sh[2][l] = shear_z[e];
     }
-    auto b = [&](int c) { return Batch::load_aligned(v[c]); };
     const SphereState<Batch> a = load_spheres(s, p);
-    const ParamsOf<Batch> q{{b(9), b(10), b(11), b(12)}, b(13), b(14), b(15), b(16), b(17)};
+    const ParamsOf<Batch> looked_up =
+        t.uniform ? ParamsOf<Batch>{} : lane_params(t, s, planes, p, wall.data(), e0, n);
+    const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
     Vec3<Batch> shear{Batch::load_aligned(sh[0]), Batch::load_aligned(sh[1]),
                       Batch::load_aligned(sh[2])};
-    const PairOutput<Batch> out = sphere_plane_contact(a, {b(0), b(1), b(2)}, {b(3), b(4), b(5)}, q,
-                                                       shear, Batch(dt), {b(6), b(7), b(8)});
+    const PairOutput<Batch> out =
+        sphere_plane_contact(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]}, q, shear, Batch(dt),
+                             {pl[6], pl[7], pl[8]});
     const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
     auto put = [&](const Batch& x, AlignedVector<double>& to) {  // the batch's first n lanes
       alignas(64) double lane[W];

@@ -40,10 +40,20 @@ struct PairOutput {
   T half_overlap;
 };
 
+// The law's optional terms a kernel evaluates. One specialised for a table that does not use a
+// term gives the same numbers bitwise: an unused term adds exactly zero (kn0 + 0; 0 + m_c gamma).
+struct LawTerms {
+  bool deformability = true;     // kn = kn0 + pi rbar^2 E*/L, ks likewise (else kn0, ks0)
+  bool critical_damping = true;  // c = 2 beta sqrt(m_c k) + m_c gamma (else m_c gamma)
+};
+inline LawTerms terms_used(const PairParams& p) {
+  return {p.stiffness.estar != 0.0, p.normal_beta != 0.0 || p.shear_beta != 0.0};
+}
+
 // Ball-ball. Contact point in the middle of the overlap: arm_a = ra - g/2 along n (a -> b).
 // Always inlined (with the law): called out of line, its 8-lane states and outputs went through
 // the stack; inlined, the pair kernel was 6 % faster (docs/PERFORMANCE.md).
-template <class T>
+template <class T, LawTerms terms = LawTerms{}>
 [[gnu::always_inline]] inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a,
                                                                   const SphereState<T>& b,
                                                                   const ParamsOf<T>& p,
@@ -58,12 +68,18 @@ template <class T>
   // v_c = v + w x (contact point - centre)
   const Vec3<T> va = a.velocity + cross(a.spin, arm_a * n);
   const Vec3<T> vb = b.velocity - cross(b.spin, arm_b * n);
-  T kn, ks;
-  pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
+  T kn = p.stiffness.kn0, ks = p.stiffness.ks0;
+  if constexpr (terms.deformability)
+    pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
   const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
-  const ContactCoefficients<T> k{
-      kn, ks, p.friction, dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
-      dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
+  auto dashpot = [&](const T& beta, const T& gamma, const T& stiffness) {
+    if constexpr (terms.critical_damping)
+      return dashpot_coefficient(beta, gamma, contact_mass, stiffness);
+    else
+      return gamma * contact_mass;
+  };
+  const ContactCoefficients<T> k{kn, ks, p.friction, dashpot(p.normal_beta, p.normal_gamma, kn),
+                                 dashpot(p.shear_beta, p.shear_gamma, ks)};
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, vb - va}, k, shear_spring, dt);
   return {f.force, cross(n, f.shear), half};

@@ -240,7 +240,7 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
                       std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
-  auto run = [&](auto&& params) {
+  auto run = [&]<LawTerms terms>(auto&& params) {
     over_batches(
         p, begin, end,
         [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
@@ -249,7 +249,7 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
           const ParamsOf<Batch>& q = params(ii, jj);
           Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
                             Batch::load_unaligned(sz)};
-          const PairOutput<Batch> out = sphere_sphere_contact(a, b, q, shear, bdt);
+          const PairOutput<Batch> out = sphere_sphere_contact<Batch, terms>(a, b, q, shear, bdt);
           shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
           Vec3<Batch> ti, tj;
           pair_torques(out, a.radius, b.radius, ti, tj);
@@ -257,14 +257,19 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
         },
         prefetch);
   };
-  if (t.uniform)
-    run([&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
-      return uniform;
-    });
-  else
-    run([&](const std::uint32_t* ii, const std::uint32_t* jj) {
+  const auto broadcast = [&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
+    return uniform;
+  };
+  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
+  if (!t.uniform)
+    run.template operator()<kAll>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
       return gather_params(t, s.material, ii, jj);
     });
+  else if (const LawTerms used = terms_used(t.pairs[0]);
+           !used.deformability && !used.critical_damping)  // the peers' model
+    run.template operator()<kGivenStiffnessNoCriticalDamping>(broadcast);
+  else
+    run.template operator()<kAll>(broadcast);
 }
 
 }  // namespace
