@@ -108,6 +108,11 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
   }
 }
 
+// GCC 12 flags the self-initialised _mm512_undefined_pd() of its own intrinsics (the unused merge
+// source of sqrt and max) once the batched plane law is inlined here: a false positive.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
 namespace {
 
 using simd::Batch;

@@ -87,10 +87,9 @@ template <class T, LawTerms terms = LawTerms{}>
 
 // Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
 template <class T>
-inline PairOutput<T> sphere_plane_contact(const SphereState<T>& a, const Vec3<T>& plane_point,
-                                          const Vec3<T>& plane_normal, const ParamsOf<T>& p,
-                                          Vec3<T>& shear_spring, const T& dt,
-                                          const Vec3<T>& plane_velocity = {}) {
+[[gnu::always_inline]] inline PairOutput<T> sphere_plane_contact(
+    const SphereState<T>& a, const Vec3<T>& plane_point, const Vec3<T>& plane_normal,
+    const ParamsOf<T>& p, Vec3<T>& shear_spring, const T& dt, const Vec3<T>& plane_velocity = {}) {
   const T distance = dot(a.position - plane_point, plane_normal);
   const T overlap = a.radius - distance;  // g = r - signed distance
   const T half = T(0.5) * overlap;
