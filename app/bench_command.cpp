@@ -112,6 +112,8 @@ int run_bench(const BenchOptions& o) {
   const auto rebuilds = sim->rebuilds() - rebuilds0, partial = sim->partial_rebuilds() - partial0,
              relisted = sim->grains_relisted() - relisted0,
              body_rebuilds = sim->body_list_rebuilds() - body0;
+  const double rss_mb = peak_rss_mb();  // before the digest's buffers
+  const std::uint64_t digest = state_digest(*sim);
   if (o.json) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
@@ -130,9 +132,9 @@ int run_bench(const BenchOptions& o) {
         (unsigned long long)relisted, o.partial_share, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), peak_rss_mb(), simd_width(), p.integrate,
+        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), p.integrate,
         p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather,
-        (unsigned long long)state_digest(*sim));
+        (unsigned long long)digest);
     return 0;
   }
   std::printf(
@@ -150,10 +152,10 @@ int run_bench(const BenchOptions& o) {
       "inner-list selections, %llu body-list rebuilds\n",
       ms, pps, (unsigned long long)rebuilds, (unsigned long long)partial,
       (unsigned long long)(sim->prunes() - prunes0), (unsigned long long)body_rebuilds);
-  std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", peak_rss_mb(),
-              peak_rss_mb() * 1048576.0 / double(sim->particle_count()));
+  std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", rss_mb,
+              rss_mb * 1048576.0 / double(sim->particle_count()));
   std::printf("  final state digest %016llx (FNV-1a of ids, positions, velocities, spins)\n",
-              (unsigned long long)state_digest(*sim));
+              (unsigned long long)digest);
   std::printf("  phase       time (s)   %%step   (busy time; contact phases run concurrently)\n");
   auto row = [&](const char* n, double t) {
     std::printf("  %-10s %9.4f  %6.1f\n", n, t, 100.0 * t / wall);

@@ -263,6 +263,22 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "('rebuild','sand_sand','walls','bodies','integrate')) "
       "and d['phases_s']['rebuild']>0, d\"";
   EXPECT_EQ(std::system(check.c_str()), 0) << log;
+  // The final state's digest: the same on one thread (results never depend on the thread
+  // count), another after one step fewer (it reads the state, it is not a constant).
+  const auto digest = [&](const std::string& args) {
+    std::string text;
+    EXPECT_EQ(run("bench --bed " + ckpt + " --warmup 0 --rock --rock-radius 0.05 --rock-speed 5 " +
+                      args + " --json",
+                  &text),
+              0)
+        << text;
+    const std::size_t at = text.find("\"state_digest\": \"");
+    return at == std::string::npos ? std::string("none") : text.substr(at + 17, 16);
+  };
+  const std::string two = digest("--steps 300 --threads 2");
+  EXPECT_EQ(two.find_first_not_of("0123456789abcdef"), std::string::npos) << two;
+  EXPECT_EQ(digest("--steps 300 --threads 1"), two);
+  EXPECT_NE(digest("--steps 299 --threads 2"), two);
   EXPECT_NE(run("bench --bed " + (out / "missing.ckpt").string() + " --steps 1", &log), 0);
   EXPECT_NE(log.find("missing.ckpt"), std::string::npos) << log;
 }
