@@ -599,59 +599,83 @@ void Simulation::begin_drift() {
   block_inner_drift2_.assign(block_drift2_.size(), 0.0);
 }
 
+void Simulation::store_velocities(std::size_t i, const Batch3& v, const Batch3& w) {
+  ParticleStore& s = store_;
+  v.x.store_unaligned(s.vx.data() + i), v.y.store_unaligned(s.vy.data() + i);
+  v.z.store_unaligned(s.vz.data() + i);
+  w.x.store_unaligned(s.wx.data() + i), w.y.store_unaligned(s.wy.data() + i);
+  w.z.store_unaligned(s.wz.data() + i);
+}
+
+[[gnu::always_inline]] inline void Simulation::drift_batch(std::size_t i, const Batch3& f,
+                                                           const Batch3& t, const Batch3& v,
+                                                           const Batch3& w, const Batch3& x0,
+                                                           simd::Batch& drift2,
+                                                           simd::Batch& inner2) {
+  using simd::Batch;
+  constexpr std::size_t W = Batch::size;
+  ParticleStore& s = store_;
+  const double dt = config_.time_step;
+  const auto larger = [](const Batch& u, const Batch& q) {  // std::max(u, q), lane by lane
+    return xsimd::select(u < q, q, u);
+  };
+  const auto ld = [&](const AlignedVector<double>& a) {
+    return Batch::load_unaligned(a.data() + i);
+  };
+  const Batch bhalf(0.5 * dt), bdt(dt), zero(0.0);
+  const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
+  const Batch vx = xsimd::fma(f.x, im, v.x), vy = xsimd::fma(f.y, im, v.y),
+              vz = xsimd::fma(f.z, im, v.z);  // v(t+dt/2)
+  const Batch wx = xsimd::fma(t.x, ii, w.x), wy = xsimd::fma(t.y, ii, w.y),
+              wz = xsimd::fma(t.z, ii, w.z);
+  const Batch x = xsimd::fma(vx, bdt, x0.x), y = xsimd::fma(vy, bdt, x0.y),
+              z = xsimd::fma(vz, bdt, x0.z);  // x(t+dt)
+  const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
+  AlignedVector<double>* arrays[9] = {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
+  for (int k = 0; k < 9; ++k) fields[k]->store_unaligned(arrays[k]->data() + i);
+  double* const rows = packed_.data() + kPackedStride * i;  // [x y z r | v 1/m | w 0]
+#if XSIMD_WITH_AVX512F
+  simd::store_transposed(x, y, z, ld(s.radius), [&](int l) { return rows + kPackedStride * l; });
+  simd::store_transposed(vx, vy, vz, ld(s.inv_mass),
+                         [&](int l) { return rows + kPackedStride * l + 4; });
+  simd::store_transposed(wx, wy, wz, zero, [&](int l) { return rows + kPackedStride * l + 8; });
+#else
+  alignas(64) double lane[9][W];
+  for (int k = 0; k < 9; ++k) fields[k]->store_aligned(lane[k]);
+  for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
+    double* r = rows + kPackedStride * l;
+    r[0] = lane[0][l], r[1] = lane[1][l], r[2] = lane[2][l];
+    r[4] = lane[3][l], r[5] = lane[4][l], r[6] = lane[5][l];
+    r[8] = lane[6][l], r[9] = lane[7][l], r[10] = lane[8][l];
+  }
+#endif
+  const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
+  drift2 = larger(drift2, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
+  const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
+  alignas(64) double keep[W];
+  for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
+  const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
+  inner2 = larger(inner2, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+}
+
 void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1) {
   const double dt = config_.time_step, half = 0.5 * dt;
   ParticleStore& s = store_;
-  // Eight particles at a time, the block's last few one by one with the same operations
-  // (explicit fused multiply-adds in both), so a particle's result never depends on its lane.
-  // The two loops are written out: one generic body for both (tried) made this pass 10-30 %
-  // slower (docs/PERFORMANCE.md).
+  // Eight particles at a time (drift_batch), the block's last few one by one with the same
+  // operations (explicit fused multiply-adds in both), so a particle's result never depends on
+  // its lane. The two loops are written out: one generic body for both (tried) made this pass
+  // 10-30 % slower (docs/PERFORMANCE.md).
   using simd::Batch;
   constexpr std::size_t W = Batch::size;
   Batch drift2_lanes(0.0), inner2_lanes(0.0);
-  const auto larger = [](const Batch& u, const Batch& v) {  // std::max(u, v), lane by lane
-    return xsimd::select(u < v, v, u);
-  };
-  const Batch bhalf(half), bdt(dt), zero(0.0);
   std::size_t i = p0;
   for (; i + W <= p1; i += W) {
     const auto ld = [&](const AlignedVector<double>& a) {
       return Batch::load_unaligned(a.data() + i);
     };
-    const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
-    const Batch vx = xsimd::fma(ld(s.fx), im, ld(s.vx)), vy = xsimd::fma(ld(s.fy), im, ld(s.vy)),
-                vz = xsimd::fma(ld(s.fz), im, ld(s.vz));  // v(t+dt/2)
-    const Batch wx = xsimd::fma(ld(s.tx), ii, ld(s.wx)), wy = xsimd::fma(ld(s.ty), ii, ld(s.wy)),
-                wz = xsimd::fma(ld(s.tz), ii, ld(s.wz));
-    const Batch x = xsimd::fma(vx, bdt, ld(s.x)), y = xsimd::fma(vy, bdt, ld(s.y)),
-                z = xsimd::fma(vz, bdt, ld(s.z));  // x(t+dt)
-    const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
-    AlignedVector<double>* arrays[9] = {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
-    for (int f = 0; f < 9; ++f) fields[f]->store_unaligned(arrays[f]->data() + i);
-    double* const rows = packed_.data() + kPackedStride * i;  // [x y z r | v 1/m | w 0]
-#if XSIMD_WITH_AVX512F
-    simd::store_transposed(x, y, z, ld(s.radius), [&](int l) { return rows + kPackedStride * l; });
-    simd::store_transposed(vx, vy, vz, ld(s.inv_mass),
-                           [&](int l) { return rows + kPackedStride * l + 4; });
-    simd::store_transposed(wx, wy, wz, zero, [&](int l) { return rows + kPackedStride * l + 8; });
-#else
-    alignas(64) double lane[9][W];
-    for (int f = 0; f < 9; ++f) fields[f]->store_aligned(lane[f]);
-    for (std::size_t l = 0; l < W; ++l) {  // the packed rows: x y z . | v . | w .
-      double* k = rows + kPackedStride * l;
-      k[0] = lane[0][l], k[1] = lane[1][l], k[2] = lane[2][l];
-      k[4] = lane[3][l], k[5] = lane[4][l], k[6] = lane[5][l];
-      k[8] = lane[6][l], k[9] = lane[7][l], k[10] = lane[8][l];
-    }
-#endif
-    const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
-    drift2_lanes = larger(drift2_lanes, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
-    const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
-    alignas(64) double keep[W];
-    for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
-    const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
-    inner2_lanes =
-        larger(inner2_lanes, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+    drift_batch(i, {ld(s.fx), ld(s.fy), ld(s.fz)}, {ld(s.tx), ld(s.ty), ld(s.tz)},
+                {ld(s.vx), ld(s.vy), ld(s.vz)}, {ld(s.wx), ld(s.wy), ld(s.wz)},
+                {ld(s.x), ld(s.y), ld(s.z)}, drift2_lanes, inner2_lanes);
   }
   alignas(64) double d2[W], i2[W];
   drift2_lanes.store_aligned(d2), inner2_lanes.store_aligned(i2);
@@ -676,8 +700,8 @@ void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1)
     const double inner = std::fma(iz, iz, std::fma(iy, iy, ix * ix));
     inner2 = std::max(inner2, keep_all_[i] != 0 ? 0.0 : inner);
   }
-  block_inner_drift2_[b] = inner2;
-  block_drift2_[b] = drift2;
+  block_inner_drift2_[b] = std::max(block_inner_drift2_[b], inner2);  // (a gather's batches
+  block_drift2_[b] = std::max(block_drift2_[b], drift2);              // may have set some)
 }
 
 void Simulation::advance_walls_and_bodies() {
@@ -1053,7 +1077,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       const Batch sign = xsimd::select(v > zero, one, zero) - xsimd::select(v < zero, one, zero);
       return f - balpha * xsimd::abs(f) * sign;
     };
-    Batch worst_ratio(0.0), worst_at(-1.0);
+    Batch worst_ratio(0.0), worst_at(-1.0), drift2_lanes(0.0), inner2_lanes(0.0);
     alignas(64) double lane_index[L];
     for (std::size_t l = 0; l < L; ++l) lane_index[l] = double(l);
     const Batch lanes = Batch::load_aligned(lane_index);
@@ -1082,11 +1106,15 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       const Batch im = inv_m * bhalf, ii = ld(s.inv_inertia) * bhalf;
       const Batch v1x = vx + fx * im, v1y = vy + fy * im, v1z = vz + fz * im;  // v(t+dt)
       const Batch w1x = wx + tx * ii, w1y = wy + ty * ii, w1z = wz + tz * ii;
-      const Batch* fields[12] = {&fx, &fy, &fz, &tx, &ty, &tz, &v1x, &v1y, &v1z, &w1x, &w1y, &w1z};
-      AlignedVector<double>* arrays[12] = {&s.fx, &s.fy, &s.fz, &s.tx, &s.ty, &s.tz,
-                                           &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
-      for (int f = 0; f < 12; ++f) fields[f]->store_unaligned(arrays[f]->data() + i);
+      const Batch* forces[6] = {&fx, &fy, &fz, &tx, &ty, &tz};
+      AlignedVector<double>* force_arrays[6] = {&s.fx, &s.fy, &s.fz, &s.tx, &s.ty, &s.tz};
+      for (int f = 0; f < 6; ++f) forces[f]->store_unaligned(force_arrays[f]->data() + i);
       const Batch x = ld(s.x), y = ld(s.y), z = ld(s.z);
+      if (drift_next)  // the next step's kick and drift, as kick_drift_block does them
+        drift_batch(i, {fx, fy, fz}, {tx, ty, tz}, {v1x, v1y, v1z}, {w1x, w1y, w1z}, {x, y, z},
+                    drift2_lanes, inner2_lanes);
+      else
+        store_velocities(i, {v1x, v1y, v1z}, {w1x, w1y, w1z});
       const Batch all = x + y + z + v1x + v1y + v1z + w1x + w1y + w1z;
       const auto finite = (all - all) == zero;  // inf - inf and NaN - NaN are NaN
       const auto out = x < Batch(dom.lower.x - margin) || x > Batch(dom.upper.x + margin) ||
@@ -1101,6 +1129,10 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
           if (outside[l] != 0.0 && guard_domain && first_out == kNone) first_out = i + l;
         }
       }
+    }
+    if (drift_next) {
+      block_drift2_[blk] = simd::largest_lane(drift2_lanes);
+      block_inner_drift2_[blk] = simd::largest_lane(inner2_lanes);
     }
     alignas(64) double ratios[L], at[L];
     worst_ratio.store_aligned(ratios), worst_at.store_aligned(at);
@@ -1138,9 +1170,9 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
   block_first_out_[blk] = first_out;
   block_max_overlap_[blk] = worst;
   block_gather_seconds_[blk] = seconds_since(tg);
-  if (drift_next) {  // the next step's kick and drift of this block, its data still in cache
+  if (drift_next && vec_end < p1) {  // the tail's next kick and drift (the batches had theirs)
     const auto td = Clock::now();
-    kick_drift_block(blk, p0, p1);
+    kick_drift_block(blk, vec_end, p1);
     block_drift_seconds_[blk] = seconds_since(td);
   }
 }

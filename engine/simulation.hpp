@@ -23,6 +23,7 @@
 #include "box.hpp"
 #include "cell_grid.hpp"
 #include "contact_table.hpp"
+#include "kernels/simd_ops.hpp"
 #include "large_bodies.hpp"
 #include "particle_store.hpp"
 #include "sand_pairs.hpp"
@@ -156,6 +157,12 @@ class Simulation {
   void kick_drift();  // the step's first half kick and drift, unless the last gather did them
   void begin_drift();
   void kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1);
+  // One batch of it, for the particles from i: force f, torque t, velocity v, spin w (at the
+  // whole step) and position x given; the squared drifts since listing into the lane maxima.
+  using Batch3 = Vec3<simd::Batch>;
+  void drift_batch(std::size_t i, const Batch3& f, const Batch3& t, const Batch3& v,
+                   const Batch3& w, const Batch3& x, simd::Batch& drift2, simd::Batch& inner2);
+  void store_velocities(std::size_t i, const Batch3& v, const Batch3& w);
   void advance_walls_and_bodies();  // moving walls and large bodies: first half kick, drift
   bool observer_due(std::uint64_t step) const;
   void neighbours();

@@ -52,4 +52,14 @@ xsimd::batch<double, A> min(const xsimd::batch<double, A>& a, const xsimd::batch
   return xsimd::min(a, b);
 }
 
+// The largest of a batch's lanes.
+template <class A>
+double largest_lane(const xsimd::batch<double, A>& a) {
+  alignas(64) double lane[xsimd::batch<double, A>::size];
+  a.store_aligned(lane);
+  double m = lane[0];
+  for (const double v : lane) m = v > m ? v : m;
+  return m;
+}
+
 }  // namespace dem::simd

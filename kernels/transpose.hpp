@@ -11,8 +11,9 @@ namespace dem::simd {
 #if XSIMD_WITH_AVX512F
 static_assert(Batch::size == 8);
 // GCC 12's intrinsics pass a self-initialised _mm512_undefined_pd() as the unused merge source;
-// inlined here, -Wmaybe-uninitialized flags it (a false positive: every lane is written).
+// inlined here, -W(maybe-)uninitialized flags it (a false positive: every lane is written).
 #pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
 // chunk(l) is lane l's 4 doubles; out[c] holds element c of every lane.
