@@ -155,6 +155,9 @@ inline void SandPairs::record_sum(std::size_t p, double* into) const {
 #endif
 }
 
+#pragma GCC diagnostic push  // GCC 12: its intrinsics' own undefined merge source (false positive)
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 inline PairSums SandPairs::sum_of(std::size_t p) const {
 #if XSIMD_WITH_AVX512F
   // Stored as two 256-bit halves: read back from one 8-double store, GCC 12 gave a wrong
@@ -171,5 +174,6 @@ inline PairSums SandPairs::sum_of(std::size_t p) const {
   return {{r[0], r[1], r[2]}, {r[4], r[5], r[6]}, r[3]};
 #endif
 }
+#pragma GCC diagnostic pop
 
 }  // namespace dem

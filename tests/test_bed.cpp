@@ -89,7 +89,9 @@ TEST(Determinism, StepsTakenOneByOneOrTogetherAreBitwiseIdentical) {
       for (int k = 0; k < 3000; ++k) sim.step(1);
     else
       sim.step(3000);
-    if (how == 2) EXPECT_EQ(seen, 3000 / 7);
+    if (how == 2) {
+      EXPECT_EQ(seen, 3000 / 7);
+    }
     std::vector<double> state = test::state_by_id(sim);
     const Vec3d b = sim.body(body).position, v = sim.body(body).velocity;
     state.insert(state.end(), {b.x, b.y, b.z, v.x, v.y, v.z});

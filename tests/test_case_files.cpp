@@ -243,7 +243,9 @@ TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
   // Every result of the earlier run is as it was (the new run writes its own summary.json,
   // which names the stopped series and the reason).
   for (const auto& [file, text] : before)
-    if (fs::path(file).filename() != "summary.json") EXPECT_EQ(read_file(file), text) << file;
+    if (fs::path(file).filename() != "summary.json") {
+      EXPECT_EQ(read_file(file), text) << file;
+    }
   EXPECT_NE(read_file((out / "summary.json").string()).find("\"failed\""), std::string::npos);
 }
 

@@ -164,7 +164,9 @@ TEST(Kernels, DeliverEachPairToBothParticlesInPairOrder) {
     double scale = 0, worst = 0;
     for (auto [u, v] : {std::pair{&ref.sums, &a.sums}, std::pair{&ref.out, &a.out}})
       for (std::size_t c = 0; c < u->size(); ++c) {
-        if (kind == KernelKind::scalar) EXPECT_EQ((*u)[c], (*v)[c]) << c;
+        if (kind == KernelKind::scalar) {
+          EXPECT_EQ((*u)[c], (*v)[c]) << c;
+        }
         scale = std::max(scale, std::abs((*u)[c]));
         worst = std::max(worst, std::abs((*u)[c] - (*v)[c]));
       }
