@@ -1108,7 +1108,8 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       const Batch w1x = wx + tx * ii, w1y = wy + ty * ii, w1z = wz + tz * ii;
       const Batch* forces[6] = {&fx, &fy, &fz, &tx, &ty, &tz};
       AlignedVector<double>* force_arrays[6] = {&s.fx, &s.fy, &s.fz, &s.tx, &s.ty, &s.tz};
-      for (int f = 0; f < 6; ++f) forces[f]->store_unaligned(force_arrays[f]->data() + i);
+      if (!drift_next)  // (a fused step's forces are used up here: the next kick is done)
+        for (int f = 0; f < 6; ++f) forces[f]->store_unaligned(force_arrays[f]->data() + i);
       const Batch x = ld(s.x), y = ld(s.y), z = ld(s.z);
       if (drift_next)  // the next step's kick and drift, as kick_drift_block does them
         drift_batch(i, {fx, fy, fz}, {tx, ty, tz}, {v1x, v1y, v1z}, {w1x, w1y, w1z}, {x, y, z},
