@@ -186,31 +186,15 @@ struct PlaneTables {
   }
 };
 
-// The lanes' contact parameters: broadcast from a uniform table, else looked up per lane.
-ParamsOf<Batch> lane_params(const ParamTable& t, const SphereArrays& s,
+// The lanes' contact parameters, looked up per lane (a uniform table is broadcast instead).
+ParamsOf<Batch> wall_params(const ParamTable& t, const SphereArrays& s,
                             const std::vector<Plane>& planes, const std::uint32_t* p,
                             const std::uint16_t* wall, std::size_t e0, std::size_t n) {
-  alignas(64) double v[9][W];
-  for (std::size_t l = 0; l < W; ++l) {
-    const PairParams& q =
-        t.pairs[s.material[p[l]] * t.materials + planes[wall[e0 + (l < n ? l : 0)]].material];
-    const double f[9] = {q.stiffness.kn0,       q.stiffness.ks0, q.stiffness.estar,
-                         q.stiffness.inv_kappa, q.friction,      q.normal_beta,
-                         q.shear_beta,          q.normal_gamma,  q.shear_gamma};
-    for (int c = 0; c < 9; ++c) v[c][l] = f[c];
-  }
-  auto b = [&](int c) { return Batch::load_aligned(v[c]); };
-  return {{b(0), b(1), b(2), b(3)}, b(4), b(5), b(6), b(7), b(8)};
-}
-
-ParamsOf<Batch> broadcast(const PairParams& q) {
-  return {{Batch(q.stiffness.kn0), Batch(q.stiffness.ks0), Batch(q.stiffness.estar),
-           Batch(q.stiffness.inv_kappa)},
-          Batch(q.friction),
-          Batch(q.normal_beta),
-          Batch(q.shear_beta),
-          Batch(q.normal_gamma),
-          Batch(q.shear_gamma)};
+  const PairParams* lane[W];
+  for (std::size_t l = 0; l < W; ++l)
+    lane[l] =
+        &t.pairs[s.material[p[l]] * t.materials + planes[wall[e0 + (l < n ? l : 0)]].material];
+  return lane_params(lane);
 }
 
 }  // namespace
@@ -224,7 +208,7 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
       std::all_of(planes.begin(), planes.end(), [](const Plane& w) { return w.radius == 0.0; });
   if (!planes_only) return compute_scalar(s, planes, t, dt, begin, end);
   const PlaneTables tables(planes);
-  const ParamsOf<Batch> uniform = broadcast(t.pairs[0]);
+  const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   for (std::size_t e0 = begin; e0 < end; e0 += W) {
     const std::size_t n = std::min(W, end - e0);
     alignas(64) std::uint32_t p[W];
@@ -238,7 +222,7 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
     }
     const SphereState<Batch> a = load_spheres(s, p);
     const ParamsOf<Batch> looked_up =
-        t.uniform ? ParamsOf<Batch>{} : lane_params(t, s, planes, p, wall.data(), e0, n);
+        t.uniform ? ParamsOf<Batch>{} : wall_params(t, s, planes, p, wall.data(), e0, n);
     const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
     Vec3<Batch> shear{Batch::load_aligned(sh[0]), Batch::load_aligned(sh[1]),
                       Batch::load_aligned(sh[2])};

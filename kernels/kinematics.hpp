@@ -30,6 +30,29 @@ struct ParamsOf {  // PairParams with every member broadcast/gathered to T
 inline ParamsOf<double> params_of(const PairParams& p) {
   return {p.stiffness, p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma};
 }
+// For a batch: one table entry in every lane, or each lane's own entry (lane[l]).
+inline ParamsOf<simd::Batch> broadcast_params(const PairParams& q) {
+  using simd::Batch;
+  return {{Batch(q.stiffness.kn0), Batch(q.stiffness.ks0), Batch(q.stiffness.estar),
+           Batch(q.stiffness.inv_kappa)},
+          Batch(q.friction),
+          Batch(q.normal_beta),
+          Batch(q.shear_beta),
+          Batch(q.normal_gamma),
+          Batch(q.shear_gamma)};
+}
+inline ParamsOf<simd::Batch> lane_params(const PairParams* const* lane) {
+  using simd::Batch;
+  alignas(64) double v[9][Batch::size];
+  for (std::size_t l = 0; l < Batch::size; ++l) {
+    const PairParams& q = *lane[l];
+    v[0][l] = q.stiffness.kn0, v[1][l] = q.stiffness.ks0, v[2][l] = q.stiffness.estar;
+    v[3][l] = q.stiffness.inv_kappa, v[4][l] = q.friction, v[5][l] = q.normal_beta,
+    v[6][l] = q.shear_beta, v[7][l] = q.normal_gamma, v[8][l] = q.shear_gamma;
+  }
+  auto b = [&](int k) { return Batch::load_aligned(v[k]); };
+  return {{b(0), b(1), b(2), b(3)}, b(4), b(5), b(6), b(7), b(8)};
+}
 
 // What a pair kernel stores per contact: the force on the first body, the moment direction
 // n x Fs (torque on either body = its arm * moment) and half the overlap (arm = r - g/2).

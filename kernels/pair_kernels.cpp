@@ -72,25 +72,10 @@ inline IndexBatch load_indices(const std::uint32_t* p) {
 
 ParamsOf<Batch> gather_params(const ParamTable& t, const std::uint16_t* material,
                               const std::uint32_t* i, const std::uint32_t* j) {
-  alignas(64) double v[9][Batch::size];
-  for (std::size_t l = 0; l < Batch::size; ++l) {
-    const PairParams& q = t.pairs[material[i[l]] * t.materials + material[j[l]]];
-    v[0][l] = q.stiffness.kn0, v[1][l] = q.stiffness.ks0, v[2][l] = q.stiffness.estar;
-    v[3][l] = q.stiffness.inv_kappa, v[4][l] = q.friction, v[5][l] = q.normal_beta,
-    v[6][l] = q.shear_beta, v[7][l] = q.normal_gamma, v[8][l] = q.shear_gamma;
-  }
-  auto b = [&](int k) { return Batch::load_aligned(v[k]); };
-  return {{b(0), b(1), b(2), b(3)}, b(4), b(5), b(6), b(7), b(8)};
-}
-
-ParamsOf<Batch> broadcast_params(const PairParams& q) {
-  return {{Batch(q.stiffness.kn0), Batch(q.stiffness.ks0), Batch(q.stiffness.estar),
-           Batch(q.stiffness.inv_kappa)},
-          Batch(q.friction),
-          Batch(q.normal_beta),
-          Batch(q.shear_beta),
-          Batch(q.normal_gamma),
-          Batch(q.shear_gamma)};
+  const PairParams* lane[Batch::size];
+  for (std::size_t l = 0; l < Batch::size; ++l)
+    lane[l] = &t.pairs[material[i[l]] * t.materials + material[j[l]]];
+  return lane_params(lane);
 }
 
 // Record r (8 doubles [f h | t 0]) added into a particle's sum s: s += r, but the largest g/2.
