@@ -1117,7 +1117,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       else
         store_velocities(i, {v1x, v1y, v1z}, {w1x, w1y, w1z});
       const Batch all = x + y + z + v1x + v1y + v1z + w1x + w1y + w1z;
-      const auto finite = (all - all) == zero;  // inf - inf and NaN - NaN are NaN
+      const auto finite = xsimd::isfinite(all);
       const auto out = x < Batch(dom.lower.x - margin) || x > Batch(dom.upper.x + margin) ||
                        y < Batch(dom.lower.y - margin) || y > Batch(dom.upper.y + margin) ||
                        z < Batch(dom.lower.z - margin);

@@ -152,11 +152,11 @@ SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
 // each lane's entry picked from them by its wall index: one permute per field when the planes
 // fit in a batch, else a lookup per lane.
 struct PlaneTables {
-  std::size_t count;
   alignas(64) double field[9][W];
+  std::size_t count;
   const std::vector<Plane>* planes;
 
-  explicit PlaneTables(const std::vector<Plane>& ps) : count(ps.size()), field{}, planes(&ps) {
+  explicit PlaneTables(const std::vector<Plane>& ps) : field{}, count(ps.size()), planes(&ps) {
     for (std::size_t w = 0; w < ps.size() && w < W; ++w) {
       const Plane& q = ps[w];
       const double f[9] = {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
