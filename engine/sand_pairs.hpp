@@ -157,7 +157,9 @@ inline void SandPairs::record_sum(std::size_t p, double* into) const {
 
 #pragma GCC diagnostic push  // GCC 12: its intrinsics' own undefined merge source (false positive)
 #pragma GCC diagnostic ignored "-Wuninitialized"
+#if !defined(__clang__)  // (a GCC warning; clang does not know it)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 inline PairSums SandPairs::sum_of(std::size_t p) const {
 #if XSIMD_WITH_AVX512F
   // Stored as two 256-bit halves: read back from one 8-double store, GCC 12 gave a wrong

@@ -14,7 +14,9 @@ static_assert(Batch::size == 8);
 // inlined here, -W(maybe-)uninitialized flags it (a false positive: every lane is written).
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wuninitialized"
+#if !defined(__clang__)  // (a GCC warning; clang does not know it)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 // chunk(l) is lane l's 4 doubles; out[c] holds element c of every lane.
 template <class Chunk>
