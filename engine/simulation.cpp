@@ -677,11 +677,7 @@ void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1)
                 {ld(s.vx), ld(s.vy), ld(s.vz)}, {ld(s.wx), ld(s.wy), ld(s.wz)},
                 {ld(s.x), ld(s.y), ld(s.z)}, drift2_lanes, inner2_lanes);
   }
-  alignas(64) double d2[W], i2[W];
-  drift2_lanes.store_aligned(d2), inner2_lanes.store_aligned(i2);
-  double drift2 = 0.0, inner2 = 0.0;
-  for (std::size_t l = 0; l < W; ++l)
-    drift2 = std::max(drift2, d2[l]), inner2 = std::max(inner2, i2[l]);
+  double drift2 = simd::largest_lane(drift2_lanes), inner2 = simd::largest_lane(inner2_lanes);
   for (; i < p1; ++i) {
     const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
     s.vx[i] = std::fma(s.fx[i], im, s.vx[i]), s.vy[i] = std::fma(s.fy[i], im, s.vy[i]),

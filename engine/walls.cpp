@@ -1,9 +1,9 @@
 #include "walls.hpp"
 
 #include <algorithm>
+#include <array>
 
 #include "kernels/kinematics.hpp"
-#include "kernels/transpose.hpp"
 #include "parallel.hpp"
 
 namespace dem {
@@ -124,14 +124,7 @@ constexpr std::size_t W = Batch::size;
 // are some (one or two cache lines per particle, hot from the pair kernel) or the arrays.
 SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
 #if XSIMD_WITH_AVX512F
-  if (s.packed != nullptr) {  // [x y z r | vx vy vz 1/m | wx wy wz 0], transposed in registers
-    Batch a[4], b[4], c[4];
-    auto row = [&](int l) { return s.packed + kPackedStride * p[l]; };
-    simd::load_transposed([&](int l) { return row(l); }, a);
-    simd::load_transposed([&](int l) { return row(l) + 4; }, b);
-    simd::load_transposed([&](int l) { return row(l) + 8; }, c);
-    return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
-  }
+  if (s.packed != nullptr) return load_packed_sphere(s.packed, p);
 #endif
   alignas(64) double v[11][W];
   for (std::size_t l = 0; l < W; ++l) {
@@ -150,25 +143,28 @@ SphereState<Batch> load_spheres(const SphereArrays& s, const std::uint32_t* p) {
   return {{b(0), b(1), b(2)}, {b(3), b(4), b(5)}, {b(6), b(7), b(8)}, b(9), b(10)};
 }
 
-// The planes' point, normal and velocity as nine per-plane tables (plane w in lane w), and
-// each lane's entry picked from them by its wall index: one permute per field when the planes
-// fit in a batch, else a lookup per lane.
+// A plane's point, normal and velocity, in the order of the tables below.
+std::array<double, 9> plane_fields(const Plane& q) {
+  return {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
+          q.normal.z, q.velocity.x, q.velocity.y, q.velocity.z};
+}
+
+// The planes' fields as nine per-plane tables (plane w in lane w), each lane's entry picked
+// from them by its wall index: one permute per field when the planes fit in a batch, else a
+// lookup per lane.
 struct PlaneTables {
   alignas(64) double field[9][W];
-  std::size_t count;
   const std::vector<Plane>* planes;
 
-  explicit PlaneTables(const std::vector<Plane>& ps) : field{}, count(ps.size()), planes(&ps) {
+  explicit PlaneTables(const std::vector<Plane>& ps) : field{}, planes(&ps) {
     for (std::size_t w = 0; w < ps.size() && w < W; ++w) {
-      const Plane& q = ps[w];
-      const double f[9] = {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
-                           q.normal.z, q.velocity.x, q.velocity.y, q.velocity.z};
+      const auto f = plane_fields(ps[w]);
       for (int c = 0; c < 9; ++c) field[c][w] = f[c];
     }
   }
   void pick(const std::uint16_t* wall, std::size_t e0, std::size_t n, Batch out[9]) const {
 #if XSIMD_WITH_AVX512F
-    if (count <= W) {
+    if (planes->size() <= W) {
       alignas(64) std::int64_t idx[W];
       for (std::size_t l = 0; l < W; ++l) idx[l] = wall[e0 + (l < n ? l : 0)];
       const __m512i i = _mm512_load_si512(idx);
@@ -179,9 +175,7 @@ struct PlaneTables {
 #endif
     alignas(64) double v[9][W];
     for (std::size_t l = 0; l < W; ++l) {
-      const Plane& q = (*planes)[wall[e0 + (l < n ? l : 0)]];
-      const double f[9] = {q.point.x,  q.point.y,    q.point.z,    q.normal.x,  q.normal.y,
-                           q.normal.z, q.velocity.x, q.velocity.y, q.velocity.z};
+      const auto f = plane_fields((*planes)[wall[e0 + (l < n ? l : 0)]]);
       for (int c = 0; c < 9; ++c) v[c][l] = f[c];
     }
     for (int c = 0; c < 9; ++c) out[c] = Batch::load_aligned(v[c]);
@@ -223,8 +217,8 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
       sh[0][l] = shear_x[e], sh[1][l] = shear_y[e], sh[2][l] = shear_z[e];
     }
     const SphereState<Batch> a = load_spheres(s, p);
-    const ParamsOf<Batch> looked_up =
-        t.uniform ? ParamsOf<Batch>{} : wall_params(t, s, planes, p, wall.data(), e0, n);
+    ParamsOf<Batch> looked_up;  // (filled only for a table that is not uniform)
+    if (!t.uniform) looked_up = wall_params(t, s, planes, p, wall.data(), e0, n);
     const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
     Vec3<Batch> shear{Batch::load_aligned(sh[0]), Batch::load_aligned(sh[1]),
                       Batch::load_aligned(sh[2])};

@@ -3,6 +3,7 @@
 // Each returns the ContactPoint the law needs plus the lever arms for the torques.
 #include "contact_law.hpp"
 #include "contact_params.hpp"
+#include "transpose.hpp"
 #include "views.hpp"
 
 namespace dem {
@@ -21,6 +22,20 @@ inline SphereState<double> sphere_at(const SphereArrays& s, std::uint32_t p) {
           s.radius[p],
           s.inv_mass[p]};
 }
+
+#if XSIMD_WITH_AVX512F
+// Eight particles' states from their packed rows (packed + kPackedStride * idx[l], three
+// 4-double chunks [x y z r | v 1/m | w 0]), transposed in registers: no gathers.
+inline SphereState<simd::Batch> load_packed_sphere(const double* packed, const std::uint32_t* idx) {
+  using simd::Batch;
+  Batch a[4], b[4], c[4];
+  auto row = [&](int l) { return packed + kPackedStride * idx[l]; };
+  simd::load_transposed([&](int l) { return row(l); }, a);
+  simd::load_transposed([&](int l) { return row(l) + 4; }, b);
+  simd::load_transposed([&](int l) { return row(l) + 8; }, c);
+  return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
+}
+#endif
 
 template <class T>
 struct ParamsOf {  // PairParams with every member broadcast/gathered to T

@@ -6,7 +6,6 @@
 
 #include "engine/errors.hpp"
 #include "kinematics.hpp"
-#include "transpose.hpp"
 
 namespace dem {
 
@@ -147,18 +146,6 @@ inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<
                          Vec3<T>& tj) {
   ti = (ri - r.half_overlap) * r.moment, tj = (rj - r.half_overlap) * r.moment;
 }
-
-#if XSIMD_WITH_AVX512F
-inline SphereState<Batch> load_packed_sphere(const double* packed, const std::uint32_t* idx) {
-  // Eight particles' rows (packed + 12 * idx) as three 4-double chunks, transposed.
-  Batch a[4], b[4], c[4];
-  auto row = [&](int l) { return packed + kPackedStride * idx[l]; };
-  simd::load_transposed([&](int l) { return row(l); }, a);      // x y z r
-  simd::load_transposed([&](int l) { return row(l) + 4; }, b);  // vx vy vz 1/m
-  simd::load_transposed([&](int l) { return row(l) + 8; }, c);  // wx wy wz 0
-  return {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c[0], c[1], c[2]}, a[3], b[3]};
-}
-#endif
 
 }  // namespace
 
