@@ -28,8 +28,9 @@ struct ContactCoefficients {
 
 template <class T>
 struct ContactForce {
-  Vec3<T> force;  // total force on self, N
-  Vec3<T> shear;  // its tangential part (acts at the contact point: produces the torques), N
+  Vec3<T> force;   // total force on self, N
+  Vec3<T> shear;   // its tangential part (acts at the contact point: produces the torques), N
+  Vec3<T> moment;  // n x shear: a body's torque is its lever arm (r - g/2) times this, N
 };
 
 // Stiffness from the pair's parameters. Deformability rule (PFC): kn = pi rbar^2 E* / L; given
@@ -55,29 +56,46 @@ inline T dashpot_coefficient(const T& beta, const T& gamma, const T& contact_mas
   return T(2.0) * beta * simd::sqrt(contact_mass * stiffness) + gamma * contact_mass;
 }
 
-// Rotate the stored shear force into the current tangent plane, keeping its magnitude.
+// The stored shear spring turned into the current tangent plane, keeping its magnitude:
+// rot(s) = scale (s - (s.n) n), scale = |s| / |s - (s.n) n|.
 template <class T>
-[[gnu::always_inline]] inline Vec3<T> rotate_into_tangent_plane(const Vec3<T>& shear,
+struct SpringTurn {
+  T along;  // s . n
+  T scale;  // |s| / |s - (s.n) n| (0 where s has no tangential part)
+};
+// The turn from any vector `axis` along n (the branch vector, or n itself), its squared length
+// and its inverse length: |axis|^2 |s - (s.n) n|^2 = |s|^2 |axis|^2 - (s.axis)^2, so the scale
+// needs neither the square root of |axis|^2 nor n (the ball-ball kernel has it early in the
+// chain of dependent operations that bounds its speed).
+template <class T>
+[[gnu::always_inline]] inline SpringTurn<T> spring_turn(const Vec3<T>& spring, const Vec3<T>& axis,
+                                                        const T& axis2, const T& inv_axis) {
+  const T full = norm2(spring) * axis2;    // |s|^2 |axis|^2
+  const T projection = dot(spring, axis);  // |axis| (s . n)
+  const T tangential = full - projection * projection;
+  const T scale = simd::select(tangential > T(0.0),
+                               simd::sqrt(full / simd::max(tangential, T(1e-300))), T(0.0));
+  return {projection * inv_axis, scale};
+}
+template <class T>
+[[gnu::always_inline]] inline Vec3<T> rotate_into_tangent_plane(const Vec3<T>& spring,
                                                                 const Vec3<T>& normal) {
-  const T along = dot(shear, normal);
-  const Vec3<T> projected = shear - along * normal;
-  const T old2 = norm2(shear);
-  const T new2 = norm2(projected);
-  const T scale =
-      simd::select(new2 > T(0.0), simd::sqrt(old2 / simd::max(new2, T(1e-300))), T(0.0));
-  return scale * projected;
+  const SpringTurn<T> turn = spring_turn(spring, normal, T(1.0), T(1.0));
+  return turn.scale * (spring - turn.along * normal);
 }
 
 // One contact, one step. Reads the contact point, the coefficients and the stored shear spring;
-// updates the shear spring (zeroed when the contact is open); returns the force on self.
+// updates the shear spring (zeroed when the contact is open); returns the force on self. The
+// caller gives the normal relative velocity vn = relative_velocity . normal and the spring's
+// turn from what it has first (the ball-ball geometry has both before n).
 template <class T>
-[[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,
+[[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c, const T& vn,
+                                                             const SpringTurn<T>& turn,
                                                              const ContactCoefficients<T>& k,
                                                              Vec3<T>& shear_spring, const T& dt) {
   using simd::select;
   const auto touching = c.overlap > T(0.0);
-  const T vn = dot(c.relative_velocity, c.normal);  // > 0: separating
-  const Vec3<T> vt = c.relative_velocity - vn * c.normal;
+  const Vec3<T> vt = c.relative_velocity - vn * c.normal;  // vn > 0: separating
 
   // Normal: Fn = kn g - cn vn, never tensile (Fn >= 0).
   const T elastic_normal = k.normal_stiffness * c.overlap;
@@ -85,22 +103,34 @@ template <class T>
 
   // Shear spring: Fs <- rot(Fs) + ks * vt dt (the partner drags self along vt); Coulomb: |Fs| <= mu
   // kn g.
-  Vec3<T> spring =
-      rotate_into_tangent_plane(shear_spring, c.normal) + (k.shear_stiffness * dt) * vt;
+  const Vec3<T> spring =
+      turn.scale * (shear_spring - turn.along * c.normal) + (k.shear_stiffness * dt) * vt;
   const T limit = k.friction * elastic_normal;
   const T spring2 = norm2(spring);
   const auto slipping = spring2 > limit * limit;
-  const T slip_scale = select(slipping, limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0));
-  spring *= slip_scale;
-  const T keep = select(touching, T(1.0), T(0.0));
-  spring *= keep;  // an open contact drops its history
-  shear_spring = spring;
+  const T keep = select(touching, T(1.0), T(0.0));  // an open contact drops its history
 
   // Shear dashpot (off while slipping, as PFC's default dashpot mode).
-  const T dash = select(slipping, T(0.0), k.shear_damping) * keep;
-  const Vec3<T> shear = spring + dash * vt;
+  const Vec3<T> damping = (select(slipping, T(0.0), k.shear_damping) * keep) * vt;
   const T fn = normal * keep;
-  return {shear - fn * c.normal, shear};
+  // The spring's final factor (the Coulomb rescaling, mu kn g / |Fs|, and keep) comes last in
+  // the chain of dependent operations; the force and moment are linear in it, so their other
+  // parts are made while it is computed.
+  const Vec3<T> rest_of_force = damping - fn * c.normal;
+  const Vec3<T> spring_moment = cross(c.normal, spring), damping_moment = cross(c.normal, damping);
+  const T factor =
+      select(slipping, limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0)) * keep;
+  shear_spring = factor * spring;
+  return {factor * spring + rest_of_force, factor * spring + damping,
+          factor * spring_moment + damping_moment};
+}
+// The same where the caller has only the contact point (a wall, a test).
+template <class T>
+[[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,
+                                                             const ContactCoefficients<T>& k,
+                                                             Vec3<T>& shear_spring, const T& dt) {
+  return linear_contact(c, dot(c.relative_velocity, c.normal),
+                        spring_turn(shear_spring, c.normal, T(1.0), T(1.0)), k, shear_spring, dt);
 }
 
 }  // namespace dem

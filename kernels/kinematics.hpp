@@ -98,14 +98,21 @@ template <class T, LawTerms terms = LawTerms{}>
                                                                   Vec3<T>& shear_spring,
                                                                   const T& dt) {
   const Vec3<T> branch = b.position - a.position;
-  const T distance = simd::max(simd::sqrt(norm2(branch)), T(1e-300));
-  const Vec3<T> n = (T(1.0) / distance) * branch;
+  const T d2 = norm2(branch);
+  const T distance = simd::max(simd::sqrt(d2), T(1e-300));
+  const T inv_d = T(1.0) / distance;
+  const Vec3<T> n = inv_d * branch;
   const T overlap = a.radius + b.radius - distance;  // g = r1 + r2 - d
   const T half = T(0.5) * overlap;
   const T arm_a = a.radius - half, arm_b = b.radius - half;
-  // v_c = v + w x (contact point - centre)
-  const Vec3<T> va = a.velocity + cross(a.spin, arm_a * n);
-  const Vec3<T> vb = b.velocity - cross(b.spin, arm_b * n);
+  // v_c = v + w x (contact point - centre), so vb_c - va_c = dv - (arm_a wa + arm_b wb) x n, and
+  // its normal part is dv . n (the spins' terms are tangential). Both, and the spring's turn,
+  // are made from the branch vector d n: they need not wait for n (the kernel's speed is bound
+  // by its chain of dependent operations; docs/PERFORMANCE.md).
+  const Vec3<T> dv = b.velocity - a.velocity;
+  const Vec3<T> relative = dv - inv_d * cross(arm_a * a.spin + arm_b * b.spin, branch);
+  const T vn = inv_d * dot(dv, branch);
+  const SpringTurn<T> turn = spring_turn(shear_spring, branch, d2, inv_d);
   T kn = p.stiffness.kn0, ks = p.stiffness.ks0;
   if constexpr (terms.deformability)
     pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
@@ -119,8 +126,8 @@ template <class T, LawTerms terms = LawTerms{}>
   const ContactCoefficients<T> k{kn, ks, p.friction, dashpot(p.normal_beta, p.normal_gamma, kn),
                                  dashpot(p.shear_beta, p.shear_gamma, ks)};
   const ContactForce<T> f =
-      linear_contact(ContactPoint<T>{n, overlap, vb - va}, k, shear_spring, dt);
-  return {f.force, cross(n, f.shear), half};
+      linear_contact(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
+  return {f.force, f.moment, half};
 }
 
 // Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
@@ -142,7 +149,7 @@ template <class T>
       dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
-  return {f.force, cross(n, f.shear), half};
+  return {f.force, f.moment, half};
 }
 
 }  // namespace dem

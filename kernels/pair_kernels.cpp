@@ -171,7 +171,7 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
 
 namespace {
 
-constexpr std::size_t kPrefetchBatches = 2;
+constexpr std::size_t kPrefetchBatches = 5;
 
 // Runs body(i, j, shear_x, shear_y, shear_z, route, lanes) on each full batch of W pairs in
 // [begin, end), then on the ragged tail as one padded batch (lanes past the end repeat the
@@ -257,7 +257,7 @@ void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTab
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
 #if XSIMD_WITH_AVX512F
-  // The partners' packed rows (96 bytes, two cache lines) are scattered: fetched two batches
+  // The partners' packed rows (96 bytes, two cache lines) are scattered: fetched five batches
   // ahead; the first particles' rows run in order and the hardware streams them.
   evaluate_batches(
       s, p, t, dt, begin, end,
