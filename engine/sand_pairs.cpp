@@ -413,8 +413,9 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
     for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
   std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
   fill_.assign(slot_.begin(), slot_.end() - 1);
+  slot_owner_.resize(slot_.back());
   for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) route_[k] = fill_[j[k]]++;
+    for (const std::uint32_t k : block_cross_[b]) slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
   sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
 }
@@ -422,6 +423,21 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
 void SandPairs::clear_sums(std::size_t p0, std::size_t p1) {
   std::fill(sums.begin() + std::ptrdiff_t(kOutStride * p0),
             sums.begin() + std::ptrdiff_t(kOutStride * p1), 0.0);
+}
+
+void SandPairs::fold_slots(std::size_t p0, std::size_t p1) {
+  const std::size_t first = slot_[p0], last = slot_[p1];
+  for (std::size_t q = first; q < last; ++q) {  // sum += slot, but the largest g/2
+    double* sum = sums.data() + kOutStride * slot_owner_[q];
+    const double* rec = out.data() + kOutStride * q;
+#if XSIMD_WITH_AVX512F
+    const __m512d old = _mm512_load_pd(sum), add = _mm512_load_pd(rec);
+    _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, add), 0x08, old, add));
+#else
+    for (std::size_t c = 0; c < kOutStride; ++c)
+      sum[c] = c == 3 ? std::max(sum[c], rec[c]) : sum[c] + rec[c];
+#endif
+  }
 }
 
 std::size_t SandPairs::contacts(const ParticleStore& s) const {

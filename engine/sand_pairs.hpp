@@ -8,9 +8,9 @@
 // The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
 // history and each pair's route: the kernel, run per particle block, adds what a pair does to i
 // (always in the block) and to j into the particles' sums when j is in the same block, and
-// writes j's record to a slot of its own otherwise; the gather adds a particle's slots (in pair
-// order) to its sum. The order of every sum is fixed by the list and the block size, so forces
-// do not depend on the thread count.
+// writes j's record to a slot of its own otherwise; the gather folds each particle's slots (in
+// pair order) into its sum. The order of every sum is fixed by the list and the block size, so
+// forces do not depend on the thread count.
 #include <algorithm>
 #include <cstdint>
 #include <utility>
@@ -23,11 +23,6 @@
 #include "particle_store.hpp"
 
 namespace dem {
-
-struct PairSums {  // what the pairs of one particle add up to
-  Vec3d force, torque;
-  double max_half_overlap = 0.0;
-};
 
 struct CarriedShear {  // a contact's history across a rebuild, in the NEW indices
   std::uint32_t a, b;  // a < b
@@ -80,13 +75,11 @@ class SandPairs {
   const double* sum_record(std::size_t p) const { return sums.data() + kOutStride * p; }
   // Zeroes the sums of particles [p0, p1) (before their block's kernel run).
   void clear_sums(std::size_t p0, std::size_t p1);
-  // Particle p's sum and then its slots, in order: force, torque, largest g/2.
-  PairSums sum_of(std::size_t p) const;
-  // The same as one record [f g/2 | t 0] at into (64-byte aligned).
-  void record_sum(std::size_t p, double* into) const;
-#if XSIMD_WITH_AVX512F
-  __m512d summed_record(std::size_t p) const;  // the same in a register
-#endif
+  // Adds the slots of particles [p0, p1) into their sums, each particle's in order (one flat
+  // pass over the slots, no loop per particle): after it, sum_record(p) is everything p's pairs
+  // did to it. Run once per evaluation, after every block's kernel run.
+  void fold_slots(std::size_t p0, std::size_t p1);
+  std::uint32_t slot_owner(std::size_t slot) const { return slot_owner_[slot]; }
   // Pairs in contact (g > 0) at the particles' current positions.
   std::size_t contacts(const ParticleStore& s) const;
 
@@ -110,8 +103,8 @@ class SandPairs {
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
-  std::vector<std::uint32_t> row_, slot_, fill_;  // CSR of the rows, of the slots; fill cursors
-  AlignedVector<std::uint32_t> route_;
+  std::vector<std::uint32_t> row_, slot_, fill_;     // CSR of the rows, of the slots; fill cursors
+  AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;
@@ -127,55 +120,5 @@ class SandPairs {
   AlignedVector<std::uint32_t> fresh_j_, spare_i_, spare_j_;
   AlignedVector<double> spare_x_, spare_y_, spare_z_;
 };
-
-#if XSIMD_WITH_AVX512F
-// A record is one 8-lane register [f g/2 | t 0]: one add per slot, the largest g/2 in lane 3.
-inline __m512d SandPairs::summed_record(std::size_t p) const {
-  const double* rec = slot_record(slot_begin(p));
-  const double* const last = slot_record(slot_begin(p + 1));
-  __m512d acc = _mm512_load_pd(sum_record(p));
-  for (; rec != last; rec += kOutStride) {
-    const __m512d x = _mm512_load_pd(rec);
-    acc = _mm512_mask_max_pd(_mm512_add_pd(acc, x), 0x08, acc, x);
-  }
-  return acc;
-}
-#endif
-
-inline void SandPairs::record_sum(std::size_t p, double* into) const {
-#if XSIMD_WITH_AVX512F
-  _mm512_store_pd(into, summed_record(p));
-#else
-  const double* rec = slot_record(slot_begin(p));
-  const double* const last = slot_record(slot_begin(p + 1));
-  std::copy(sum_record(p), sum_record(p) + kOutStride, into);
-  for (; rec != last; rec += kOutStride)
-    for (std::size_t c = 0; c < kOutStride; ++c)
-      into[c] = c == 3 ? std::max(into[c], rec[c]) : into[c] + rec[c];
-#endif
-}
-
-#pragma GCC diagnostic push  // GCC 12: its intrinsics' own undefined merge source (false positive)
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#if !defined(__clang__)  // (a GCC warning; clang does not know it)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
-inline PairSums SandPairs::sum_of(std::size_t p) const {
-#if XSIMD_WITH_AVX512F
-  // Stored as two 256-bit halves: read back from one 8-double store, GCC 12 gave a wrong
-  // torque.x here (its register permutes for the aggregate;
-  // Gather.EveryPairReachesBothParticlesOnce).
-  const __m512d acc = summed_record(p);
-  alignas(32) double f[4], t[4];  // [f g/2] and [t 0]
-  _mm256_store_pd(f, _mm512_castpd512_pd256(acc));
-  _mm256_store_pd(t, _mm512_extractf64x4_pd(acc, 1));
-  return {{f[0], f[1], f[2]}, {t[0], t[1], t[2]}, f[3]};
-#else
-  alignas(64) double r[kOutStride];
-  record_sum(p, r);
-  return {{r[0], r[1], r[2]}, {r[4], r[5], r[6]}, r[3]};
-#endif
-}
-#pragma GCC diagnostic pop
 
 }  // namespace dem

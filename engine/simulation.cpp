@@ -1027,7 +1027,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
   ParticleStore& s = store_;
   const double half = kick ? 0.5 * config_.time_step : 0.0, alpha = config_.local_damping;
   const Vec3d g = config_.gravity;
-  const SandPairs& P = pairs_;
+  SandPairs& P = pairs_;
   WallContacts& W = wall_contacts_;
   const BodyContacts& B = body_contacts_;
   const std::size_t walls = planes_.size();
@@ -1039,27 +1039,30 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
 
   std::size_t first_bad = kNone, first_out = kNone;
   std::pair<double, std::size_t> worst{0.0, kNone};
-  std::size_t we = W.first_entry_of(std::uint32_t(p0)), be = B.first_entry_of(std::uint32_t(p0));
+  const std::size_t we = W.first_entry_of(std::uint32_t(p0)),
+                    we_end = W.first_entry_of(std::uint32_t(p1));
   {  // the sand-wall contacts of this block's particles, and their force on the walls
     const auto tw = Clock::now();
-    const std::size_t we_end = W.first_entry_of(std::uint32_t(p1));
     W.compute(sphere_arrays(), planes_, param_table(), dt, we, we_end);
     W.subtract_reactions(we, we_end, block_wall_reaction_.data() + blk * walls);
     block_wall_seconds_[blk] = seconds_since(tw);
   }
-  // A particle's contacts summed into one record [f g/2 | t 0]: its pairs' records in order
-  // (row, then column), then its wall entries, then its large-body entries.
-  const auto contact_record = [&](std::size_t p, double* rec) {
-    P.record_sum(p, rec);
-    for (; we < W.size() && W.particle[we] == p; ++we) {
-      rec[0] += W.force_x[we], rec[1] += W.force_y[we], rec[2] += W.force_z[we];
-      rec[4] += W.torque_x[we], rec[5] += W.torque_y[we], rec[6] += W.torque_z[we];
-    }
-    for (; be < B.size() && B.sand[be] == p; ++be) {
-      rec[0] += B.force_x[be], rec[1] += B.force_y[be], rec[2] += B.force_z[be];
-      rec[4] += B.torque_x[be], rec[5] += B.torque_y[be], rec[6] += B.torque_z[be];
+  // Every contact of the block's particles summed into their records [f g/2 | t 0] in the pairs'
+  // sums, in a fixed order: the pairs' records (row, then column: the kernel's sum, then the
+  // slots), then the wall entries, then the large-body entries. Flat passes over the slots and
+  // entries (a loop per particle over its few slots and entries mispredicted its exits).
+  P.fold_slots(p0, p1);
+  const auto add_entries = [&](const auto& E, const auto& particle, std::size_t e0,
+                               std::size_t e1) {
+    for (std::size_t e = e0; e < e1; ++e) {
+      double* rec = P.sums.data() + kOutStride * particle[e];
+      rec[0] += E.force_x[e], rec[1] += E.force_y[e], rec[2] += E.force_z[e];
+      rec[4] += E.torque_x[e], rec[5] += E.torque_y[e], rec[6] += E.torque_z[e];
     }
   };
+  add_entries(W, W.particle, we, we_end);
+  add_entries(B, B.sand, B.first_entry_of(std::uint32_t(p0)), B.first_entry_of(std::uint32_t(p1)));
+  const double* const records = P.sums.data();
   // Eight (the SIMD width) particles at a time, the block's last few one by one with the same
   // operations in the same order (no fused multiply-adds in either), so that a particle's result
   // never depends on its lane. Overlap ratios are compared as 2 g/2 / r in both.
@@ -1078,10 +1081,8 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
     for (std::size_t l = 0; l < L; ++l) lane_index[l] = double(l);
     const Batch lanes = Batch::load_aligned(lane_index);
     for (std::size_t i = p0; i < vec_end; i += L) {
-      alignas(64) double rec[L * kOutStride];
-      for (std::size_t l = 0; l < L; ++l) contact_record(i + l, rec + kOutStride * l);
       Batch c[8];
-      simd::load_records_transposed(rec, c);
+      simd::load_records_transposed(records + kOutStride * i, c);
       const auto ld = [&](const AlignedVector<double>& a) {
         return Batch::load_unaligned(a.data() + i);
       };
@@ -1141,8 +1142,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
     }
   }
   for (std::size_t p = vec_end; p < p1; ++p) {
-    alignas(64) double rec[kOutStride];
-    contact_record(p, rec);
+    const double* rec = records + kOutStride * p;
     const double r = s.radius[p];
     const double ratio = (2.0 * rec[3]) / r;
     if (ratio > worst.first) worst = {ratio, p};

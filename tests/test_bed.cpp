@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -156,8 +157,8 @@ namespace {
 
 TEST(Gather, EveryPairReachesBothParticlesOnce) {
   // A pair whose j is in i's particle block is summed in the kernel (kLocal); any other has one
-  // slot among j's, each particle's slots in pair order and holding nothing else. The gather
-  // adds a particle's slots to its sum, in order.
+  // slot among j's, each particle's slots in pair order, owned by it and holding nothing else.
+  // Folding adds a particle's slots to its sum, in order.
   Simulation sim(bed_config(2));
   fill_bed(sim, 600, 11);
   sim.set_local_damping(0.5);
@@ -175,28 +176,24 @@ TEST(Gather, EveryPairReachesBothParticlesOnce) {
       EXPECT_EQ(P.route(k), kLocal) << k;
       continue;
     }
-    EXPECT_EQ(P.route(k), next[j]++) << k;
+    EXPECT_EQ(P.route(k), next[j]) << k;
+    EXPECT_EQ(P.slot_owner(next[j]++), j) << k;
     ++routed;
   }
+  // The step's records (its sums, folded, and its slots) as the input of a fold of a copy.
+  SandPairs folded = P;
+  folded.fold_slots(0, n);
   std::size_t with_pairs = 0;
   for (std::size_t p = 0; p < n; ++p) {
     EXPECT_EQ(next[p], P.slot_begin(p + 1)) << p;  // the slots hold nothing else
-    const double* sum = P.sum_record(p);
-    PairSums want{{sum[0], sum[1], sum[2]}, {sum[4], sum[5], sum[6]}, sum[3]};
-    for (std::size_t q = P.slot_begin(p); q < P.slot_begin(p + 1); ++q) {
-      const double* r = P.slot_record(q);
-      want.force += Vec3d{r[0], r[1], r[2]}, want.torque += Vec3d{r[4], r[5], r[6]};
-      want.max_half_overlap = std::max(want.max_half_overlap, r[3]);
-    }
-    const PairSums got = P.sum_of(p);
-    EXPECT_EQ(got.force.x, want.force.x) << p;  // the same additions in the same order
-    EXPECT_EQ(got.force.y, want.force.y) << p;
-    EXPECT_EQ(got.force.z, want.force.z) << p;
-    EXPECT_EQ(got.torque.x, want.torque.x) << p;
-    EXPECT_EQ(got.torque.y, want.torque.y) << p;
-    EXPECT_EQ(got.torque.z, want.torque.z) << p;
-    EXPECT_EQ(got.max_half_overlap, want.max_half_overlap) << p;
-    with_pairs += got.max_half_overlap > 0.0;
+    std::array<double, kOutStride> want;
+    std::copy(P.sum_record(p), P.sum_record(p) + kOutStride, want.begin());
+    for (std::size_t q = P.slot_begin(p); q < P.slot_begin(p + 1); ++q)
+      for (std::size_t c = 0; c < kOutStride; ++c)
+        want[c] = c == 3 ? std::max(want[c], P.slot_record(q)[c]) : want[c] + P.slot_record(q)[c];
+    for (std::size_t c = 0; c < kOutStride; ++c)  // the same additions in the same order
+      EXPECT_EQ(folded.sum_record(p)[c], want[c]) << p << " " << c;
+    with_pairs += want[3] > 0.0;
   }
   EXPECT_EQ(P.slot_count(), routed);
   EXPECT_GT(routed, P.size() / 20);  // blocks of 128: many pairs cross a block boundary
