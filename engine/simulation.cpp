@@ -613,7 +613,7 @@ void Simulation::store_velocities(std::size_t i, const Batch3& v, const Batch3& 
                                                            simd::Batch& drift2,
                                                            simd::Batch& inner2) {
   using simd::Batch;
-  constexpr std::size_t W = Batch::size;
+  [[maybe_unused]] constexpr std::size_t W = Batch::size;
   ParticleStore& s = store_;
   const double dt = config_.time_step;
   const auto larger = [](const Batch& u, const Batch& q) {  // std::max(u, q), lane by lane
@@ -652,10 +652,15 @@ void Simulation::store_velocities(std::size_t i, const Batch3& v, const Batch3& 
   const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
   drift2 = larger(drift2, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
   const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
+  const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
+#if XSIMD_WITH_AVX512F
+  const __mmask8 kept = simd::flagged_lanes(keep_all_.data() + i);
+  inner2 = larger(inner2, Batch(_mm512_maskz_mov_pd(__mmask8(~kept), inner)));
+#else
   alignas(64) double keep[W];
   for (std::size_t l = 0; l < W; ++l) keep[l] = keep_all_[i + l] != 0 ? 1.0 : 0.0;
-  const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
   inner2 = larger(inner2, xsimd::select(Batch::load_aligned(keep) != zero, zero, inner));
+#endif
 }
 
 void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1) {

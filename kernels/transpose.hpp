@@ -2,6 +2,7 @@
 // In-register transposes (AVX-512) between eight particles' 4-double chunks and four 8-lane
 // batches: the packed kernel's loads and records, the packed rows written by the drift, and the
 // gather's records. Chunks are 32-byte aligned.
+#include <cstdint>
 #include <xsimd/xsimd.hpp>
 
 #include "simd_ops.hpp"
@@ -67,6 +68,13 @@ inline void store_transposed(const Batch& a, const Batch& b, const Batch& c, con
   _mm256_store_pd(chunk(6), _mm512_extractf64x4_pd(k.c46, 1));
   _mm256_store_pd(chunk(5), _mm512_castpd512_pd256(k.c57));
   _mm256_store_pd(chunk(7), _mm512_extractf64x4_pd(k.c57, 1));
+}
+// The lanes whose byte flag (flags[l], l < 8) is set, as a mask (the bytes widened in a register:
+// a loop over them branched).
+inline __mmask8 flagged_lanes(const std::uint8_t* flags) {
+  const __m512i wide =
+      _mm512_cvtepu8_epi64(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(flags)));
+  return _mm512_test_epi64_mask(wide, wide);
 }
 #pragma GCC diagnostic pop
 #endif
