@@ -98,8 +98,7 @@ inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uin
                     const Batch& h, const Vec3<Batch>& ti, const Vec3<Batch>& tj) {
 #if XSIMD_WITH_AVX512F
   // Lane l's record is the low (or high) 256 bits of a force chunk and of its torque chunk.
-  auto records = [&](const Vec3<Batch>& force, const Vec3<Batch>& torque, __m512d rec[8]) {
-    const simd::Chunks lo = simd::to_chunks(force.x, force.y, force.z, h);
+  auto records = [&](const simd::Chunks& lo, const Vec3<Batch>& torque, __m512d rec[8]) {
     const simd::Chunks hi = simd::to_chunks(torque.x, torque.y, torque.z, Batch(0.0));
     constexpr int kLow = _MM_SHUFFLE(1, 0, 1, 0), kHigh = _MM_SHUFFLE(3, 2, 3, 2);
     rec[0] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kLow);
@@ -111,9 +110,14 @@ inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uin
     rec[5] = _mm512_shuffle_f64x2(lo.c57, hi.c57, kLow);
     rec[7] = _mm512_shuffle_f64x2(lo.c57, hi.c57, kHigh);
   };
+  // j's force chunks [-f g/2] are i's [f g/2] with three signs flipped.
+  const simd::Chunks force_i = simd::to_chunks(f.x, f.y, f.z, h);
+  const __m512d flip = _mm512_setr_pd(-0.0, -0.0, -0.0, 0.0, -0.0, -0.0, -0.0, 0.0);
+  const simd::Chunks force_j{_mm512_xor_pd(force_i.c02, flip), _mm512_xor_pd(force_i.c13, flip),
+                             _mm512_xor_pd(force_i.c46, flip), _mm512_xor_pd(force_i.c57, flip)};
   __m512d for_i[8], for_j[8];
-  records(f, ti, for_i);
-  records(-f, tj, for_j);
+  records(force_i, ti, for_i);
+  records(force_j, tj, for_j);
   auto add_into = [](double* sum, __m512d r) {  // add_record in one register
     const __m512d old = _mm512_load_pd(sum);
     _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, r), 0x08, old, r));
