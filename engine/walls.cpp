@@ -205,36 +205,45 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
   if (!planes_only) return compute_scalar(s, planes, t, dt, begin, end);
   const PlaneTables tables(planes);
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
-  for (std::size_t e0 = begin; e0 < end; e0 += W) {
-    const std::size_t n = std::min(W, end - e0);
-    alignas(64) std::uint32_t p[W];
-    for (std::size_t l = 0; l < W; ++l) p[l] = particle[e0 + (l < n ? l : 0)];
-    Batch pl[9];  // plane point, normal, velocity
-    tables.pick(wall.data(), e0, n, pl);
-    alignas(64) double sh[3][W];
-    for (std::size_t l = 0; l < W; ++l) {
-      const std::size_t e = e0 + (l < n ? l : 0);
-      sh[0][l] = shear_x[e], sh[1][l] = shear_y[e], sh[2][l] = shear_z[e];
+  auto run = [&]<LawTerms terms>() {
+    for (std::size_t e0 = begin; e0 < end; e0 += W) {
+      const std::size_t n = std::min(W, end - e0);
+      alignas(64) std::uint32_t p[W];
+      for (std::size_t l = 0; l < W; ++l) p[l] = particle[e0 + (l < n ? l : 0)];
+      Batch pl[9];  // plane point, normal, velocity
+      tables.pick(wall.data(), e0, n, pl);
+      const auto get = [&](const AlignedVector<double>& from) {  // a full batch, or padded
+        if (n == W) return Batch::load_unaligned(from.data() + e0);
+        alignas(64) double lane[W];
+        for (std::size_t l = 0; l < W; ++l) lane[l] = from[e0 + (l < n ? l : 0)];
+        return Batch::load_aligned(lane);
+      };
+      Vec3<Batch> shear{get(shear_x), get(shear_y), get(shear_z)};
+      const SphereState<Batch> a = load_spheres(s, p);
+      ParamsOf<Batch> looked_up;  // (filled only for a table that is not uniform)
+      if (!t.uniform) looked_up = wall_params(t, s, planes, p, wall.data(), e0, n);
+      const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
+      const PairOutput<Batch> out =
+          sphere_plane_contact<Batch, terms>(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]}, q,
+                                             shear, Batch(dt), {pl[6], pl[7], pl[8]});
+      const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
+      const auto put = [&](const Batch& x, AlignedVector<double>& to) {       // the first n lanes
+        if (n == W) return x.store_unaligned(to.data() + e0);
+        alignas(64) double lane[W];
+        x.store_aligned(lane);
+        std::copy(lane, lane + n, to.data() + e0);
+      };
+      put(shear.x, shear_x), put(shear.y, shear_y), put(shear.z, shear_z);
+      put(out.force.x, force_x), put(out.force.y, force_y), put(out.force.z, force_z);
+      put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
     }
-    const SphereState<Batch> a = load_spheres(s, p);
-    ParamsOf<Batch> looked_up;  // (filled only for a table that is not uniform)
-    if (!t.uniform) looked_up = wall_params(t, s, planes, p, wall.data(), e0, n);
-    const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
-    Vec3<Batch> shear{Batch::load_aligned(sh[0]), Batch::load_aligned(sh[1]),
-                      Batch::load_aligned(sh[2])};
-    const PairOutput<Batch> out =
-        sphere_plane_contact(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]}, q, shear, Batch(dt),
-                             {pl[6], pl[7], pl[8]});
-    const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
-    auto put = [&](const Batch& x, AlignedVector<double>& to) {  // the batch's first n lanes
-      alignas(64) double lane[W];
-      x.store_aligned(lane);
-      std::copy(lane, lane + n, to.data() + e0);
-    };
-    put(shear.x, shear_x), put(shear.y, shear_y), put(shear.z, shear_z);
-    put(out.force.x, force_x), put(out.force.y, force_y), put(out.force.z, force_z);
-    put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
-  }
+  };
+  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
+  if (const LawTerms used = terms_used(t.pairs[0]);
+      t.uniform && !used.deformability && !used.critical_damping)  // the peers' model
+    run.template operator()<kGivenStiffnessNoCriticalDamping>();
+  else
+    run.template operator()<kAll>();
 }
 
 void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,

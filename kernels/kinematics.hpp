@@ -88,6 +88,25 @@ inline LawTerms terms_used(const PairParams& p) {
   return {p.stiffness.estar != 0.0, p.normal_beta != 0.0 || p.shear_beta != 0.0};
 }
 
+// The law's coefficients for a contact of rbar, length L (the deformability rule's) and contact
+// mass m_c, with only the terms `terms` evaluated.
+template <class T, LawTerms terms>
+[[gnu::always_inline]] inline ContactCoefficients<T> contact_coefficients(const ParamsOf<T>& p,
+                                                                          const T& rbar,
+                                                                          const T& length,
+                                                                          const T& contact_mass) {
+  T kn = p.stiffness.kn0, ks = p.stiffness.ks0;
+  if constexpr (terms.deformability) pair_stiffness(p.stiffness, rbar, length, kn, ks);
+  auto dashpot = [&](const T& beta, const T& gamma, const T& stiffness) {
+    if constexpr (terms.critical_damping)
+      return dashpot_coefficient(beta, gamma, contact_mass, stiffness);
+    else
+      return gamma * contact_mass;
+  };
+  return {kn, ks, p.friction, dashpot(p.normal_beta, p.normal_gamma, kn),
+          dashpot(p.shear_beta, p.shear_gamma, ks)};
+}
+
 // Ball-ball. Contact point in the middle of the overlap: arm_a = ra - g/2 along n (a -> b).
 // Always inlined (with the law): called out of line, its 8-lane states and outputs went through
 // the stack; inlined, the pair kernel was 6 % faster (docs/PERFORMANCE.md).
@@ -113,25 +132,16 @@ template <class T, LawTerms terms = LawTerms{}>
   const Vec3<T> relative = dv - inv_d * cross(arm_a * a.spin + arm_b * b.spin, branch);
   const T vn = inv_d * dot(dv, branch);
   const SpringTurn<T> turn = spring_turn(shear_spring, branch, d2, inv_d);
-  T kn = p.stiffness.kn0, ks = p.stiffness.ks0;
-  if constexpr (terms.deformability)
-    pair_stiffness(p.stiffness, simd::min(a.radius, b.radius), a.radius + b.radius, kn, ks);
   const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
-  auto dashpot = [&](const T& beta, const T& gamma, const T& stiffness) {
-    if constexpr (terms.critical_damping)
-      return dashpot_coefficient(beta, gamma, contact_mass, stiffness);
-    else
-      return gamma * contact_mass;
-  };
-  const ContactCoefficients<T> k{kn, ks, p.friction, dashpot(p.normal_beta, p.normal_gamma, kn),
-                                 dashpot(p.shear_beta, p.shear_gamma, ks)};
+  const ContactCoefficients<T> k = contact_coefficients<T, terms>(
+      p, simd::min(a.radius, b.radius), a.radius + b.radius, contact_mass);
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
   return {f.force, f.moment, half};
 }
 
 // Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
-template <class T>
+template <class T, LawTerms terms = LawTerms{}>
 [[gnu::always_inline]] inline PairOutput<T> sphere_plane_contact(
     const SphereState<T>& a, const Vec3<T>& plane_point, const Vec3<T>& plane_normal,
     const ParamsOf<T>& p, Vec3<T>& shear_spring, const T& dt, const Vec3<T>& plane_velocity = {}) {
@@ -141,12 +151,9 @@ template <class T>
   const Vec3<T> n = -plane_normal;  // self -> wall
   const T arm = a.radius - half;
   const Vec3<T> va = a.velocity + cross(a.spin, arm * n);
-  T kn, ks;
-  pair_stiffness(p.stiffness, a.radius, a.radius, kn, ks);
   const T contact_mass = T(1.0) / a.inv_mass;  // m_c = m against a wall
-  const ContactCoefficients<T> k{
-      kn, ks, p.friction, dashpot_coefficient(p.normal_beta, p.normal_gamma, contact_mass, kn),
-      dashpot_coefficient(p.shear_beta, p.shear_gamma, contact_mass, ks)};
+  const ContactCoefficients<T> k =
+      contact_coefficients<T, terms>(p, a.radius, a.radius, contact_mass);
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
   return {f.force, f.moment, half};
