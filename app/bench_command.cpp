@@ -47,7 +47,7 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--crop", o.crop, "keep only x, y < crop (m) of the (tiled) bed")
       ->check(CLI::NonNegativeNumber);
   cmd.add_option("--inner-skin", o.inner_skin,
-                 "inner (pruned) list skin, m (0: skin/10; 0.02: no pruning)")
+                 "inner (pruned) list skin, m (0: skin/20; 0.02: no pruning)")
       ->check(CLI::NonNegativeNumber);
   cmd.add_option("--write-data", o.write_data,
                  "write the bed as a LAMMPS data file (atom_style sphere) and exit");

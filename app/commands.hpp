@@ -24,7 +24,7 @@ struct BenchOptions {
   double partial_share = 0.1;  // SimulationConfig::partial_share
   int tile = 1;
   double crop = 0.0;
-  double inner_skin = 0.0;  // 0: the engine's default (skin/10)
+  double inner_skin = 0.0;  // 0: the engine's default (skin/20)
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);
 int run_bench(const BenchOptions& o);

@@ -94,9 +94,9 @@ struct Simulation::Graph {
 
 Simulation::Simulation(const SimulationConfig& config) : config_(config), table_(config.materials) {
   if (!(config_.skin > 0.0)) throw Error("simulation: skin must be positive");
-  if (config_.inner_skin == 0.0) config_.inner_skin = 0.1 * config_.skin;
+  if (config_.inner_skin == 0.0) config_.inner_skin = 0.05 * config_.skin;
   if (!(config_.inner_skin > 0.0 && config_.inner_skin <= config_.skin))
-    throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/10)");
+    throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/20)");
   if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
   if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
   if (config_.threads < 1) throw Error("simulation: threads must be at least 1");

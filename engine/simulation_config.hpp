@@ -18,7 +18,7 @@ struct SimulationConfig {
   double time_step = 1e-5;  // s
   double skin = 0.02;       // Verlet skin of the sand pair lists, m
   double inner_skin =
-      0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/10; = skin: no pruning
+      0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/20; = skin: no pruning
   double body_skin = 0.1;                 // skin of the large-body candidate lists, m
   double local_damping = 0.0;             // alpha for sand (translation and rotation)
   double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
