@@ -434,8 +434,7 @@ void SandPairs::fold_slots(std::size_t p0, std::size_t p1) {
     const __m512d old = _mm512_load_pd(sum), add = _mm512_load_pd(rec);
     _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, add), 0x08, old, add));
 #else
-    for (std::size_t c = 0; c < kOutStride; ++c)
-      sum[c] = c == 3 ? std::max(sum[c], rec[c]) : sum[c] + rec[c];
+    add_record(sum, rec);
 #endif
   }
 }

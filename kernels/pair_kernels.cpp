@@ -77,11 +77,6 @@ ParamsOf<Batch> gather_params(const ParamTable& t, const std::uint16_t* material
   return lane_params(lane);
 }
 
-// Record r (8 doubles [f h | t 0]) added into a particle's sum s: s += r, but the largest g/2.
-inline void add_record(double* sum, const double* r) {
-  for (int c = 0; c < 8; ++c) sum[c] = c == 3 ? std::max(sum[c], r[c]) : sum[c] + r[c];
-}
-
 // Pair k's record for j (rec) delivered: into j's sum if it is local, else to its slot.
 inline void deliver_j(const PairArrays& p, std::uint32_t route, std::uint32_t j,
                       const double* rec) {

@@ -32,6 +32,13 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
 };
 inline constexpr std::uint32_t kLocal = 0xFFFFFFFFu;
 
+// Record rec added into a particle's sum (both kOutStride doubles [f g/2 | t 0]): sum += rec,
+// but the largest g/2.
+inline void add_record(double* sum, const double* rec) {
+  for (std::size_t c = 0; c < kOutStride; ++c)
+    sum[c] = c == 3 ? (sum[c] < rec[c] ? rec[c] : sum[c]) : sum[c] + rec[c];
+}
+
 struct ParamTable {
   int materials;
   const PairParams* pairs;  // materials x materials
