@@ -53,14 +53,6 @@ void SandPairs::resize(std::size_t n) {
   for (auto* a : {&shear_x, &shear_y, &shear_z}) a->resize(n);  // zeroed in select's row pass
 }
 
-// The outer list's rows as select_rows reads them.
-auto SandPairs::outer_rows() const {
-  return [this](std::size_t, std::size_t p) {
-    return std::pair<const std::uint32_t*, const std::uint32_t*>(
-        outer_j_.data() + outer_row_[p], outer_j_.data() + outer_row_[p + 1]);
-  };
-}
-
 // Unsorted particles: each particle visits its 27 cells and tests their members.
 std::size_t SandPairs::search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                           std::size_t block) {
@@ -175,10 +167,9 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
   return nb;
 }
 
-void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
-                      const std::uint8_t* keep_all, const std::vector<CarriedShear>& history,
-                      std::size_t block) {
-  const std::size_t n = s.size();
+void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
+                      const InnerSelection& sel, const std::vector<CarriedShear>& history) {
+  const std::size_t n = s.size(), block = sel.block;
   outer_row_.assign(n + 1, 0);
   const std::size_t nb =
       grid.is_sorted() ? search_by_cell(grid, s, skin) : search_by_particle(grid, s, skin, block);
@@ -197,13 +188,12 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
               outer_j_.begin() + std::ptrdiff_t(offset_[b]));
   });
   std::partial_sum(outer_row_.begin(), outer_row_.end(), outer_row_.begin());
-  select(s, inner_skin, keep_all, history, block);
+  select(sel, history);
 }
 
 void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
-                        double skin, const ParticleStore& s, double inner_skin,
-                        const std::uint8_t* keep_all, std::size_t block) {
-  const std::size_t n = s.size(), nb = block_count(n, block);
+                        double skin, const InnerSelection& sel) {
+  const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   const auto& order = grid.order();
   // 1. The moved particles searched again: each pair once, as (row, column) = (min, max); a
   // pair of two moved particles is taken by the search of the smaller index.
@@ -235,69 +225,134 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   fill_.assign(added_row_.begin(), added_row_.end() - 1);
   for (std::size_t b = 0; b < nb; ++b)
     for (const auto& [row, col] : block_found_[b]) added_j_[fill_[row]++] = col;
-  // 3. Each new outer row (the kept pairs, neither particle moved, merged with the found ones)
-  // made in the block's scratch and selected from at once; then the scratch becomes the list.
-  if (block_outer_.size() < nb) block_outer_.resize(nb);
+  // 3. The rows that change: a moved particle's, one that found a pair, one that lists a moved
+  // partner (rare: one flat pass over the list's partners, the row looked up on a hit). Their
+  // new rows (the pairs kept, of no moved partner, merged with those found) are made in the
+  // block's scratch; the others are taken over as they are.
+  row_changed_.resize(n);
   fresh_row_.assign(n + 1, 0);
-  reselect_from(s, inner_skin, keep_all, block, [&](std::size_t b, std::size_t p) {
-    auto& row = block_outer_[b];
-    if (p == b * block) row.clear();
-    const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
-    const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
-    std::sort(first, last);
-    const std::size_t start = row.size();
-    row.resize(start + (outer_row_[p + 1] - outer_row_[p]) + std::size_t(last - first));
-    std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1], at_k = start;
-    std::size_t c = added_row_[p];
-    const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
-    if (c == c_end) {  // nothing found for this row (most rows): the kept pairs, branch-free
-      for (; a < a_end; ++a) row[at_k] = outer_j_[a], at_k += moved[outer_j_[a]] == 0;
+  if (block_outer_.size() < nb) block_outer_.resize(nb);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p)
+      row_changed_[p] = moved[p] != 0 || added_row_[p + 1] > added_row_[p];
+    for (std::size_t k = outer_row_[p0]; k < outer_row_[p1]; ++k) {
+      if (moved[outer_j_[k]] == 0) continue;
+      const auto row = std::upper_bound(outer_row_.begin() + std::ptrdiff_t(p0),
+                                        outer_row_.begin() + std::ptrdiff_t(p1 + 1), k);
+      row_changed_[std::size_t(row - outer_row_.begin()) - 1] = 1;
     }
-    while (true) {
-      while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
-      if (a == a_end && c == c_end) break;
-      if (c == c_end || (a < a_end && outer_j_[a] < added_j_[c]))
-        row[at_k++] = outer_j_[a++];
-      else
-        row[at_k++] = added_j_[c++];
+    auto& scratch = block_outer_[b];
+    scratch.clear();
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (row_changed_[p] == 0) {
+        fresh_row_[p + 1] = outer_row_[p + 1] - outer_row_[p];
+        continue;
+      }
+      const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
+      const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
+      std::sort(first, last);
+      const std::size_t start = scratch.size();
+      scratch.resize(start + (outer_row_[p + 1] - outer_row_[p]) + std::size_t(last - first));
+      std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1], at_k = start;
+      std::size_t c = added_row_[p];
+      const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
+      while (true) {
+        while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
+        if (a == a_end && c == c_end) break;
+        if (c == c_end || (a < a_end && outer_j_[a] < added_j_[c]))
+          scratch[at_k++] = outer_j_[a++];
+        else
+          scratch[at_k++] = added_j_[c++];
+      }
+      scratch.resize(at_k);
+      fresh_row_[p + 1] = std::uint32_t(at_k - start);
     }
-    row.resize(at_k);
-    fresh_row_[p + 1] = std::uint32_t(at_k - start);
-    return std::pair<const std::uint32_t*, const std::uint32_t*>(row.data() + start,
-                                                                 row.data() + at_k);
   });
   std::partial_sum(fresh_row_.begin(), fresh_row_.end(), fresh_row_.begin());
   prefault(fresh_j_, fresh_row_[n] + fresh_row_[n] / 8);
   fresh_j_.resize(fresh_row_[n]);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t) {
-    std::copy(block_outer_[b].begin(), block_outer_[b].end(),
-              fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p0]));
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    const std::uint32_t* from = block_outer_[b].data();
+    std::size_t run = p0;  // the first row of the current run of unchanged rows
+    auto take_over = [&](std::size_t pa, std::size_t pb) {
+      std::copy(outer_j_.begin() + std::ptrdiff_t(outer_row_[pa]),
+                outer_j_.begin() + std::ptrdiff_t(outer_row_[pb]),
+                fresh_j_.begin() + std::ptrdiff_t(fresh_row_[pa]));
+    };
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (row_changed_[p] == 0) continue;
+      take_over(run, p);
+      run = p + 1;
+      const std::size_t len = fresh_row_[p + 1] - fresh_row_[p];
+      std::copy(from, from + len, fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p]));
+      from += len;
+    }
+    take_over(run, p1);
   });
   outer_row_.swap(fresh_row_);
   outer_j_.swap(fresh_j_);
+  reselect_from(sel, row_changed_.data());
 }
 
-void SandPairs::reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                         std::size_t block) {
-  reselect_from(s, inner_skin, keep_all, block, outer_rows());
+void SandPairs::reselect(const InnerSelection& sel) {
+  reselect_from(sel, nullptr);
+}
+
+bool SandPairs::mark_rows(const InnerSelection& sel) {
+  if (sel.renewed == nullptr || sel.grid == nullptr || row_.size() != sel.n + 1) return false;
+  const std::size_t n = sel.n;
+  renewed_list_.clear();
+  for (std::size_t q = 0; q < n; ++q)
+    if (sel.renewed[q] != 0) renewed_list_.push_back(std::uint32_t(q));
+  // many renewed (a creeping bed): testing every row is as cheap as finding the ones to test
+  if (renewed_list_.size() > n / 16) return false;
+  row_marked_.assign(sel.renewed, sel.renewed + n);
+  const CellGrid& grid = *sel.grid;
+  const auto& order = grid.order();
+  // The rows p < q that list q: in q's cells, within the outer reach at the listed centres (a
+  // hair wider than the search's, so that no rounding leaves one out: a row marked in excess is
+  // only tested again).
+  const ListedCentres& c = sel.listed;
+  const double skin = sel.outer_skin * (1.0 + 1e-9);
+  for (const std::uint32_t q : renewed_list_) {
+    const double xq = c.x[q], yq = c.y[q], zq = c.z[q], rq = c.radius[q] + skin;
+    grid.for_each_neighbour_cell(grid.coords(xq, yq, zq), [&](std::uint32_t r) {
+      for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
+        const std::uint32_t p = order[m];
+        const double dx = c.x[p] - xq, dy = c.y[p] - yq, dz = c.z[p] - zq, reach = rq + c.radius[p];
+        row_marked_[p] |= (p < q) & (dx * dx + dy * dy + dz * dz < reach * reach);
+      }
+    });
+  }
+  return true;
 }
 
 // The inner rows into each block's scratch (block_j_), row lengths into lengths[p + 1]: the
-// outer pairs with d < ri + rj + inner_skin, and every outer pair of a particle in keep_all.
-template <class OuterRow>
-void SandPairs::select_rows(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                            std::size_t block, OuterRow&& outer_row,
+// outer pairs with d < ri + rj + inner_skin at the reference centres, and every outer pair of a
+// particle in keep_all. A row that would be selected as it is (row_kept_[p]: an unchanged
+// outer row, neither p nor a partner renewed) is not tested and not written to the scratch.
+void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* changed,
                             std::vector<std::uint32_t>& lengths) {
-  const std::size_t n = s.size(), nb = block_count(n, block);
+  const std::size_t n = sel.n, nb = block_count(n, sel.block);
+  const ListedCentres& s = sel.at;
+  const std::uint8_t* keep_all = sel.keep_all;
+  const bool marked = mark_rows(sel);
   lengths.assign(n + 1, 0);
+  row_kept_.resize(n);
   if (block_j_.size() < nb) block_j_.resize(nb);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+  for_blocks(n, sel.block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
     lj.clear();
     for (std::size_t p = p0; p < p1; ++p) {
-      const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + inner_skin;
+      row_kept_[p] = marked && row_marked_[p] == 0 && (changed == nullptr || changed[p] == 0);
+      if (row_kept_[p] != 0) {
+        lengths[p + 1] = row_[p + 1] - row_[p];
+        continue;
+      }
+      const std::uint32_t *first = outer_j_.data() + outer_row_[p],
+                          *last = outer_j_.data() + outer_row_[p + 1];
+      const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + sel.inner_skin;
       const bool all_p = keep_all != nullptr && keep_all[p] != 0;
-      const auto [first, last] = outer_row(b, p);
       const std::size_t start = lj.size();
       lj.resize(start + std::size_t(last - first));
       std::size_t count = start;
@@ -314,13 +369,10 @@ void SandPairs::select_rows(const ParticleStore& s, double inner_skin, const std
   });
 }
 
-template <class OuterRow>
-void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
-                              const std::uint8_t* keep_all, std::size_t block,
-                              OuterRow&& outer_row) {
-  const std::size_t n = s.size(), nb = block_count(n, block);
+void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* changed) {
+  const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   std::vector<std::uint32_t>& new_row = inner_row_;
-  select_rows(s, inner_skin, keep_all, block, outer_row, new_row);
+  select_rows(sel, changed, new_row);
   std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
   const std::size_t np = new_row[n];
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
@@ -335,8 +387,24 @@ void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& cross = block_cross_[b];
     cross.clear();
-    std::size_t from = 0;  // in the block's scratch
+    std::size_t from = 0;                                   // in the block's scratch
+    auto take_over = [&](std::size_t pa, std::size_t pb) {  // kept rows [pa, pb), as they are
+      const auto o0 = std::ptrdiff_t(row_[pa]), o1 = std::ptrdiff_t(row_[pb]);
+      const auto k0 = std::ptrdiff_t(new_row[pa]);
+      std::copy(i.begin() + o0, i.begin() + o1, spare_i_.begin() + k0);
+      std::copy(j.begin() + o0, j.begin() + o1, spare_j_.begin() + k0);
+      std::copy(shear_x.begin() + o0, shear_x.begin() + o1, spare_x_.begin() + k0);
+      std::copy(shear_y.begin() + o0, shear_y.begin() + o1, spare_y_.begin() + k0);
+      std::copy(shear_z.begin() + o0, shear_z.begin() + o1, spare_z_.begin() + k0);
+      std::fill(route_.begin() + k0, route_.begin() + k0 + (o1 - o0), kLocal);
+      for (std::size_t k = std::size_t(k0); k < std::size_t(k0 + o1 - o0); ++k)
+        if (spare_j_[k] >= p1) cross.push_back(std::uint32_t(k));
+    };
+    std::size_t run = p0;  // the first row of the current run of kept rows
     for (std::size_t p = p0; p < p1; ++p) {
+      if (row_kept_[p] != 0) continue;
+      take_over(run, p);
+      run = p + 1;
       std::size_t old = row_[p];
       const std::size_t old_end = row_[p + 1];
       for (std::size_t k = new_row[p]; k < new_row[p + 1]; ++k) {
@@ -351,6 +419,7 @@ void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
         if (q >= p1) cross.push_back(std::uint32_t(k));
       }
     }
+    take_over(run, p1);
   });
   i.swap(spare_i_), j.swap(spare_j_);
   shear_x.swap(spare_x_), shear_y.swap(spare_y_), shear_z.swap(spare_z_);
@@ -358,10 +427,11 @@ void SandPairs::reselect_from(const ParticleStore& s, double inner_skin,
   assign_slots(n, nb);
 }
 
-void SandPairs::select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                       const std::vector<CarriedShear>& history, std::size_t block) {
-  const std::size_t n = s.size(), nb = block_count(n, block);
-  select_rows(s, inner_skin, keep_all, block, outer_rows(), row_);
+void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear>& history) {
+  const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
+  InnerSelection every_row = sel;
+  every_row.renewed = nullptr;  // (row_ is being made: there is no current row to keep)
+  select_rows(every_row, nullptr, row_);
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   resize(offset_[nb]);

@@ -2,9 +2,12 @@
 // The sand-sand pair lists, two levels (as GROMACS' dynamic pruning):
 // - the outer Verlet list: candidates with d < ri + rj + skin, found in the cell grid at a
 //   rebuild (when a particle has moved half the skin);
-// - the inner list the kernel runs on: the outer pairs with d < ri + rj + inner_skin,
-//   re-selected from the outer list (cheap, no grid) when a particle has moved half the inner
-//   skin. Every contact is in it, so the physics is that of the outer list, bitwise.
+// - the inner list the kernel runs on: the outer pairs with d < ri + rj + inner_skin between
+//   the particles' reference centres, re-selected from the outer list when a particle has moved
+//   half the inner skin from its own; only the particles that drifted are given new references,
+//   and only the rows they touch are selected again (the others are taken over as they are:
+//   same references, same result). Every contact is in it, so the physics is that of the outer
+//   list, bitwise.
 // The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
 // history and each pair's route: the kernel, run per particle block, adds what a pair does to i
 // (always in the block) and to j into the particles' sums when j is in the same block, and
@@ -29,6 +32,26 @@ struct CarriedShear {  // a contact's history across a rebuild, in the NEW indic
   double sx, sy, sz;   // shear spring on a
 };
 
+// What the inner list is selected by: the outer pairs with |a - b| < ra + rb + inner_skin between
+// the reference centres `at` (where the particles were at their last selection), and every
+// outer pair of a particle flagged in keep_all (may be null). renewed (may be null: all of
+// them): the particles whose reference centre or flag changed since the last selection; a row
+// with none of them among its particle and partners, and an unchanged outer row, would be
+// selected as it was, so it is taken over as it is (no distance tests). The rows with a renewed
+// partner are found in `grid`, binned at the listed centres `listed` the outer list was
+// searched at (a partner is in a neighbour cell).
+struct InnerSelection {
+  ListedCentres at;
+  std::size_t n;  // particles
+  double inner_skin;
+  const std::uint8_t* keep_all;
+  const std::uint8_t* renewed;
+  std::size_t block;  // the kernel's particle block (the routes are made for it)
+  const CellGrid* grid;
+  ListedCentres listed;
+  double outer_skin;  // the outer list's
+};
+
 class SandPairs {
  public:
   std::size_t size() const { return i.size(); }
@@ -38,27 +61,29 @@ class SandPairs {
   void carry_history(const std::vector<std::uint32_t>& new_of_old,
                      std::vector<CarriedShear>& carried) const;
 
-  // Rebuilds the outer list from the binned grid (d < ri + rj + skin), then selects the inner.
-  void build(const CellGrid& grid, const ParticleStore& s, double skin, double inner_skin,
-             const std::uint8_t* keep_all, const std::vector<CarriedShear>& history,
-             std::size_t block);
+  // Rebuilds the outer list from the binned grid (d < ri + rj + skin), then selects the inner
+  // (every row: sel.renewed is ignored).
+  void build(const CellGrid& grid, const ParticleStore& s, double skin, const InnerSelection& sel,
+             const std::vector<CarriedShear>& history);
   // Partial rebuild: the outer pairs of every moved particle are dropped and searched again in
   // `grid` (binned at the listed centres `at`, which are the current positions of the moved
   // particles), the pairs of two unmoved particles kept, so that the outer list is what a
   // search at the listed centres would give (every pair with listed distance < ri + rj + skin,
-  // each row sorted by j); then the inner list is re-selected (reselect).
+  // each row sorted by j); then the inner list is re-selected (reselect; the moved particles
+  // must be among sel.renewed, if given).
   void refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
-               double skin, const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-               std::size_t block);
+               double skin, const InnerSelection& sel);
   // select() for a list in the same particle order: the springs are taken over from the old
-  // inner list row by row (no history carried out and looked up).
-  void reselect(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                std::size_t block);
-  // Re-selects the inner list from the outer one, same order: the pairs with d < ri + rj +
-  // inner_skin, and every outer pair of a particle flagged in keep_all (may be null).
-  void select(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-              const std::vector<CarriedShear>& history, std::size_t block);
+  // inner list row by row (no history carried out and looked up), and only the rows that
+  // sel.renewed touches are selected again.
+  void reselect(const InnerSelection& sel);
+  // Selects the inner list from the outer one (every row), the carried springs looked up.
+  void select(const InnerSelection& sel, const std::vector<CarriedShear>& history);
   std::size_t candidate_count() const { return outer_j_.size(); }
+  // Rows the last re-selection took over as they were (not selected again).
+  std::size_t rows_taken_over() const {
+    return std::size_t(std::count(row_kept_.begin(), row_kept_.end(), std::uint8_t(1)));
+  }
 
   PairArrays arrays();
   std::size_t row_begin(std::size_t p) const { return row_[p]; }
@@ -91,19 +116,21 @@ class SandPairs {
  private:
   void resize(std::size_t n);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
-  // reselect() from the outer rows outer_row(block, p) gives ([first, last) of p's row, in
-  // order; called for each block's particles in order, by the block's task)
-  template <class OuterRow>
-  void select_rows(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                   std::size_t block, OuterRow&& outer_row, std::vector<std::uint32_t>& lengths);
-  auto outer_rows() const;
-  template <class OuterRow>
-  void reselect_from(const ParticleStore& s, double inner_skin, const std::uint8_t* keep_all,
-                     std::size_t block, OuterRow&& outer_row);
+  // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew
+  void select_rows(const InnerSelection& sel, const std::uint8_t* changed,
+                   std::vector<std::uint32_t>& lengths);
+  void reselect_from(const InnerSelection& sel, const std::uint8_t* changed);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
-  std::vector<std::uint32_t> row_, slot_, fill_;     // CSR of the rows, of the slots; fill cursors
+  std::vector<std::uint32_t> row_, slot_, fill_;  // CSR of the rows, of the slots; fill cursors
+  std::vector<std::uint8_t> row_kept_;     // select_rows: the row is the current one, as it is
+  std::vector<std::uint8_t> row_changed_;  // refresh: the outer row was made anew
+  // the rows to select again when sel.renewed is given (mark_rows): a renewed particle's, and
+  // the rows that list one as a partner; false: every row is selected again
+  bool mark_rows(const InnerSelection& sel);
+  std::vector<std::uint8_t> row_marked_;
+  std::vector<std::uint32_t> renewed_list_;
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list

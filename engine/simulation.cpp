@@ -97,6 +97,8 @@ Simulation::Simulation(const SimulationConfig& config) : config_(config), table_
   if (config_.inner_skin == 0.0) config_.inner_skin = 0.05 * config_.skin;
   if (!(config_.inner_skin > 0.0 && config_.inner_skin <= config_.skin))
     throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/20)");
+  if (!(config_.inner_renewal >= 0.0 && config_.inner_renewal <= 0.5))
+    throw Error("simulation: inner_renewal must be in [0, 0.5] (a share of the inner skin)");
   if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
   if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
   if (config_.threads < 1) throw Error("simulation: threads must be at least 1");
@@ -767,6 +769,7 @@ void Simulation::save_inner_reference() {
 
 void Simulation::flag_fast_particles() {
   const ParticleStore& s = store_;
+  keep_all_before_.swap(keep_all_);
   keep_all_.assign(s.size(), 0);
   const double limit = 0.5 * config_.inner_skin / (16.0 * config_.time_step);  // speed, m/s
   for_blocks(s.size(), config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
@@ -781,12 +784,51 @@ void Simulation::prune() {
   if (pruning_active_ && steps_since_selection_ < 4) pruning_active_ = false;
   if (!pruning_active_ && steps_since_selection_ >= 16) pruning_active_ = true;
   steps_since_selection_ = 0;
-  save_inner_reference();
-  if (!pruning_active_ && !was_active) return;  // the inner list is the outer list: nothing to do
+  if (!pruning_active_ && !was_active) {  // the inner list is the outer list: nothing to do
+    save_inner_reference();
+    return;
+  }
   flag_fast_particles();
-  pairs_.reselect(store_, pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(),
-                  config_.particle_block);
+  // with pruning on before and after, only the rows of the grains that drifted (and their
+  // partners') are selected again; a switch selects every row
+  const bool incremental = pruning_active_ && was_active;
+  if (incremental)
+    renew_inner_references(nullptr);
+  else
+    save_inner_reference();
+  pairs_.reselect(inner_selection(incremental));
   ++prunes_;
+}
+
+void Simulation::renew_inner_references(const std::uint8_t* moved) {
+  const ParticleStore& s = store_;
+  const std::size_t n = s.size();
+  const double limit = config_.inner_renewal * config_.inner_skin;
+  renewed_.resize(n);
+  for_blocks(n, config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p) {
+      const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
+                   dz = s.z[p] - inner_ref_z_[p];
+      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
+      const bool renew = (moved != nullptr && moved[p] != 0) ||
+                         keep_all_[p] != keep_all_before_[p] ||
+                         (keep_all_[p] == 0 && d2 > limit * limit);
+      renewed_[p] = renew;
+      if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
+    }
+  });
+}
+
+InnerSelection Simulation::inner_selection(bool incremental) const {
+  return {{inner_ref_x_.data(), inner_ref_y_.data(), inner_ref_z_.data(), store_.radius.data()},
+          store_.size(),
+          pruning_active_ ? config_.inner_skin : config_.skin,
+          keep_all_.data(),
+          incremental ? renewed_.data() : nullptr,
+          config_.particle_block,
+          &grid_,
+          listed_centres(),
+          config_.skin};
 }
 
 void Simulation::rebuild(Ordering ordering, const Histories* given) {
@@ -849,11 +891,10 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
     for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
     body_contacts_.build(grid_, s, max_sand_radius_, 0.0, bodies_, config_.body_skin, body_history);
     flag_fast_particles();
-    pairs_.build(grid_, s, config_.skin, pruning_active_ ? config_.inner_skin : config_.skin,
-                 keep_all_.data(), pair_history_, config_.particle_block);
-    prefault(pair_history_, pairs_.size() + pairs_.size() / 8);  // the next full rebuild's
     save_inner_reference();
     snapshot_positions(ref_x_, ref_y_, ref_z_);  // every grain listed where it is
+    pairs_.build(grid_, s, config_.skin, inner_selection(false), pair_history_);
+    prefault(pair_history_, pairs_.size() + pairs_.size() / 8);  // the next full rebuild's
     searched_since_full_ = 0;
     wall_contacts_.build(listed_centres(), n, planes_, config_.skin, wall_history,
                          config_.particle_block);
@@ -892,9 +933,13 @@ bool Simulation::rebuild_partially() {
   grid_.bin(at.x, at.y, at.z, n);
   list_bodies();  // before the fast flags: they include the bodies' candidates
   flag_fast_particles();
-  pairs_.refresh(grid_, at, moved_.data(), config_.skin, s,
-                 pruning_active_ ? config_.inner_skin : config_.skin, keep_all_.data(), block);
-  save_inner_reference();
+  // the inner rows: with pruning on, only those of the moved grains, of the others that
+  // drifted, and of their partners (as in prune)
+  if (pruning_active_)
+    renew_inner_references(moved_.data());
+  else
+    save_inner_reference();
+  pairs_.refresh(grid_, at, moved_.data(), config_.skin, inner_selection(pruning_active_));
   wall_contacts_.refresh(at, n, moved_.data(), planes_, config_.skin, block);
   ++partial_rebuilds_;
   return true;

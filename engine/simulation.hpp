@@ -173,6 +173,11 @@ class Simulation {
   void validate_restored_state(const SimulationState& st) const;
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
+  // The grains whose inner rows are selected again (renewed_), their reference centres moved to
+  // where they are: those relisted in the outer list (moved, may be null), those whose keep_all
+  // flag changed, and the others that drifted more than inner_renewal x inner_skin from theirs.
+  void renew_inner_references(const std::uint8_t* moved);
+  InnerSelection inner_selection(bool incremental) const;
   void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
                           AlignedVector<double>& z) const;
   void rebuild_body_lists();  // the large bodies' candidate lists only (counted)
@@ -233,8 +238,9 @@ class Simulation {
   // inner_skin / 2) and those in a large body's candidate list. Pairs of two others are pruned
   // and only those others are watched for the inner skin: exact, and pruning stays useful while
   // a few grains fly.
-  AlignedVector<std::uint8_t> keep_all_;
-  void flag_fast_particles();
+  AlignedVector<std::uint8_t> keep_all_, keep_all_before_;  // now; at the last selection
+  AlignedVector<std::uint8_t> renewed_;
+  void flag_fast_particles();  // keep_all_ anew (the old flags into keep_all_before_)
   std::uint64_t steps_since_selection_ = 0;
   // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs
   std::vector<std::uint32_t> new_of_old_, old_of_new_;

@@ -43,6 +43,13 @@ struct SimulationConfig {
   // bench --partial-share`); not in checkpoints.
   double partial_drift = 0.25;
   double partial_share = 0.1;
+  // Inner-list re-selections (the inner skin used up, or a partial rebuild): only the grains
+  // that drifted more than inner_renewal x inner_skin from where they were last selected (and
+  // those relisted, or whose keep-all flag changed) are selected again, with the rows that
+  // list them; the other rows are taken over as they are. Physics unchanged (every contact is
+  // in the inner list either way). 0.1 over 0.25: the renewal at a partial rebuild then also
+  // spares most re-selections for the inner skin (measured: docs/PERFORMANCE.md).
+  double inner_renewal = 0.1;
   int materials = 1;
   // Particles per task, for every per-particle pass and the pair kernel (a block's task owns
   // its particles' force sums: the summation order, and so the results to round-off, depend on

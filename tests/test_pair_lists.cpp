@@ -1,0 +1,153 @@
+// The inner pair list's incremental re-selection against the selection of every row: after a
+// few grains' reference centres (or keep-all flags) are renewed, or a few grains are relisted
+// in the outer list, selecting again only the rows they touch and taking the others over gives
+// the same list as selecting every row at the same references: pair for pair, spring for
+// spring, route for route.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "engine/sand_pairs.hpp"
+
+namespace dem {
+namespace {
+
+constexpr double kSkin = 0.01, kInnerSkin = 0.002, kRmin = 0.01, kRmax = 0.02;
+constexpr std::size_t kBlock = 64;
+
+struct Grains {
+  ParticleStore s;                   // the positions are the listed centres (the outer list's)
+  AlignedVector<double> rx, ry, rz;  // the inner references
+  AlignedVector<std::uint8_t> keep, renewed, moved;
+  CellGrid grid;
+
+  std::size_t size() const { return s.size(); }
+  InnerSelection selection(bool incremental) const {
+    return {{rx.data(), ry.data(), rz.data(), s.radius.data()},
+            size(),
+            kInnerSkin,
+            keep.data(),
+            incremental ? renewed.data() : nullptr,
+            kBlock,
+            &grid,
+            {s.x.data(), s.y.data(), s.z.data(), s.radius.data()},
+            kSkin};
+  }
+  ListedCentres listed() const { return {s.x.data(), s.y.data(), s.z.data(), s.radius.data()}; }
+};
+
+// Grains packed at random (touching or nearly: many pairs within the skin), listed where they
+// are, with their references there too.
+Grains random_grains(std::size_t n, std::mt19937_64& rng) {
+  Grains g;
+  const Box box{{0, 0, 0}, {0.6, 0.6, 0.3}};
+  std::uniform_real_distribution<double> ux(0, 0.6), uz(0, 0.3), ur(kRmin, kRmax);
+  for (std::size_t k = 0; k < n; ++k) {
+    g.s.x.push_back(ux(rng)), g.s.y.push_back(ux(rng)), g.s.z.push_back(uz(rng));
+    g.s.radius.push_back(ur(rng));
+  }
+  g.rx = g.s.x, g.ry = g.s.y, g.rz = g.s.z;
+  g.keep.assign(n, 0), g.renewed.assign(n, 0), g.moved.assign(n, 0);
+  g.grid.configure(box, 2 * kRmax + kSkin, 1e9);
+  g.grid.bin(g.s.x.data(), g.s.y.data(), g.s.z.data(), n);
+  return g;
+}
+
+void expect_same_lists(const SandPairs& a, const SandPairs& b, std::size_t n, int round) {
+  ASSERT_EQ(a.size(), b.size()) << "round " << round;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    ASSERT_EQ(a.i[k], b.i[k]) << "round " << round << " pair " << k;
+    ASSERT_EQ(a.j[k], b.j[k]) << "round " << round << " pair " << k;
+    EXPECT_EQ(a.shear_x[k], b.shear_x[k]) << "round " << round << " pair " << k;
+    EXPECT_EQ(a.shear_y[k], b.shear_y[k]) << "round " << round << " pair " << k;
+    EXPECT_EQ(a.shear_z[k], b.shear_z[k]) << "round " << round << " pair " << k;
+    EXPECT_EQ(a.route(k), b.route(k)) << "round " << round << " pair " << k;
+  }
+  for (std::size_t p = 0; p <= n; ++p) {
+    ASSERT_EQ(a.row_begin(p), b.row_begin(p)) << "round " << round << " row " << p;
+    ASSERT_EQ(a.slot_begin(p), b.slot_begin(p)) << "round " << round << " row " << p;
+  }
+}
+
+// Every pair a spring of its own, so that a spring carried to the wrong pair shows.
+void wind_springs(SandPairs& pairs, int round) {
+  for (std::size_t k = 0; k < pairs.size(); ++k)
+    pairs.shear_x[k] = 1.0 + double(k), pairs.shear_y[k] = -double(round),
+    pairs.shear_z[k] = 0.5 * double(k % 7);
+}
+
+TEST(InnerSelection, RenewedReferencesGiveTheListOfAFullSelection) {
+  std::mt19937_64 rng(17);
+  Grains g = random_grains(3000, rng);
+  const std::size_t n = g.size();
+  SandPairs pairs;
+  pairs.build(g.grid, g.s, kSkin, g.selection(false), {});
+  ASSERT_GT(pairs.size(), n);  // a bed's worth of neighbours
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  std::uniform_real_distribution<double> step(-kInnerSkin, kInnerSkin);
+  std::size_t taken_over = 0;
+  for (int round = 0; round < 8; ++round) {
+    wind_springs(pairs, round);
+    std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+    for (int c = 0; c < 80; ++c) {  // a reference moved (within the skin's reach) ...
+      const std::size_t p = pick(rng);
+      g.rx[p] = g.s.x[p] + step(rng), g.ry[p] = g.s.y[p] + step(rng), g.rz[p] = g.s.z[p];
+      g.renewed[p] = 1;
+    }
+    for (int c = 0; c < 10; ++c) {  // ... and a flag turned
+      const std::size_t p = pick(rng);
+      g.keep[p] = std::uint8_t(1 - g.keep[p]), g.renewed[p] = 1;
+    }
+    SandPairs every_row = pairs;
+    every_row.reselect(g.selection(false));
+    pairs.reselect(g.selection(true));
+    expect_same_lists(pairs, every_row, n, round);
+    taken_over += pairs.rows_taken_over();
+  }
+  EXPECT_GT(taken_over, 8 * n / 2);  // most rows were taken over, not selected again
+}
+
+TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
+  std::mt19937_64 rng(23);
+  Grains g = random_grains(3000, rng);
+  const std::size_t n = g.size();
+  SandPairs pairs;
+  pairs.build(g.grid, g.s, kSkin, g.selection(false), {});
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  std::uniform_real_distribution<double> step(-0.5 * kSkin, 0.5 * kSkin);
+  std::size_t taken_over = 0;
+  for (int round = 0; round < 8; ++round) {
+    wind_springs(pairs, round);
+    std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+    std::fill(g.moved.begin(), g.moved.end(), std::uint8_t(0));
+    for (int c = 0; c < 60; ++c) {  // relisted where they moved to, references with them
+      const std::size_t p = pick(rng);
+      g.s.x[p] += step(rng), g.s.y[p] += step(rng), g.s.z[p] += step(rng);
+      g.rx[p] = g.s.x[p], g.ry[p] = g.s.y[p], g.rz[p] = g.s.z[p];
+      g.moved[p] = g.renewed[p] = 1;
+    }
+    for (int c = 0; c < 20; ++c) {  // others' references renewed without a relisting
+      const std::size_t p = pick(rng);
+      g.rx[p] = g.s.x[p] + 0.2 * step(rng), g.renewed[p] = 1;
+    }
+    g.grid.bin(g.s.x.data(), g.s.y.data(), g.s.z.data(), n);
+    SandPairs every_row = pairs;
+    every_row.refresh(g.grid, g.listed(), g.moved.data(), kSkin, g.selection(false));
+    pairs.refresh(g.grid, g.listed(), g.moved.data(), kSkin, g.selection(true));
+    expect_same_lists(pairs, every_row, n, round);
+    taken_over += pairs.rows_taken_over();
+    // and the outer list is the one a search of every grain at the listed centres finds
+    SandPairs searched;
+    searched.build(g.grid, g.s, kSkin, g.selection(false), {});
+    ASSERT_EQ(pairs.candidate_count(), searched.candidate_count()) << "round " << round;
+    ASSERT_EQ(pairs.size(), searched.size()) << "round " << round;
+    for (std::size_t k = 0; k < pairs.size(); ++k)
+      ASSERT_TRUE(pairs.i[k] == searched.i[k] && pairs.j[k] == searched.j[k]) << round << " " << k;
+  }
+  EXPECT_GT(taken_over, 8 * n / 2);
+}
+
+}  // namespace
+}  // namespace dem
