@@ -380,14 +380,18 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
   for (auto* a : {&spare_x_, &spare_y_, &spare_z_}) prefault(*a, np + np / 8);
   spare_i_.resize(np), spare_j_.resize(np), route_.resize(np);
   spare_x_.resize(np), spare_y_.resize(np), spare_z_.resize(np);
+  const bool same_blocks = block_ == block;  // the old crossing pairs are this block's too
   block_ = block;
   if (block_cross_.size() < nb) block_cross_.resize(nb);
+  if (block_cross_before_.size() < nb) block_cross_before_.resize(nb);
   // Each new row written with its springs: the old row is sorted by j too, so one walk along
   // it finds every pair that stays (a pair that leaves is open: its spring is zero).
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& cross = block_cross_[b];
+    auto& cross_before = block_cross_before_[b];
+    cross_before.swap(cross);
     cross.clear();
-    std::size_t from = 0;                                   // in the block's scratch
+    std::size_t from = 0, seen = 0;  // in the block's scratch; in cross_before
     auto take_over = [&](std::size_t pa, std::size_t pb) {  // kept rows [pa, pb), as they are
       const auto o0 = std::ptrdiff_t(row_[pa]), o1 = std::ptrdiff_t(row_[pb]);
       const auto k0 = std::ptrdiff_t(new_row[pa]);
@@ -397,8 +401,14 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
       std::copy(shear_y.begin() + o0, shear_y.begin() + o1, spare_y_.begin() + k0);
       std::copy(shear_z.begin() + o0, shear_z.begin() + o1, spare_z_.begin() + k0);
       std::fill(route_.begin() + k0, route_.begin() + k0 + (o1 - o0), kLocal);
-      for (std::size_t k = std::size_t(k0); k < std::size_t(k0 + o1 - o0); ++k)
-        if (spare_j_[k] >= p1) cross.push_back(std::uint32_t(k));
+      if (same_blocks) {  // their crossing pairs, moved along with them
+        while (seen < cross_before.size() && cross_before[seen] < o0) ++seen;
+        for (; seen < cross_before.size() && cross_before[seen] < o1; ++seen)
+          cross.push_back(std::uint32_t(cross_before[seen] - o0 + k0));
+      } else {
+        for (std::size_t k = std::size_t(k0); k < std::size_t(k0 + o1 - o0); ++k)
+          if (spare_j_[k] >= p1) cross.push_back(std::uint32_t(k));
+      }
     };
     std::size_t run = p0;  // the first row of the current run of kept rows
     for (std::size_t p = p0; p < p1; ++p) {

@@ -138,6 +138,7 @@ class SandPairs {
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
+  std::vector<std::vector<std::uint32_t>> block_cross_before_;  // ... before a re-selection
   std::vector<std::size_t> offset_;
   // partial rebuild scratch: the pairs found per block, as (row, column); their CSR by row; the
   // new outer list before it replaces the old
