@@ -226,21 +226,18 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   for (std::size_t b = 0; b < nb; ++b)
     for (const auto& [row, col] : block_found_[b]) added_j_[fill_[row]++] = col;
   // 3. The rows that change: a moved particle's, one that found a pair, one that lists a moved
-  // partner (rare: one flat pass over the list's partners, the row looked up on a hit). Their
-  // new rows (the pairs kept, of no moved partner, merged with those found) are made in the
-  // block's scratch; the others are taken over as they are.
+  // partner. Their new rows (the pairs kept, of no moved partner, merged with those found) are
+  // made in the block's scratch; the others are taken over as they are. The rows to select
+  // again: a renewed particle's, and one that lists a renewed partner (the moved ones are among
+  // them: their rows change), or every row.
+  const bool marked = flag_partners(sel, moved);
   row_changed_.resize(n);
   fresh_row_.assign(n + 1, 0);
   if (block_outer_.size() < nb) block_outer_.resize(nb);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     for (std::size_t p = p0; p < p1; ++p)
-      row_changed_[p] = moved[p] != 0 || added_row_[p + 1] > added_row_[p];
-    for (std::size_t k = outer_row_[p0]; k < outer_row_[p1]; ++k) {
-      if (moved[outer_j_[k]] == 0) continue;
-      const auto row = std::upper_bound(outer_row_.begin() + std::ptrdiff_t(p0),
-                                        outer_row_.begin() + std::ptrdiff_t(p1 + 1), k);
-      row_changed_[std::size_t(row - outer_row_.begin()) - 1] = 1;
-    }
+      row_changed_[p] = moved[p] != 0 || added_row_[p + 1] > added_row_[p] ||
+                        (partner_flags_[p] & kMovedPartner) != 0;
     auto& scratch = block_outer_[b];
     scratch.clear();
     for (std::size_t p = p0; p < p1; ++p) {
@@ -291,52 +288,49 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   });
   outer_row_.swap(fresh_row_);
   outer_j_.swap(fresh_j_);
-  reselect_from(sel, row_changed_.data());
+  reselect_from(sel, row_changed_.data(), marked);
 }
 
 void SandPairs::reselect(const InnerSelection& sel) {
-  reselect_from(sel, nullptr);
+  reselect_from(sel, nullptr, flag_partners(sel, nullptr));
 }
 
-bool SandPairs::mark_rows(const InnerSelection& sel) {
-  if (sel.renewed == nullptr || sel.grid == nullptr || row_.size() != sel.n + 1) return false;
+bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* moved) {
   const std::size_t n = sel.n;
-  renewed_list_.clear();
-  for (std::size_t q = 0; q < n; ++q)
-    if (sel.renewed[q] != 0) renewed_list_.push_back(std::uint32_t(q));
-  // many renewed (a creeping bed): testing every row is as cheap as finding the ones to test
-  if (renewed_list_.size() > n / 16) return false;
-  row_marked_.assign(sel.renewed, sel.renewed + n);
-  const CellGrid& grid = *sel.grid;
-  const auto& order = grid.order();
-  // The rows p < q that list q: in q's cells, within the outer reach at the listed centres (a
-  // hair wider than the search's, so that no rounding leaves one out: a row marked in excess is
-  // only tested again).
-  const ListedCentres& c = sel.listed;
-  const double skin = sel.outer_skin * (1.0 + 1e-9);
-  for (const std::uint32_t q : renewed_list_) {
-    const double xq = c.x[q], yq = c.y[q], zq = c.z[q], rq = c.radius[q] + skin;
-    grid.for_each_neighbour_cell(grid.coords(xq, yq, zq), [&](std::uint32_t r) {
-      for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
-        const std::uint32_t p = order[m];
-        const double dx = c.x[p] - xq, dy = c.y[p] - yq, dz = c.z[p] - zq, reach = rq + c.radius[p];
-        row_marked_[p] |= (p < q) & (dx * dx + dy * dy + dz * dz < reach * reach);
-      }
-    });
-  }
-  return true;
+  const std::uint8_t* renewed = sel.renewed;
+  // many renewed (a creeping bed): selecting every row costs no more than finding the rows
+  bool marked = renewed != nullptr && row_.size() == n + 1 &&
+                std::size_t(std::count(renewed, renewed + n, std::uint8_t(1))) <= n / 16;
+  if (!marked) renewed = nullptr;
+  partner_flags_.resize(n);
+  // every pair's partner looked up, the row found only on a hit (hits are rare)
+  for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t p = p0; p < p1; ++p)
+      partner_flags_[p] = renewed != nullptr && renewed[p] != 0 ? kRenewedPartner : 0;
+    if (moved == nullptr && renewed == nullptr) return;
+    for (std::size_t k = outer_row_[p0]; k < outer_row_[p1]; ++k) {
+      const std::uint32_t q = outer_j_[k];
+      const std::uint8_t f =
+          std::uint8_t((moved != nullptr && moved[q] != 0 ? kMovedPartner : 0) |
+                       (renewed != nullptr && renewed[q] != 0 ? kRenewedPartner : 0));
+      if (f == 0) continue;
+      const auto row = std::upper_bound(outer_row_.begin() + std::ptrdiff_t(p0),
+                                        outer_row_.begin() + std::ptrdiff_t(p1 + 1), k);
+      partner_flags_[std::size_t(row - outer_row_.begin()) - 1] |= f;
+    }
+  });
+  return marked;
 }
 
 // The inner rows into each block's scratch (block_j_), row lengths into lengths[p + 1]: the
 // outer pairs with d < ri + rj + inner_skin at the reference centres, and every outer pair of a
 // particle in keep_all. A row that would be selected as it is (row_kept_[p]: an unchanged
 // outer row, neither p nor a partner renewed) is not tested and not written to the scratch.
-void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* changed,
+void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,
                             std::vector<std::uint32_t>& lengths) {
   const std::size_t n = sel.n, nb = block_count(n, sel.block);
   const ListedCentres& s = sel.at;
   const std::uint8_t* keep_all = sel.keep_all;
-  const bool marked = mark_rows(sel);
   lengths.assign(n + 1, 0);
   row_kept_.resize(n);
   if (block_j_.size() < nb) block_j_.resize(nb);
@@ -344,7 +338,8 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
     auto& lj = block_j_[b];
     lj.clear();
     for (std::size_t p = p0; p < p1; ++p) {
-      row_kept_[p] = marked && row_marked_[p] == 0 && (changed == nullptr || changed[p] == 0);
+      row_kept_[p] = marked && (partner_flags_[p] & kRenewedPartner) == 0 &&
+                     (changed == nullptr || changed[p] == 0);
       if (row_kept_[p] != 0) {
         lengths[p + 1] = row_[p + 1] - row_[p];
         continue;
@@ -369,10 +364,10 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
   });
 }
 
-void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* changed) {
+void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* changed, bool marked) {
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   std::vector<std::uint32_t>& new_row = inner_row_;
-  select_rows(sel, changed, new_row);
+  select_rows(sel, changed, marked, new_row);
   std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
   const std::size_t np = new_row[n];
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
@@ -441,7 +436,7 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   InnerSelection every_row = sel;
   every_row.renewed = nullptr;  // (row_ is being made: there is no current row to keep)
-  select_rows(every_row, nullptr, row_);
+  select_rows(every_row, nullptr, false, row_);
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   resize(offset_[nb]);

@@ -37,9 +37,7 @@ struct CarriedShear {  // a contact's history across a rebuild, in the NEW indic
 // outer pair of a particle flagged in keep_all (may be null). renewed (may be null: all of
 // them): the particles whose reference centre or flag changed since the last selection; a row
 // with none of them among its particle and partners, and an unchanged outer row, would be
-// selected as it was, so it is taken over as it is (no distance tests). The rows with a renewed
-// partner are found in `grid`, binned at the listed centres `listed` the outer list was
-// searched at (a partner is in a neighbour cell).
+// selected as it was, so it is taken over as it is (no distance tests).
 struct InnerSelection {
   ListedCentres at;
   std::size_t n;  // particles
@@ -47,9 +45,6 @@ struct InnerSelection {
   const std::uint8_t* keep_all;
   const std::uint8_t* renewed;
   std::size_t block;  // the kernel's particle block (the routes are made for it)
-  const CellGrid* grid;
-  ListedCentres listed;
-  double outer_skin;  // the outer list's
 };
 
 class SandPairs {
@@ -116,21 +111,23 @@ class SandPairs {
  private:
   void resize(std::size_t n);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
-  // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew
-  void select_rows(const InnerSelection& sel, const std::uint8_t* changed,
+  // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew;
+  // marked: partner_flags_ tell the rows with a renewed partner (false: every row selected)
+  void select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,
                    std::vector<std::uint32_t>& lengths);
-  void reselect_from(const InnerSelection& sel, const std::uint8_t* changed);
+  void reselect_from(const InnerSelection& sel, const std::uint8_t* changed, bool marked);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
   std::vector<std::uint32_t> row_, slot_, fill_;  // CSR of the rows, of the slots; fill cursors
   std::vector<std::uint8_t> row_kept_;     // select_rows: the row is the current one, as it is
   std::vector<std::uint8_t> row_changed_;  // refresh: the outer row was made anew
-  // the rows to select again when sel.renewed is given (mark_rows): a renewed particle's, and
-  // the rows that list one as a partner; false: every row is selected again
-  bool mark_rows(const InnerSelection& sel);
-  std::vector<std::uint8_t> row_marked_;
-  std::vector<std::uint32_t> renewed_list_;
+  // partner_flags_[p]: p's outer row lists a moved partner (moved may be null), a renewed one
+  // (or p is renewed); returns false where every row is to be selected again (no sel.renewed,
+  // or too many) and the renewed flags are not set
+  bool flag_partners(const InnerSelection& sel, const std::uint8_t* moved);
+  static constexpr std::uint8_t kMovedPartner = 1, kRenewedPartner = 2;
+  std::vector<std::uint8_t> partner_flags_;
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list

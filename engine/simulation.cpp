@@ -825,10 +825,7 @@ InnerSelection Simulation::inner_selection(bool incremental) const {
           pruning_active_ ? config_.inner_skin : config_.skin,
           keep_all_.data(),
           incremental ? renewed_.data() : nullptr,
-          config_.particle_block,
-          &grid_,
-          listed_centres(),
-          config_.skin};
+          config_.particle_block};
 }
 
 void Simulation::rebuild(Ordering ordering, const Histories* given) {

@@ -30,10 +30,7 @@ struct Grains {
             kInnerSkin,
             keep.data(),
             incremental ? renewed.data() : nullptr,
-            kBlock,
-            &grid,
-            {s.x.data(), s.y.data(), s.z.data(), s.radius.data()},
-            kSkin};
+            kBlock};
   }
   ListedCentres listed() const { return {s.x.data(), s.y.data(), s.z.data(), s.radius.data()}; }
 };
