@@ -302,22 +302,40 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
   bool marked = renewed != nullptr && row_.size() == n + 1 &&
                 std::size_t(std::count(renewed, renewed + n, std::uint8_t(1))) <= n / 16;
   if (!marked) renewed = nullptr;
+  if (moved == nullptr && renewed == nullptr) {
+    partner_flags_.assign(n, 0);
+    return marked;
+  }
+  // the flags each particle gives the rows that list it; then every pair's partner looked up,
+  // sixteen at a time, the row found only on a hit (hits are rare)
+  carried_flags_.resize(n + 16);
+  std::fill(carried_flags_.begin() + std::ptrdiff_t(n), carried_flags_.end(), std::uint8_t(0));
   partner_flags_.resize(n);
-  // every pair's partner looked up, the row found only on a hit (hits are rare)
   for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p)
-      partner_flags_[p] = renewed != nullptr && renewed[p] != 0 ? kRenewedPartner : 0;
-    if (moved == nullptr && renewed == nullptr) return;
-    for (std::size_t k = outer_row_[p0]; k < outer_row_[p1]; ++k) {
-      const std::uint32_t q = outer_j_[k];
-      const std::uint8_t f =
-          std::uint8_t((moved != nullptr && moved[q] != 0 ? kMovedPartner : 0) |
-                       (renewed != nullptr && renewed[q] != 0 ? kRenewedPartner : 0));
-      if (f == 0) continue;
+    for (std::size_t p = p0; p < p1; ++p) {
+      const bool m = moved != nullptr && moved[p] != 0, r = renewed != nullptr && renewed[p] != 0;
+      carried_flags_[p] = std::uint8_t((m ? kMovedPartner : 0) | (r ? kRenewedPartner : 0));
+      partner_flags_[p] = r ? kRenewedPartner : 0;
+    }
+  });
+  const std::uint8_t* carried = carried_flags_.data();
+  for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    const std::size_t k0 = outer_row_[p0], k1 = outer_row_[p1];
+    auto mark = [&](std::size_t k, std::uint8_t f) {
       const auto row = std::upper_bound(outer_row_.begin() + std::ptrdiff_t(p0),
                                         outer_row_.begin() + std::ptrdiff_t(p1 + 1), k);
       partner_flags_[std::size_t(row - outer_row_.begin()) - 1] |= f;
+    };
+    std::size_t k = k0;
+    for (; k + 16 <= k1; k += 16) {
+      std::uint8_t any = 0;
+      for (std::size_t l = 0; l < 16; ++l) any |= carried[outer_j_[k + l]];
+      if (any == 0) continue;
+      for (std::size_t l = 0; l < 16; ++l)
+        if (carried[outer_j_[k + l]] != 0) mark(k + l, carried[outer_j_[k + l]]);
     }
+    for (; k < k1; ++k)
+      if (carried[outer_j_[k]] != 0) mark(k, carried[outer_j_[k]]);
   });
   return marked;
 }

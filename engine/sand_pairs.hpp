@@ -127,7 +127,7 @@ class SandPairs {
   // or too many) and the renewed flags are not set
   bool flag_partners(const InnerSelection& sel, const std::uint8_t* moved);
   static constexpr std::uint8_t kMovedPartner = 1, kRenewedPartner = 2;
-  std::vector<std::uint8_t> partner_flags_;
+  std::vector<std::uint8_t> partner_flags_, carried_flags_;
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
