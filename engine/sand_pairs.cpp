@@ -452,9 +452,7 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
 
 void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear>& history) {
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
-  InnerSelection every_row = sel;
-  every_row.renewed = nullptr;  // (row_ is being made: there is no current row to keep)
-  select_rows(every_row, nullptr, false, row_);
+  select_rows(sel, nullptr, false, row_);  // every row (row_ is being made: none to keep)
   offset_.assign(nb + 1, 0);
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   resize(offset_[nb]);
