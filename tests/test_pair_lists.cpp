@@ -68,6 +68,13 @@ void expect_same_lists(const SandPairs& a, const SandPairs& b, std::size_t n, in
   }
 }
 
+// The lists of grains just listed, every row selected.
+SandPairs built_lists(const Grains& g) {
+  SandPairs pairs;
+  pairs.build(g.grid, g.s, kSkin, g.selection(false), {});
+  return pairs;
+}
+
 // Every pair a spring of its own, so that a spring carried to the wrong pair shows.
 void wind_springs(SandPairs& pairs, int round) {
   for (std::size_t k = 0; k < pairs.size(); ++k)
@@ -79,8 +86,7 @@ TEST(InnerSelection, RenewedReferencesGiveTheListOfAFullSelection) {
   std::mt19937_64 rng(17);
   Grains g = random_grains(3000, rng);
   const std::size_t n = g.size();
-  SandPairs pairs;
-  pairs.build(g.grid, g.s, kSkin, g.selection(false), {});
+  SandPairs pairs = built_lists(g);
   ASSERT_GT(pairs.size(), n);  // a bed's worth of neighbours
   std::uniform_int_distribution<std::size_t> pick(0, n - 1);
   std::uniform_real_distribution<double> step(-kInnerSkin, kInnerSkin);
@@ -110,8 +116,7 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
   std::mt19937_64 rng(23);
   Grains g = random_grains(3000, rng);
   const std::size_t n = g.size();
-  SandPairs pairs;
-  pairs.build(g.grid, g.s, kSkin, g.selection(false), {});
+  SandPairs pairs = built_lists(g);
   std::uniform_int_distribution<std::size_t> pick(0, n - 1);
   std::uniform_real_distribution<double> step(-0.5 * kSkin, 0.5 * kSkin);
   std::size_t taken_over = 0;
@@ -136,8 +141,7 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
     expect_same_lists(pairs, every_row, n, round);
     taken_over += pairs.rows_taken_over();
     // and the outer list is the one a search of every grain at the listed centres finds
-    SandPairs searched;
-    searched.build(g.grid, g.s, kSkin, g.selection(false), {});
+    const SandPairs searched = built_lists(g);
     ASSERT_EQ(pairs.candidate_count(), searched.candidate_count()) << "round " << round;
     ASSERT_EQ(pairs.size(), searched.size()) << "round " << round;
     for (std::size_t k = 0; k < pairs.size(); ++k)
