@@ -37,6 +37,10 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "while those searched since the last full rebuild are at most this share of the "
                  "grains; 0: every rebuild full")
       ->check(CLI::Range(0.0, 1.0));
+  cmd.add_option("--inner-renewal", o.inner_renewal,
+                 "at an inner-list re-selection, the grains that drifted more than this share of "
+                 "the inner skin get new references (and their rows are selected again)")
+      ->check(CLI::Range(0.0, 0.5));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_option("--rock-radius", o.rock_radius, "rock radius, m (mass scales as the peers' rock)")
@@ -94,6 +98,7 @@ int run_bench(const BenchOptions& o) {
   }
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
+  sim->set_inner_renewal(o.inner_renewal);
   if (o.ordering == "shuffled")
     sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
   if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
@@ -118,7 +123,7 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
-        "\"partial_share\": %g, "
+        "\"partial_share\": %g, \"inner_renewal\": %g, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
@@ -129,12 +134,12 @@ int run_bench(const BenchOptions& o) {
         "%.4f, "
         "\"bodies\": %.4f, \"gather\": %.4f}, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
-        (unsigned long long)relisted, o.partial_share, (unsigned long long)body_rebuilds,
-        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
-        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), p.integrate,
-        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather,
-        (unsigned long long)digest);
+        (unsigned long long)relisted, o.partial_share, o.inner_renewal,
+        (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
+        sim->candidate_count(), o.threads, o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
+        sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(), rss_mb,
+        simd_width(), p.integrate, p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls,
+        p.bodies, p.gather, (unsigned long long)digest);
     return 0;
   }
   std::printf(

@@ -7,9 +7,26 @@
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
 #include "errors.hpp"
+#include "kernels/transpose.hpp"  // simd::add_record
 #include "parallel.hpp"
 
 namespace dem {
+
+namespace {
+// Rows [p0, p1) in order: each maximal run [pa, pb) of rows taken over as they are (kept(p)),
+// possibly empty, to take_over(pa, pb), and each other row p to make(p).
+template <class Kept, class TakeOver, class Make>
+void over_runs(std::size_t p0, std::size_t p1, Kept&& kept, TakeOver&& take_over, Make&& make) {
+  std::size_t run = p0;  // the first row of the current run
+  for (std::size_t p = p0; p < p1; ++p) {
+    if (kept(p)) continue;
+    take_over(run, p);
+    make(p);
+    run = p + 1;
+  }
+  take_over(run, p1);
+}
+}  // namespace
 
 void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
                               std::vector<CarriedShear>& carried) const {
@@ -270,21 +287,18 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   fresh_j_.resize(fresh_row_[n]);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     const std::uint32_t* from = block_outer_[b].data();
-    std::size_t run = p0;  // the first row of the current run of unchanged rows
-    auto take_over = [&](std::size_t pa, std::size_t pb) {
-      std::copy(outer_j_.begin() + std::ptrdiff_t(outer_row_[pa]),
-                outer_j_.begin() + std::ptrdiff_t(outer_row_[pb]),
-                fresh_j_.begin() + std::ptrdiff_t(fresh_row_[pa]));
-    };
-    for (std::size_t p = p0; p < p1; ++p) {
-      if (row_changed_[p] == 0) continue;
-      take_over(run, p);
-      run = p + 1;
-      const std::size_t len = fresh_row_[p + 1] - fresh_row_[p];
-      std::copy(from, from + len, fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p]));
-      from += len;
-    }
-    take_over(run, p1);
+    over_runs(
+        p0, p1, [&](std::size_t p) { return row_changed_[p] == 0; },
+        [&](std::size_t pa, std::size_t pb) {
+          std::copy(outer_j_.begin() + std::ptrdiff_t(outer_row_[pa]),
+                    outer_j_.begin() + std::ptrdiff_t(outer_row_[pb]),
+                    fresh_j_.begin() + std::ptrdiff_t(fresh_row_[pa]));
+        },
+        [&](std::size_t p) {
+          const std::size_t len = fresh_row_[p + 1] - fresh_row_[p];
+          std::copy(from, from + len, fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p]));
+          from += len;
+        });
   });
   outer_row_.swap(fresh_row_);
   outer_j_.swap(fresh_j_);
@@ -308,8 +322,7 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
   }
   // the flags each particle gives the rows that list it; then every pair's partner looked up,
   // sixteen at a time, the row found only on a hit (hits are rare)
-  carried_flags_.resize(n + 16);
-  std::fill(carried_flags_.begin() + std::ptrdiff_t(n), carried_flags_.end(), std::uint8_t(0));
+  carried_flags_.resize(n);
   partner_flags_.resize(n);
   for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
     for (std::size_t p = p0; p < p1; ++p) {
@@ -423,11 +436,7 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
           if (spare_j_[k] >= p1) cross.push_back(std::uint32_t(k));
       }
     };
-    std::size_t run = p0;  // the first row of the current run of kept rows
-    for (std::size_t p = p0; p < p1; ++p) {
-      if (row_kept_[p] != 0) continue;
-      take_over(run, p);
-      run = p + 1;
+    auto make = [&](std::size_t p) {
       std::size_t old = row_[p];
       const std::size_t old_end = row_[p + 1];
       for (std::size_t k = new_row[p]; k < new_row[p + 1]; ++k) {
@@ -441,8 +450,9 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
         route_[k] = kLocal;
         if (q >= p1) cross.push_back(std::uint32_t(k));
       }
-    }
-    take_over(run, p1);
+    };
+    over_runs(
+        p0, p1, [&](std::size_t p) { return row_kept_[p] != 0; }, take_over, make);
   });
   i.swap(spare_i_), j.swap(spare_j_);
   shear_x.swap(spare_x_), shear_y.swap(spare_y_), shear_z.swap(spare_z_);
@@ -522,8 +532,7 @@ void SandPairs::fold_slots(std::size_t p0, std::size_t p1) {
     double* sum = sums.data() + kOutStride * slot_owner_[q];
     const double* rec = out.data() + kOutStride * q;
 #if XSIMD_WITH_AVX512F
-    const __m512d old = _mm512_load_pd(sum), add = _mm512_load_pd(rec);
-    _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, add), 0x08, old, add));
+    simd::add_record(sum, _mm512_load_pd(rec));
 #else
     add_record(sum, rec);
 #endif

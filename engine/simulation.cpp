@@ -97,8 +97,7 @@ Simulation::Simulation(const SimulationConfig& config) : config_(config), table_
   if (config_.inner_skin == 0.0) config_.inner_skin = 0.05 * config_.skin;
   if (!(config_.inner_skin > 0.0 && config_.inner_skin <= config_.skin))
     throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/20)");
-  if (!(config_.inner_renewal >= 0.0 && config_.inner_renewal <= 0.5))
-    throw Error("simulation: inner_renewal must be in [0, 0.5] (a share of the inner skin)");
+  set_inner_renewal(config_.inner_renewal);
   if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
   if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
   if (config_.threads < 1) throw Error("simulation: threads must be at least 1");
@@ -964,6 +963,12 @@ std::size_t Simulation::flag_moved_grains() {
     block_moved_[b] = count, block_still2_[b] = still2;
   });
   return std::accumulate(block_moved_.begin(), block_moved_.end(), std::size_t(0));
+}
+
+void Simulation::set_inner_renewal(double share) {
+  if (!(share >= 0.0 && share <= 0.5))
+    throw Error("simulation: inner_renewal must be in [0, 0.5] (a share of the inner skin)");
+  config_.inner_renewal = share;
 }
 
 void Simulation::set_partial_share(double share) {

@@ -90,6 +90,7 @@ class Simulation {
   void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
   void set_sort_every(int n) { config_.sort_every = n; }  // see SimulationConfig::sort_every
   void set_partial_share(double share);                   // see SimulationConfig::partial_share
+  void set_inner_renewal(double share);                   // see SimulationConfig::inner_renewal
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;

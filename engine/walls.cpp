@@ -238,12 +238,10 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
       put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
     }
   };
-  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
-  if (const LawTerms used = terms_used(t.pairs[0]);
-      t.uniform && !used.deformability && !used.critical_damping)  // the peers' model
-    run.template operator()<kGivenStiffnessNoCriticalDamping>();
+  if (!t.uniform)
+    run.template operator()<LawTerms{}>();
   else
-    run.template operator()<kAll>();
+    with_law_terms(t.pairs[0], run);
 }
 
 void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,

@@ -87,6 +87,16 @@ struct LawTerms {
 inline LawTerms terms_used(const PairParams& p) {
   return {p.stiffness.estar != 0.0, p.normal_beta != 0.0 || p.shear_beta != 0.0};
 }
+// Calls f.template operator()<terms>() with the terms a uniform table of parameters p needs:
+// the peers' model (given stiffness, no critical damping) specialised, any other with all.
+template <class F>
+void with_law_terms(const PairParams& p, F&& f) {
+  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
+  if (const LawTerms used = terms_used(p); !used.deformability && !used.critical_damping)
+    f.template operator()<kGivenStiffnessNoCriticalDamping>();
+  else
+    f.template operator()<kAll>();
+}
 
 // The law's coefficients for a contact of rbar, length L (the deformability rule's) and contact
 // mass m_c, with only the terms `terms` evaluated.

@@ -113,14 +113,10 @@ inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uin
   __m512d for_i[8], for_j[8];
   records(force_i, ti, for_i);
   records(force_j, tj, for_j);
-  auto add_into = [](double* sum, __m512d r) {  // add_record in one register
-    const __m512d old = _mm512_load_pd(sum);
-    _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, r), 0x08, old, r));
-  };
   for (std::size_t l = 0; l < lanes; ++l) {
-    add_into(p.sums + kOutStride * ii[l], for_i[l]);
+    simd::add_record(p.sums + kOutStride * ii[l], for_i[l]);
     if (route[l] == kLocal)  // (a branch-free form, masked load from the slot, was slower)
-      add_into(p.sums + kOutStride * jj[l], for_j[l]);
+      simd::add_record(p.sums + kOutStride * jj[l], for_j[l]);
     else
       _mm512_store_pd(p.out + kOutStride * route[l], for_j[l]);
   }
@@ -231,16 +227,13 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   const auto broadcast = [&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
     return uniform;
   };
-  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
   if (!t.uniform)
-    run.template operator()<kAll>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
+    run.template operator()<LawTerms{}>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
       return gather_params(t, s.material, ii, jj);
     });
-  else if (const LawTerms used = terms_used(t.pairs[0]);
-           !used.deformability && !used.critical_damping)  // the peers' model
-    run.template operator()<kGivenStiffnessNoCriticalDamping>(broadcast);
   else
-    run.template operator()<kAll>(broadcast);
+    with_law_terms(t.pairs[0],
+                   [&]<LawTerms terms>() { run.template operator()<terms>(broadcast); });
 }
 
 }  // namespace

@@ -69,6 +69,11 @@ inline void store_transposed(const Batch& a, const Batch& b, const Batch& c, con
   _mm256_store_pd(chunk(5), _mm512_castpd512_pd256(k.c57));
   _mm256_store_pd(chunk(7), _mm512_extractf64x4_pd(k.c57, 1));
 }
+// views.hpp's add_record with the record in a register: sum += rec, but the largest g/2 (lane 3).
+inline void add_record(double* sum, __m512d rec) {
+  const __m512d old = _mm512_load_pd(sum);
+  _mm512_store_pd(sum, _mm512_mask_max_pd(_mm512_add_pd(old, rec), 0x08, old, rec));
+}
 // The lanes whose byte flag (flags[l], l < 8) is set, as a mask (the bytes widened in a register:
 // a loop over them branched).
 inline __mmask8 flagged_lanes(const std::uint8_t* flags) {
