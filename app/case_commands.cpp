@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "cases/lib/calibrate.hpp"
 #include "cases/lib/case_file.hpp"
 #include "cases/lib/prepare.hpp"
 #include "cases/lib/series.hpp"
@@ -156,6 +157,47 @@ int run_study_command(const StudyOptions& o) {
     std::fprintf(stderr,
                  "dem: stopped by signal %d; every finished impact is saved. Run the same command "
                  "again to continue.\n",
+                 stop.signal());
+    return 130;
+  }
+  return 0;
+}
+
+void add_calibrate_options(CLI::App& cmd, CalibrateOptions& o) {
+  cmd.add_option("calibration", o.file, "a calibration file (cases/calibration/*.toml)")
+      ->required();
+  cmd.add_option("--out", o.out, "output directory (default results/<calibration name>)");
+  cmd.add_option("--set", o.set,
+                 "override a key of the calibration file: --set search.budget=10 (TOML value)");
+  cmd.add_option("--cache", o.cache,
+                 "directory of prepared beds (default $DEM_CACHE or dem-cache)");
+  cmd.add_option("--threads", o.threads, "worker threads (default: the case's)")
+      ->check(CLI::PositiveNumber);
+  cmd.add_flag("--no-figures", o.no_figures, "skip the PNG figures");
+  cmd.add_flag("--quiet", o.quiet, "no progress lines");
+}
+
+int run_calibrate_command(const CalibrateOptions& o) {
+  const cases::CalibrationSpec spec = cases::load_calibration(o.file, o.set);  // checks first
+  cases::CalibrationOptions co;
+  co.out_dir = o.out, co.cache_dir = o.cache, co.threads = o.threads;
+  co.quiet = o.quiet, co.figures = !o.no_figures;
+  StopOnSignal stop;
+  co.stop = stop.flag();
+  try {
+    const cases::CalibrationResult r = cases::run_calibration(spec, co);
+    const cases::Evaluation& b = r.evaluations[r.best];
+    std::printf(
+        "calibration '%s': %zu evaluations, %.0f s wall; best (evaluation %d) objective "
+        "%.4f:\n",
+        spec.name.c_str(), r.evaluations.size(), r.wall_s, b.index, b.objective);
+    for (const auto& a : b.assignment) std::printf("  %s\n", a.c_str());
+    std::printf("report: %s\nbest reading as a case file: %s\n", r.report.c_str(),
+                r.best_case.c_str());
+  } catch (const cases::Interrupted&) {
+    std::fprintf(stderr,
+                 "dem: stopped by signal %d; every finished evaluation is saved. Run the same "
+                 "command again to continue.\n",
                  stop.signal());
     return 130;
   }

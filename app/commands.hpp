@@ -56,6 +56,15 @@ struct StudyOptions {
 };
 void add_study_options(CLI::App& cmd, StudyOptions& o);
 int run_study_command(const StudyOptions& o);
+struct CalibrateOptions {
+  std::string file, out, cache;
+  std::vector<std::string> set;
+  int threads = 0;
+  bool no_figures = false, quiet = false;
+};
+void add_calibrate_options(CLI::App& cmd, CalibrateOptions& o);
+int run_calibrate_command(const CalibrateOptions& o);
+
 std::string default_case_path();  // cases/paper/centre.toml next to the program
 
 }  // namespace dem::app

@@ -4,6 +4,7 @@
 //   dem prepare BED     prepare a bed and save it as a checkpoint
 //   dem run CASE        run the impact series of a case file
 //   dem study DIR       run a whole study (cases/paper) and write its report
+//   dem calibrate CAL   fit a case's parameters to target results
 //   dem bench ...       time steps of the large bed (the peers' model), per-phase breakdown
 #include <malloc.h>
 
@@ -37,6 +38,10 @@ int run(int argc, char** argv) {
   dem::app::StudyOptions study;
   auto* study_cmd = app.add_subcommand("study", "run a whole study and write its report");
   dem::app::add_study_options(*study_cmd, study);
+  dem::app::CalibrateOptions calibrate;
+  auto* calibrate_cmd = app.add_subcommand(
+      "calibrate", "fit a case's uncertain parameters to target results (NLopt)");
+  dem::app::add_calibrate_options(*calibrate_cmd, calibrate);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -46,6 +51,7 @@ int run(int argc, char** argv) {
   if (*prepare_cmd) return dem::app::run_prepare(prepare);
   if (*run_cmd) return dem::app::run_case_command(run);
   if (*study_cmd) return dem::app::run_study_command(study);
+  if (*calibrate_cmd) return dem::app::run_calibrate_command(calibrate);
   if (*demo_cmd) return dem::app::run_demo(demo);
   // No subcommand: the default case, the centre series at one height.
   dem::app::RunOptions def;

@@ -18,9 +18,16 @@ add_custom_target(dem_engine_fingerprint DEPENDS ${DEM_FINGERPRINT})
 
 add_library(dem_cases STATIC lib/bed.cpp lib/bench_bed.cpp lib/toml_reader.cpp lib/case_file.cpp
                              lib/prepare.cpp lib/impact.cpp lib/vtk_output.cpp lib/series.cpp
-                             lib/labiouse.cpp lib/study.cpp lib/plate.cpp)
+                             lib/labiouse.cpp lib/study.cpp lib/plate.cpp lib/calibrate.cpp)
 target_include_directories(dem_cases PUBLIC ${PROJECT_SOURCE_DIR}
                                      PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_compile_definitions(dem_cases PRIVATE DEM_VERSION_STRING="${PROJECT_VERSION}")
-target_link_libraries(dem_cases PUBLIC dem_engine tomlplusplus::tomlplusplus PRIVATE dem_warnings)
+# dem calibrate's optimisers: NLopt (Debian: libnlopt-dev, and libnlopt-cxx-dev for nlopt.hpp)
+find_package(NLopt CONFIG REQUIRED)
+if(TARGET NLopt::nlopt)
+  set(DEM_NLOPT NLopt::nlopt)
+else()
+  set(DEM_NLOPT NLopt::nlopt_cxx)
+endif()
+target_link_libraries(dem_cases PUBLIC dem_engine tomlplusplus::tomlplusplus PRIVATE ${DEM_NLOPT} dem_warnings)
 add_dependencies(dem_cases dem_engine_fingerprint)

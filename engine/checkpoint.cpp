@@ -137,9 +137,13 @@ void put_body(Writer& w, const LargeBody& b) {
   w.put<std::int32_t>(b.sand_contacts);
   w.put<std::uint64_t>(b.wall_shear.size());
   for (const Vec3d& s : b.wall_shear) put_vec3(w, s);
+  for (const Vec3d* v : {&b.sand_force, &b.wall_force, &b.body_force}) put_vec3(w, *v);  // v4
+  w.put(b.sand_normal_sum);
+  w.put<std::int32_t>(b.wall_contacts);
+  w.put<std::uint8_t>(b.facet_stiffness);
 }
 
-LargeBody get_body(Reader& r) {
+LargeBody get_body(Reader& r, std::uint32_t version) {
   LargeBody b;
   b.id = r.get<BodyId>();
   for (Vec3d* v : {&b.position, &b.velocity, &b.spin, &b.contact_force, &b.contact_torque, &b.force,
@@ -152,6 +156,14 @@ LargeBody get_body(Reader& r) {
   b.sand_contacts = r.get<std::int32_t>();
   b.wall_shear.resize(r.count(3 * sizeof(double)));
   for (Vec3d& s : b.wall_shear) s = get_vec3(r);
+  if (version >= 4) {
+    for (Vec3d* v : {&b.sand_force, &b.wall_force, &b.body_force}) *v = get_vec3(r);
+    b.sand_normal_sum = r.get<double>();
+    b.wall_contacts = r.get<std::int32_t>();
+    b.facet_stiffness = r.get<std::uint8_t>() != 0;
+  } else {  // older files kept only the resultant
+    b.sand_force = b.contact_force;
+  }
   return b;
 }
 
@@ -269,7 +281,7 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   for (Vec3d& f : st.wall_reaction) f = get_vec3(r);
   r.section("the large bodies");
   st.bodies.resize(r.count(8 * 24 + 5 * 8 + 4 + 1 + 4 + 8));
-  for (LargeBody& b : st.bodies) b = get_body(r);
+  for (LargeBody& b : st.bodies) b = get_body(r, version);
   st.body_pair_shear.resize(r.count(2 * sizeof(BodyId) + 3 * sizeof(double)));
   for (auto& [ids, s] : st.body_pair_shear)
     ids.first = r.get<BodyId>(), ids.second = r.get<BodyId>(), s = get_vec3(r);

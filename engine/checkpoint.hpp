@@ -14,7 +14,8 @@ namespace dem {
 
 // Written: version 3. Read: 1 (first), 2 (walls may be moving discs), 3 (the guard's
 // stop_outside_domain setting).
-inline constexpr std::uint32_t kCheckpointVersion = 3;
+inline constexpr std::uint32_t kCheckpointVersion =
+    4;  // 4: a body's sand, wall and body forces apart
 inline constexpr std::uint32_t kOldestCheckpointVersion = 1;
 
 struct Checkpoint {

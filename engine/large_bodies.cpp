@@ -47,7 +47,7 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   }
   std::sort(entries.begin(), entries.end());
   const std::size_t n = entries.size();
-  sand.resize(n), body.resize(n), touching.assign(n, 0);
+  sand.resize(n), body.resize(n), touching.assign(n, 0), normal_magnitude.assign(n, 0.0);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
                   &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
     a->assign(n, 0.0);
@@ -72,7 +72,8 @@ void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& 
     const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
     const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
     Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-    const PairOutput<double> out = sphere_sphere_contact(a, b, q, shear, dt);
+    const PairOutput<double> out = sphere_sphere_contact(
+        a, b, q, shear, dt, lb.facet_stiffness ? BallBallRule::a_on_facet : BallBallRule::ball);
     shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
     force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
     const double arm_sand = s.radius[p] - out.half_overlap, arm_body = lb.radius - out.half_overlap;
@@ -81,13 +82,19 @@ void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& 
     body_torque_x[e] = arm_body * out.moment.x, body_torque_y[e] = arm_body * out.moment.y;
     body_torque_z[e] = arm_body * out.moment.z;
     touching[e] = out.half_overlap > 0.0;
+    // |Fn|: the force on the grain along the centre line (the normal pushes it off the body)
+    const Vec3d branch = lb.position - Vec3d{s.x[p], s.y[p], s.z[p]};
+    normal_magnitude[e] =
+        touching[e] ? std::max(0.0, -dot(out.force, branch) / std::sqrt(norm2(branch))) : 0.0;
   }
 }
 
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {
   for (std::size_t e = 0; e < size(); ++e) {
     LargeBody& lb = bodies[body[e]];
-    lb.contact_force -= Vec3d{force_x[e], force_y[e], force_z[e]};
+    const Vec3d on_body = -Vec3d{force_x[e], force_y[e], force_z[e]};
+    lb.sand_force += on_body;
+    lb.sand_normal_sum += normal_magnitude[e];
     lb.contact_torque += Vec3d{body_torque_x[e], body_torque_y[e], body_torque_z[e]};
     lb.sand_contacts += touching[e];
   }

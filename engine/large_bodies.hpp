@@ -25,10 +25,16 @@ struct LargeBody {
   int material = 0;
   bool kinematic = false;               // velocity prescribed: contacts do not move it
   double local_damping = 0.0;           // alpha of the local damping (the rock: 0)
+  bool facet_stiffness = false;         // grains on it take the ball-wall rule (rbar = L = r)
   Vec3d contact_force, contact_torque;  // resultant of all contacts on it, last evaluation
   Vec3d force, torque;                  // total used by the integrator (gravity, damping)
   int sand_contacts = 0;                // sand grains touching it, last evaluation
-  std::vector<Vec3d> wall_shear;        // shear history against each plane
+  // The parts of contact_force, last evaluation: the sand's (the impact force of the spec), the
+  // walls' and the other bodies'; and the sum of the magnitudes of the sand's normal forces.
+  Vec3d sand_force, wall_force, body_force;
+  double sand_normal_sum = 0.0;
+  int wall_contacts = 0;          // walls touching it, last evaluation
+  std::vector<Vec3d> wall_shear;  // shear history against each plane
   // skin bookkeeping
   Vec3d listed_at;
   double sand_drift_at_listing = 0.0;
@@ -63,6 +69,7 @@ class BodyContacts {
   std::vector<double> torque_x, torque_y, torque_z;  // on the sand grain
   std::vector<double> body_torque_x, body_torque_y, body_torque_z;
   std::vector<char> touching;
+  std::vector<double> normal_magnitude;  // |Fn| of the contact, last evaluation
 };
 
 // Body-body shear history, keyed by the ids of the two bodies.

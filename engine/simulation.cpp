@@ -297,6 +297,7 @@ BodyId Simulation::add_large_sphere(const LargeSphereSpec& s) {
   b.position = s.position, b.velocity = s.velocity, b.spin = s.spin;
   b.radius = s.radius, b.mass = s.mass, b.inertia = 0.4 * s.mass * s.radius * s.radius;
   b.material = s.material, b.kinematic = s.kinematic, b.local_damping = s.local_damping;
+  b.facet_stiffness = s.facet_stiffness;
   b.wall_shear.assign(planes_.size(), Vec3d{});
   bodies_.push_back(b);
   lists_valid_ = false;
@@ -1022,7 +1023,9 @@ void Simulation::body_contacts(double dt) {
   const auto t0 = Clock::now();
   const ParamTable t = param_table();
   body_contacts_.compute(sphere_arrays(), bodies_, t, dt);
-  for (auto& b : bodies_) b.contact_force = {}, b.contact_torque = {}, b.sand_contacts = 0;
+  for (auto& b : bodies_)
+    b.contact_force = {}, b.contact_torque = {}, b.sand_contacts = 0, b.sand_force = {},
+    b.wall_force = {}, b.body_force = {}, b.sand_normal_sum = 0.0, b.wall_contacts = 0;
   body_contacts_.add_reactions(bodies_);
   body_wall_reaction_.assign(planes_.size(), Vec3d{});
   // body-wall
@@ -1035,7 +1038,8 @@ void Simulation::body_contacts(double dt) {
       const PairOutput<double> out =
           sphere_plane_contact(a, pl.point, pl.normal, params_of(table_(b.material, pl.material)),
                                b.wall_shear[w], dt, pl.velocity);
-      b.contact_force += out.force;
+      b.wall_force += out.force;
+      b.wall_contacts += out.half_overlap > 0.0;
       b.contact_torque += (b.radius - out.half_overlap) * out.moment;
       body_wall_reaction_[w] -= out.force;
     }
@@ -1054,10 +1058,12 @@ void Simulation::body_contacts(double dt) {
           SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},
           SphereState<double>{b.position, b.velocity, b.spin, b.radius, b.inv_mass()},
           params_of(table_(a.material, b.material)), shear, dt);
-      a.contact_force += out.force, b.contact_force -= out.force;
+      a.body_force += out.force, b.body_force -= out.force;
       a.contact_torque += (a.radius - out.half_overlap) * out.moment;
       b.contact_torque += (b.radius - out.half_overlap) * out.moment;
     }
+  // The resultant, summed in the same order for every body: sand, then walls, then bodies.
+  for (auto& b : bodies_) b.contact_force = b.sand_force + b.wall_force + b.body_force;
   times_.bodies += seconds_since(t0);
 }
 
@@ -1348,6 +1354,22 @@ double Simulation::sand_kinetic_energy() const {
     e += 0.5 *
          (norm2(s.velocity(i)) / s.inv_mass[i] + norm2(s.angular_velocity(i)) / s.inv_inertia[i]);
   return e;
+}
+
+double Simulation::unbalanced_force_ratio() const {
+  // |sum of the contact forces + m g| per grain, over m |g| per grain, both averaged: the
+  // grains' contact sums of the last force evaluation (sand, walls and bodies in them).
+  const ParticleStore& s = store_;
+  if (s.size() == 0 || pairs_.sums.size() < kOutStride * s.size()) return 0.0;
+  const Vec3d g = config_.gravity;
+  double unbalanced = 0.0, weight = 0.0;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double* rec = pairs_.sum_record(i);
+    const double m = 1.0 / s.inv_mass[i];
+    unbalanced += std::sqrt(norm2(Vec3d{rec[0], rec[1], rec[2]} + m * g));
+    weight += m * std::sqrt(norm2(g));
+  }
+  return weight > 0.0 ? unbalanced / weight : 0.0;
 }
 
 OverlapSet Simulation::overlaps() const {

@@ -45,6 +45,7 @@ struct LargeSphereSpec {
   int material = 0;
   bool kinematic = false;
   double local_damping = 0.0;
+  bool facet_stiffness = false;  // LargeBody::facet_stiffness
 };
 
 struct PhaseTimes {  // seconds of busy time per phase, summed over steps
@@ -144,7 +145,11 @@ class Simulation {
   double coordination_number() const;  // mean sand-sand contacts per particle
   Energies energies() const;
   double sand_kinetic_energy() const;  // translation + rotation of the sand only (cheap)
-  OverlapSet overlaps() const;         // touching pairs from the candidate lists
+  // Mean unbalanced force of the grains (contacts + gravity, undamped) over their mean weight,
+  // last force evaluation: the equilibrium measure of a settling bed (PFC's `solve ratio` uses
+  // the mean contact force as the scale; the weight is the same for every packing).
+  double unbalanced_force_ratio() const;
+  OverlapSet overlaps() const;  // touching pairs from the candidate lists
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }
 

@@ -1,6 +1,8 @@
 #pragma once
 // Geometry and relative motion of the three contact types, templated on the number type.
 // Each returns the ContactPoint the law needs plus the lever arms for the torques.
+#include <cstdint>
+
 #include "contact_law.hpp"
 #include "contact_params.hpp"
 #include "transpose.hpp"
@@ -120,12 +122,13 @@ template <class T, LawTerms terms>
 // Ball-ball. Contact point in the middle of the overlap: arm_a = ra - g/2 along n (a -> b).
 // Always inlined (with the law): called out of line, its 8-lane states and outputs went through
 // the stack; inlined, the pair kernel was 6 % faster (docs/PERFORMANCE.md).
+// The deformability rule's geometry for a ball-ball contact: PFC's ball-ball (rbar = min r,
+// L = r1 + r2), or a as against a facet (rbar = L = r_a: a grain on a large body read as a wall).
+enum class BallBallRule : std::uint8_t { ball, a_on_facet };
 template <class T, LawTerms terms = LawTerms{}>
-[[gnu::always_inline]] inline PairOutput<T> sphere_sphere_contact(const SphereState<T>& a,
-                                                                  const SphereState<T>& b,
-                                                                  const ParamsOf<T>& p,
-                                                                  Vec3<T>& shear_spring,
-                                                                  const T& dt) {
+[[gnu::always_inline]] inline PairOutput<T> sphere_sphere_contact(
+    const SphereState<T>& a, const SphereState<T>& b, const ParamsOf<T>& p, Vec3<T>& shear_spring,
+    const T& dt, BallBallRule rule = BallBallRule::ball) {
   const Vec3<T> branch = b.position - a.position;
   const T d2 = norm2(branch);
   const T distance = simd::max(simd::sqrt(d2), T(1e-300));
@@ -143,8 +146,10 @@ template <class T, LawTerms terms = LawTerms{}>
   const T vn = inv_d * dot(dv, branch);
   const SpringTurn<T> turn = spring_turn(shear_spring, branch, d2, inv_d);
   const T contact_mass = T(1.0) / (a.inv_mass + b.inv_mass);  // m_c = m1 m2/(m1+m2)
-  const ContactCoefficients<T> k = contact_coefficients<T, terms>(
-      p, simd::min(a.radius, b.radius), a.radius + b.radius, contact_mass);
+  const bool facet = rule == BallBallRule::a_on_facet;
+  const ContactCoefficients<T> k =
+      contact_coefficients<T, terms>(p, facet ? a.radius : simd::min(a.radius, b.radius),
+                                     facet ? a.radius : a.radius + b.radius, contact_mass);
   const ContactForce<T> f =
       linear_contact(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
   return {f.force, f.moment, half};

@@ -8,7 +8,7 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends build-essential cmake libeigen3-dev libxsimd-dev xtl-dev \
-    libtbb-dev libbenchmark-dev libgtest-dev libcli11-dev libtomlplusplus-dev \
+    libtbb-dev libbenchmark-dev libgtest-dev libcli11-dev libtomlplusplus-dev libnlopt-dev libnlopt-cxx-dev \
     python3 python3-matplotlib python3-vtk9 clang libclang-rt-14-dev >/dev/null
 fi
 cmake --preset release >/dev/null

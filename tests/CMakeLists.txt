@@ -33,3 +33,8 @@ target_compile_definitions(test_case_files PRIVATE DEM_BINARY="$<TARGET_FILE:dem
 add_dependencies(test_case_files dem)
 dem_test(test_labiouse)
 dem_test(test_plate)
+dem_test(test_calibration)
+target_compile_definitions(test_calibration PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
+                                                    DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
+                                                    DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
+add_dependencies(test_calibration dem)

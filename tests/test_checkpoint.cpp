@@ -177,7 +177,8 @@ TEST(Checkpoint, RefusesTruncatedCorruptAndForeignFiles) {
   expect_refused(flipped, "checksum");
   std::string version = good;
   version[8] = 7;
-  expect_refused(version, "format version 7, this build reads versions 1 to 3");
+  expect_refused(version, "format version 7, this build reads versions 1 to " +
+                              std::to_string(kCheckpointVersion) + "");
   std::string magic = good;
   magic[0] = 'X';
   expect_refused(magic, "not a dem checkpoint");

@@ -38,6 +38,14 @@ ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
   c.viscous_ratio = t.number("viscous_ratio", c.viscous_ratio, 0.0, 0.99, "");
   if (c.damping == "viscous" && !t.has("viscous_ratio"))
     t.fail("viscous_ratio", "damping = \"viscous\" needs the critical damping ratio viscous_ratio");
+  c.rock_stiffness = t.choice("rock_stiffness", c.rock_stiffness, {"ball", "facet", "estar"});
+  c.rock_estar = t.number("rock_estar", c.rock_estar, 0.0, kBig, "Pa", true);
+  if (c.rock_stiffness == "estar" && !t.has("rock_estar"))
+    t.fail("rock_estar", "rock_stiffness = \"estar\" needs the modulus rock_estar (Pa)");
+  if (c.rock_stiffness != "estar" && t.has("rock_estar"))
+    t.fail("rock_estar", "only with rock_stiffness = \"estar\"");
+  if (c.stiffness == "given" && c.rock_stiffness != "ball")
+    t.fail("rock_stiffness", "with stiffness = \"given\" the sand-rock stiffness is kn_rock");
   return c;
 }
 
@@ -120,7 +128,9 @@ std::string shortest(double v) {  // the shortest text that reads back as the sa
 std::string contact_key(const ContactModel& c) {
   return c.stiffness + "," + fmt(c.estar) + "," + fmt(c.kappa) + "," + fmt(c.kn_sand) + "," +
          fmt(c.kn_wall) + "," + fmt(c.kn_rock) + "," + fmt(c.friction) + "," + c.damping + "," +
-         fmt(c.local_damping) + "," + fmt(c.viscous_ratio);
+         fmt(c.local_damping) + "," + fmt(c.viscous_ratio) +
+         // (the ball rule adds nothing: keys made before these options stay valid)
+         (c.rock_stiffness == "ball" ? "" : "," + c.rock_stiffness + "," + fmt(c.rock_estar));
 }
 
 ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
@@ -144,6 +154,7 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.rock.mass = r.number("mass", 0.0, 0.0, 1e12, "kg", true);
   if (r.has("mass") && r.has("density")) r.fail("mass", "give either mass or density, not both");
   c.rock.gap = r.number("gap", 0.005, 0.0, 1.0, "m");
+  c.rock.local_damping = r.number("local_damping", 0.0, 0.0, 0.99, "");
   const Vec3d e = c.bed.spec.box.extent();
   if (2.0 * c.rock.radius >= std::min(e.x, e.y))
     r.fail("radius", "the rock (diameter " + fmt(2 * c.rock.radius) + " m) does not fit the box");
@@ -160,6 +171,9 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.run.rest_time = u.number("rest_time", 0.02, 0.0, 100.0, "s");
   c.run.settle_time = u.number("settle_time", 0.05, 0.0, 100.0, "s");
   c.run.settle_ke = u.number("settle_ke", 0.0, 0.0, 1e6, "J");
+  c.run.settle_ratio = u.number("settle_ratio", 0.0, 0.0, 1.0, "");
+  c.run.settle_damping = u.number("settle_damping", -1.0, 0.0, 0.99, "");
+  if (!u.has("settle_damping")) c.run.settle_damping = -1.0;
   c.run.output_interval = u.number("output_interval", 1e-4, 0.0, 1.0, "s", true);
   c.run.snapshots = u.choice("snapshots", "cut", {"cut", "full", "none"});
   c.run.threads = int(u.integer("threads", 2, 1, 1024));
@@ -200,9 +214,12 @@ double critical_time_step_estimate(const ImpactCase& c) {
   const double r = c.bed.spec.rmin, R = c.rock.radius;
   const double m = c.bed.spec.density * 4.0 / 3.0 * M_PI * r * r * r;
   const ContactModel& k = c.contact;
-  const double kn = k.stiffness == "given" ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
-                                           : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar,
-                                                       M_PI * r * r * k.estar / (r + R)});
+  const double rock_kn = k.rock_stiffness == "facet"   ? M_PI * r * k.estar
+                         : k.rock_stiffness == "estar" ? M_PI * r * r * k.rock_estar / (r + R)
+                                                       : M_PI * r * r * k.estar / (r + R);
+  const double kn = k.stiffness == "given"
+                        ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
+                        : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar, rock_kn});
   const double stiffest = std::max(kn, 2.5 * kn / k.kappa);
   return std::sqrt(m / stiffest);
 }
@@ -225,9 +242,10 @@ std::string BedCase::key() const {
 std::string ImpactCase::settings_key() const {
   std::ostringstream m;
   m << bed.key() << "|" << contact_key(contact) << "|" << fmt(rock.radius) << ","
-    << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "|" << fmt(run.time_step) << ","
-    << fmt(run.max_time) << "," << fmt(run.rest_speed) << "," << fmt(run.rest_time) << ","
-    << fmt(run.settle_time) << "," << fmt(run.settle_ke);
+    << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "," << fmt(rock.local_damping) << "|"
+    << fmt(run.time_step) << "," << fmt(run.max_time) << "," << fmt(run.rest_speed) << ","
+    << fmt(run.rest_time) << "," << fmt(run.settle_time) << "," << fmt(run.settle_ke) << ","
+    << fmt(run.settle_ratio) << "," << fmt(run.settle_damping);
   return m.str();
 }
 

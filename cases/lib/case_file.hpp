@@ -21,6 +21,11 @@ struct ContactModel {
   std::string damping = "local";  // "local" (alpha on the sand) or "viscous" (dashpot ratio)
   double local_damping = 0.01;    // alpha
   double viscous_ratio = 0.0;     // critical damping ratio of the dashpots (normal and shear)
+  // The sand-rock stiffness (deformability): "ball" (PFC ball-ball: rbar = r, L = r + R, the
+  // literal reading), "facet" (as a grain on a wall: rbar = L = r), "estar" (ball-ball with its
+  // own modulus rock_estar). With stiffness = "given", kn_rock.
+  std::string rock_stiffness = "ball";
+  double rock_estar = 0.0;  // Pa (rock_stiffness = "estar")
 };
 
 struct BedCase {
@@ -45,7 +50,8 @@ struct RockSpec {
   double radius = 0.5;  // m
   double mass = 0.0;    // kg (0: from density)
   double density = 2187.0;
-  double gap = 0.005;  // m between the rock's lowest point and the first grain below it
+  double gap = 0.005;          // m between the rock's lowest point and the first grain below it
+  double local_damping = 0.0;  // alpha on the rock (PFC damps every ball unless told; spec: 0)
   double rock_mass() const;
 };
 
@@ -57,8 +63,10 @@ struct RunSettings {
   double rest_time = 0.02;            // ... for this long, without contact force change
   double settle_time = 0.05;          // s of settling after each impact (rock deleted)
   double settle_ke = 0.0;             // J per particle: stop settling earlier below this
-  double output_interval = 1e-4;      // s between CSV rows
-  std::string snapshots = "cut";      // "cut" (a slab through the impact point), "full", "none"
+  double settle_ratio = 0.0;          // ... or below this mean unbalanced force / mean weight
+  double settle_damping = -1.0;   // local damping on the sand while settling (< 0: the impact's)
+  double output_interval = 1e-4;  // s between CSV rows
+  std::string snapshots = "cut";  // "cut" (a slab through the impact point), "full", "none"
   int threads = 2;
   double max_overlap = 0.5;      // instability guard: sand-sand overlap / radius
   bool force_time_step = false;  // run a time step above the stability limit anyway

@@ -50,11 +50,19 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   r.v0 = std::sqrt(2.0 * kG * height);
   const double R = c.rock.radius, M = c.rock.rock_mass();
   const double z0 = rock_start_height(sim, x, y, R, c.rock.gap);
-  const BodyId rock =
-      sim.add_large_sphere({{x, y, z0}, {0, 0, -r.v0}, {}, R, M, kRock, false, 0.0});
+  const BodyId rock = sim.add_large_sphere({{x, y, z0},
+                                            {0, 0, -r.v0},
+                                            {},
+                                            R,
+                                            M,
+                                            kRock,
+                                            false,
+                                            c.rock.local_damping,
+                                            c.contact.rock_stiffness == "facet"});
   samples.clear();
   const double dt = sim.config().time_step;
   double t_contact = -1, next_sample = 0, still_since = -1, last_progress = 0;
+  double vz_before = -r.v0;
   bool fell_below_weight = false;
   auto penetration = [&](const LargeBody& b) { return ctx.surface - (b.position.z - R); };
   for (;;) {
@@ -70,23 +78,34 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
       t_contact = t_abs - dt;  // the contact began during this step
     }
     const double t = t_abs - t_contact;
-    const double fz = b.contact_force.z, fm = std::sqrt(norm2(b.contact_force));
+    // the sand's force on the rock (the impact force), the walls' apart
+    const double fz = b.sand_force.z, fm = std::sqrt(norm2(b.sand_force));
+    const double wall_z = b.wall_force.z;
+    const double ma = M * (b.velocity.z - vz_before) / dt + M * kG;  // M (a + g), over the step
+    vz_before = b.velocity.z;
     const double pen = penetration(b);
     if (fz > r.peak_force_kN * 1e3) {
-      r.peak_force_kN = fz / 1e3, r.peak_time_s = t;
-      fell_below_weight = false;
+      r.peak_force_kN = fz / 1e3, r.peak_time_s = t, r.penetration_at_peak_m = pen;
+      fell_below_weight = false, r.rebound_speed_m_s = 0.0;
     }
     r.peak_force_magnitude_kN = std::max(r.peak_force_magnitude_kN, fm / 1e3);
+    r.peak_normal_sum_kN = std::max(r.peak_normal_sum_kN, b.sand_normal_sum / 1e3);
+    r.peak_force_ma_kN = std::max(r.peak_force_ma_kN, ma / 1e3);
+    r.peak_wall_force_kN = std::max(r.peak_wall_force_kN, std::sqrt(norm2(b.wall_force)) / 1e3);
+    if (b.wall_contacts > 0 && std::isnan(r.first_wall_contact_s)) r.first_wall_contact_s = t;
+    r.rebound_speed_m_s = std::max(r.rebound_speed_m_s, b.velocity.z);
     if (!fell_below_weight && r.peak_force_kN > 0 && fz < M * kG) {
       fell_below_weight = true;
       r.contact_duration_s = t;
+      r.penetration_pulse_end_m = pen;
     }
     if (pen > r.max_penetration_m) r.max_penetration_m = pen, r.max_penetration_time_s = t;
     if (std::isnan(r.penetration_50ms_m) && t >= 0.05) r.penetration_50ms_m = pen;
     if (std::isnan(r.penetration_100ms_m) && t >= 0.1) r.penetration_100ms_m = pen;
     if (t >= next_sample - 1e-12) {
-      samples.push_back(
-          {t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z, sim.sand_kinetic_energy()});
+      samples.push_back({t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z,
+                         sim.sand_kinetic_energy(), wall_z / 1e3, b.sand_normal_sum / 1e3,
+                         ma / 1e3});
       next_sample += c.run.output_interval;
     }
     // end criteria
@@ -110,6 +129,7 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
       r.end_time_s = t;
       r.end_speed_m_s = speed;
       r.residual_penetration_m = pen;
+      if (end == "rest") r.penetration_at_rest_m = pen;
       break;
     }
   }
@@ -120,8 +140,9 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   return r;
 }
 
-void settle_after_impact(Simulation& sim, const ImpactContext& ctx) {
+double settle_after_impact(Simulation& sim, const ImpactContext& ctx) {
   const RunSettings& run = ctx.c->run;
+  if (run.settle_damping >= 0.0) sim.set_local_damping(run.settle_damping);
   const double t0 = sim.time();
   const std::uint64_t chunk = 100;
   while (sim.time() - t0 < run.settle_time - 1e-12) {
@@ -132,7 +153,54 @@ void settle_after_impact(Simulation& sim, const ImpactContext& ctx) {
     if (run.settle_ke > 0.0 &&
         sim.sand_kinetic_energy() < run.settle_ke * double(sim.particle_count()))
       break;
+    if (run.settle_ratio > 0.0 && sim.unbalanced_force_ratio() < run.settle_ratio) break;
   }
+  return sim.time() - t0;
+}
+
+namespace {
+using Observable = std::pair<const char*, double (*)(const ImpactResult&)>;
+const std::vector<Observable>& observable_table() {
+  static const std::vector<Observable> table = {
+      {"peak_force_kN", [](const ImpactResult& r) { return r.peak_force_kN; }},
+      {"peak_force_magnitude_kN", [](const ImpactResult& r) { return r.peak_force_magnitude_kN; }},
+      {"peak_normal_sum_kN", [](const ImpactResult& r) { return r.peak_normal_sum_kN; }},
+      {"peak_force_ma_kN", [](const ImpactResult& r) { return r.peak_force_ma_kN; }},
+      {"peak_wall_force_kN", [](const ImpactResult& r) { return r.peak_wall_force_kN; }},
+      {"peak_time_s", [](const ImpactResult& r) { return r.peak_time_s; }},
+      {"contact_duration_s", [](const ImpactResult& r) { return r.contact_duration_s; }},
+      {"penetration_at_peak_m", [](const ImpactResult& r) { return r.penetration_at_peak_m; }},
+      {"penetration_pulse_end_m", [](const ImpactResult& r) { return r.penetration_pulse_end_m; }},
+      {"max_penetration_m", [](const ImpactResult& r) { return r.max_penetration_m; }},
+      {"residual_penetration_m", [](const ImpactResult& r) { return r.residual_penetration_m; }},
+      {"penetration_at_rest_m", [](const ImpactResult& r) { return r.penetration_at_rest_m; }},
+      {"penetration_50ms_m", [](const ImpactResult& r) { return r.penetration_50ms_m; }},
+      {"penetration_100ms_m", [](const ImpactResult& r) { return r.penetration_100ms_m; }},
+      {"rebound_speed_m_s", [](const ImpactResult& r) { return r.rebound_speed_m_s; }},
+      {"end_time_s", [](const ImpactResult& r) { return r.end_time_s; }},
+      {"end_speed_m_s", [](const ImpactResult& r) { return r.end_speed_m_s; }},
+      {"touched_wall",
+       [](const ImpactResult& r) { return std::isfinite(r.first_wall_contact_s) ? 1.0 : 0.0; }},
+      {"ended_at_max_time",
+       [](const ImpactResult& r) { return r.ended_by == "max_time" ? 1.0 : 0.0; }},
+  };
+  return table;
+}
+}  // namespace
+
+const std::vector<std::string>& impact_observables() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> n;
+    for (const auto& [name, f] : observable_table()) n.emplace_back(name);
+    return n;
+  }();
+  return names;
+}
+
+double impact_observable(const ImpactResult& r, const std::string& name) {
+  for (const auto& [n, f] : observable_table())
+    if (name == n) return f(r);
+  throw Error("unknown impact observable '" + name + "'");
 }
 
 std::string impact_result_toml(const ImpactResult& r) {
@@ -150,6 +218,13 @@ std::string impact_result_toml(const ImpactResult& r) {
   num("x_m", r.x_m), num("y_m", r.y_m), num("height_m", r.height_m), num("v0_m_s", r.v0);
   num("peak_force_kN", r.peak_force_kN), num("peak_force_magnitude_kN", r.peak_force_magnitude_kN);
   num("peak_time_s", r.peak_time_s), num("contact_duration_s", r.contact_duration_s);
+  num("peak_wall_force_kN", r.peak_wall_force_kN),
+      num("first_wall_contact_s", r.first_wall_contact_s);
+  num("peak_normal_sum_kN", r.peak_normal_sum_kN), num("peak_force_ma_kN", r.peak_force_ma_kN);
+  num("penetration_at_peak_m", r.penetration_at_peak_m);
+  num("penetration_pulse_end_m", r.penetration_pulse_end_m);
+  num("penetration_at_rest_m", r.penetration_at_rest_m);
+  num("rebound_speed_m_s", r.rebound_speed_m_s);
   m << "duration_complete = " << (r.duration_complete ? "true" : "false") << "\n";
   num("max_penetration_m", r.max_penetration_m),
       num("max_penetration_time_s", r.max_penetration_time_s);
@@ -182,6 +257,13 @@ ImpactResult impact_result_from_toml(const std::string& text, const std::string&
   r.peak_force_magnitude_kN = num("peak_force_magnitude_kN");
   r.peak_time_s = num("peak_time_s"), r.contact_duration_s = num("contact_duration_s");
   r.duration_complete = t.boolean("duration_complete", true);
+  r.peak_wall_force_kN = num("peak_wall_force_kN"),
+  r.first_wall_contact_s = num("first_wall_contact_s");
+  r.peak_normal_sum_kN = num("peak_normal_sum_kN"), r.peak_force_ma_kN = num("peak_force_ma_kN");
+  r.penetration_at_peak_m = num("penetration_at_peak_m");
+  r.penetration_pulse_end_m = num("penetration_pulse_end_m");
+  r.penetration_at_rest_m = num("penetration_at_rest_m");
+  r.rebound_speed_m_s = num("rebound_speed_m_s");
   r.max_penetration_m = num("max_penetration_m"),
   r.max_penetration_time_s = num("max_penetration_time_s");
   r.residual_penetration_m = num("residual_penetration_m");
@@ -199,8 +281,9 @@ std::string impact_csv(const std::vector<ImpactSample>& samples) {
   std::string out = std::string(kImpactCsvHeader) + "\n";
   char line[256];
   for (const auto& s : samples) {
-    std::snprintf(line, sizeof line, "%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", s.t, s.force_z,
-                  s.force, s.penetration, s.rock_z, s.rock_vz, s.bed_kinetic);
+    std::snprintf(line, sizeof line, "%.6f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", s.t,
+                  s.force_z, s.force, s.penetration, s.rock_z, s.rock_vz, s.bed_kinetic,
+                  s.wall_force_z, s.normal_sum, s.force_ma);
     out += line;
   }
   return out;

@@ -74,7 +74,9 @@ ContactTable contact_table(const ContactModel& m) {
   };
   t.set(kSand, kSand, law(m.kn_sand));
   t.set(kSand, kWall, law(m.kn_wall));
-  t.set(kSand, kRock, law(m.kn_rock));
+  PairParams sand_rock = law(m.kn_rock);
+  if (m.rock_stiffness == "estar") sand_rock.stiffness.estar = m.rock_estar;
+  t.set(kSand, kRock, sand_rock);  // "facet": the rock's own flag (LargeBody::facet_stiffness)
   t.set(kWall, kRock, law(m.kn_wall));
   t.set(kRock, kRock, law(m.kn_rock));
   t.set(kWall, kWall, law(m.kn_wall));

@@ -318,11 +318,21 @@ std::string summary_json(const CaseResult& r) {
           t.insert("kn_rock_N_m", m.kn_rock);
     if (m.damping == "local") t.insert("local_damping", m.local_damping);
     if (m.damping == "viscous") t.insert("viscous_ratio", m.viscous_ratio);
+    t.insert("rock_stiffness", m.rock_stiffness);
+    if (m.rock_stiffness == "estar") t.insert("rock_estar_Pa", m.rock_estar);
     return t;
   };
   root.insert("contact", contact(r.variants.front().contact));
   const RockSpec& rock = r.variants.front().rock;
-  root.insert("rock", toml::table{{"radius_m", rock.radius}, {"mass_kg", rock.rock_mass()}});
+  root.insert("rock", toml::table{{"radius_m", rock.radius},
+                                  {"mass_kg", rock.rock_mass()},
+                                  {"local_damping", rock.local_damping}});
+  const RunSettings& run = r.variants.front().run;
+  toml::table settle{{"max_time_s", run.settle_time}};
+  if (run.settle_ratio > 0) settle.insert("unbalanced_ratio", run.settle_ratio);
+  if (run.settle_ke > 0) settle.insert("ke_per_grain_J", run.settle_ke);
+  if (run.settle_damping >= 0) settle.insert("local_damping", run.settle_damping);
+  root.insert("settling", std::move(settle));
   root.insert("dt_s", r.dt);
   root.insert("threads", r.threads);
   toml::array series;
@@ -343,7 +353,19 @@ std::string summary_json(const CaseResult& r) {
                     {"ended_by", i.ended_by},
                     {"end_time_s", i.end_time_s},
                     {"end_speed_m_s", i.end_speed_m_s},
-                    {"csv", s.dir + "/impact_" + std::to_string(i.index) + ".csv"}};
+                    {"csv", s.dir + "/impact_" + std::to_string(i.index) + ".csv"},
+                    {"peak_wall_force_kN", i.peak_wall_force_kN},
+                    {"touched_wall", std::isfinite(i.first_wall_contact_s)},
+                    {"peak_normal_sum_kN", i.peak_normal_sum_kN},
+                    {"peak_force_ma_kN", i.peak_force_ma_kN},
+                    {"penetration_at_peak_m", i.penetration_at_peak_m},
+                    {"rebound_speed_m_s", i.rebound_speed_m_s}};
+      if (std::isfinite(i.first_wall_contact_s))
+        t.insert("first_wall_contact_s", i.first_wall_contact_s);
+      if (std::isfinite(i.penetration_pulse_end_m))
+        t.insert("penetration_pulse_end_m", i.penetration_pulse_end_m);
+      if (std::isfinite(i.penetration_at_rest_m))
+        t.insert("penetration_at_rest_m", i.penetration_at_rest_m);
       if (std::isfinite(i.penetration_50ms_m)) t.insert("penetration_50ms_m", i.penetration_50ms_m);
       if (std::isfinite(i.penetration_100ms_m))
         t.insert("penetration_100ms_m", i.penetration_100ms_m);

@@ -1,0 +1,175 @@
+// `dem calibrate` on the tiny bed: targets made by the engine itself at a known sand damping
+// are recovered from another start; a second run reuses every evaluation and gives the same
+// result; an unstable evaluation is recorded as a failure and the search goes on; bad
+// calibration files are refused with the file, the key and what was expected. And the new
+// impact observables: the sand's force apart from the walls', penetration at the peak.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "cases/lib/calibrate.hpp"
+#include "cases/lib/impact.hpp"
+#include "engine/checkpoint.hpp"
+#include "engine/errors.hpp"
+#include "engine/files.hpp"
+
+namespace fs = std::filesystem;
+
+namespace dem {
+namespace {
+
+const std::string kDem = DEM_BINARY;
+const std::string kCases = DEM_TEST_CASES;
+
+fs::path scratch(const std::string& name) {
+  const fs::path p =
+      fs::temp_directory_path() / ("dem_calibration_" + std::to_string(::getpid())) / name;
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+fs::path cache() {
+  const fs::path p = fs::path(DEM_TEST_CACHE) / ("format-" + std::to_string(kCheckpointVersion));
+  fs::create_directories(p);
+  return p;
+}
+
+int run(const std::string& args, std::string* output = nullptr) {
+  const std::string log =
+      (fs::temp_directory_path() / ("dem_cal_" + std::to_string(::getpid()) + ".log")).string();
+  const int rc = std::system((kDem + " " + args + " > " + log + " 2>&1").c_str());
+  if (output) *output = read_file(log);
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+// The first impact's results of a `dem run` output directory.
+cases::ImpactResult first_impact(const fs::path& out) {
+  const fs::path f = out / "centre-H2" / "impact_1.toml";
+  return cases::impact_result_from_toml(read_file(f.string()), f.string());
+}
+
+std::string num(double v) {
+  std::ostringstream m;
+  m.precision(17);
+  m << v;
+  return m.str();
+}
+
+// The target values of tiny_calibration.toml, measured now at local damping 0.3.
+std::string targets_at_03(const fs::path& dir) {
+  const fs::path ref = dir / "reference";
+  std::string log;
+  EXPECT_EQ(run("run " + kCases + "/tiny_single.toml --quiet --no-figures --cache " +
+                    cache().string() + " --out " + ref.string(),
+                &log),
+            0)
+      << log;
+  const cases::ImpactResult r = first_impact(ref);
+  return "--set 'target=[{height=2.0,observable=\"peak_force_kN\",value=" + num(r.peak_force_kN) +
+         "},{height=2.0,observable=\"max_penetration_m\",value=" + num(r.max_penetration_m) + "}]'";
+}
+
+double best_damping(const fs::path& out) {
+  const std::string text = read_file((out / "best_case.toml").string());
+  const auto at = text.find("local_damping = ");
+  EXPECT_NE(at, std::string::npos) << text;
+  return std::stod(text.substr(at + 16));
+}
+
+TEST(Calibration, RecoversTheDampingThatMadeItsTargets) {
+  const fs::path dir = scratch("recover");
+  const std::string targets = targets_at_03(dir);
+  const std::string cmd = "calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
+                          cache().string() + " --out " + (dir / "cal").string() + " " + targets;
+  std::string log;
+  ASSERT_EQ(run(cmd, &log), 0) << log;
+  const double found = best_damping(dir / "cal");
+  std::printf("recovered local damping %.4f (made at 0.3, started at 0.7)\n", found);
+  EXPECT_NEAR(found, 0.3, 0.02) << log;
+  // report, json and the best case file are there; the best case runs as a case
+  EXPECT_TRUE(fs::exists(dir / "cal" / "report.md"));
+  const std::string json = read_file((dir / "cal" / "calibration.json").string());
+  EXPECT_NE(json.find("\"evaluations\""), std::string::npos);
+  EXPECT_NE(read_file((dir / "cal" / "report.md").string()).find("## Sensitivity"),
+            std::string::npos);
+  ASSERT_EQ(
+      run("run " + (dir / "cal" / "best_case.toml").string() + " --quiet --no-figures --cache " +
+              cache().string() + " --out " + (dir / "best").string(),
+          &log),
+      0)
+      << log;
+  // Run again: every evaluation is stored, the same best reading comes out.
+  const std::string first_json = json;
+  ASSERT_EQ(run(cmd, &log), 0) << log;
+  EXPECT_NE(log.find("(stored)"), std::string::npos) << log;
+  EXPECT_EQ(log.find("objective") != std::string::npos, true);
+  EXPECT_DOUBLE_EQ(best_damping(dir / "cal"), found);
+  // (wall-clock fields aside, the record of evaluations is the same)
+  auto strip = [](const std::string& s) {
+    std::istringstream in(s);
+    std::string line, kept;
+    while (std::getline(in, line))
+      if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
+        kept += line + "\n";
+    return kept;
+  };
+  EXPECT_EQ(strip(read_file((dir / "cal" / "calibration.json").string())), strip(first_json));
+}
+
+TEST(Calibration, AnUnstableEvaluationIsAFailureAndTheSearchGoesOn) {
+  const fs::path dir = scratch("unstable");
+  // A guard so tight that the rock's first contacts trip it at the high end of the range.
+  std::string log;
+  const int rc = run("calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
+                         cache().string() + " --out " + (dir / "cal").string() +
+                         " --set 'parameter=[{key=\"run.max_overlap\",bounds=[0.0001,0.5]," +
+                         "start=0.0001}]' --set search.budget=3 --set search.start_points=2",
+                     &log);
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("FAILED"), std::string::npos) << log;
+  const std::string json = read_file((dir / "cal" / "calibration.json").string());
+  EXPECT_NE(json.find("\"failed\" : true"), std::string::npos) << json;
+  EXPECT_NE(json.find("overlap"), std::string::npos) << json;  // the guard's message is kept
+}
+
+TEST(Calibration, BadFilesAreRefusedWithThePlace) {
+  const fs::path dir = scratch("bad");
+  const std::string base = "calibrate " + kCases + "/tiny_calibration.toml --no-figures --out " +
+                           (dir / "x").string() + " --set ";
+  struct Case {
+    std::string set, expect;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"search.budgt=3", "search.budgt"},
+           {"search.algorithm=magic", "bobyqa"},
+           {"'parameter=[{key=\"contact.frction\",bounds=[0.1,0.5]}]'", "frction"},
+           {"'parameter=[{key=\"contact.local_damping\",bounds=[0.5,0.1]}]'", "low < high"},
+           {"'parameter=[{key=\"contact.local_damping\",bounds=[0.1,1.5]}]'", "local_damping"},
+           {"'target=[{height=7.0,value=1.0}]'", "H = 7"},
+           {"'target=[{height=2.0,observable=\"peak_forse_kN\",value=1.0}]'", "peak_forse_kN"},
+           {"'target=[{height=2.0,impact=4,value=1.0}]'", "impact"},
+       }) {
+    std::string log;
+    EXPECT_EQ(run(base + c.set, &log), 2) << c.set << "\n" << log;
+    EXPECT_NE(log.find(c.expect), std::string::npos) << c.set << "\n" << log;
+    EXPECT_NE(log.find("tiny_calibration.toml"), std::string::npos) << c.set << "\n" << log;
+  }
+}
+
+TEST(Calibration, ObjectiveIsTheWeightedRmsOfRelativeErrors) {
+  std::vector<cases::CalibrationTarget> t(2);
+  t[0].value = 100.0, t[0].weight = 1.0;
+  t[1].value = 0.0, t[1].weight = 3.0;  // a zero target: absolute error
+  EXPECT_DOUBLE_EQ(cases::calibration_objective(t, {110.0, 0.0}, 10.0), std::sqrt(0.01 / 4.0));
+  EXPECT_DOUBLE_EQ(cases::calibration_objective(t, {100.0, 0.5}, 10.0), std::sqrt(0.75 / 4.0));
+  EXPECT_DOUBLE_EQ(cases::calibration_objective(t, {NAN, 0.0}, 10.0), std::sqrt(100.0 / 4.0));
+}
+
+}  // namespace
+}  // namespace dem
