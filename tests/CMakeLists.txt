@@ -33,6 +33,7 @@ target_compile_definitions(test_case_files PRIVATE DEM_BINARY="$<TARGET_FILE:dem
 add_dependencies(test_case_files dem)
 dem_test(test_labiouse)
 dem_test(test_plate)
+dem_test(test_body_forces)
 dem_test(test_calibration)
 target_compile_definitions(test_calibration PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
                                                     DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"

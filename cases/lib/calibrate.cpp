@@ -3,6 +3,7 @@
 #include <toml++/toml.h>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -31,12 +32,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 std::string fmt(double v) {  // the shortest text that reads back as the same double
-  for (int p = 1; p <= 17; ++p) {
-    char b[40];
-    std::snprintf(b, sizeof b, "%.*g", p, v);
-    if (std::strtod(b, nullptr) == v) return b;
-  }
-  return std::to_string(v);
+  char b[64];
+  const auto r = std::to_chars(b, b + sizeof b, v);
+  std::string s(b, r.ptr);
+  // a TOML float needs a fraction or an exponent where the text is an integer
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
 }
 
 std::string fixed(double v, int digits) {
@@ -84,7 +85,9 @@ double normalised(const CalibrationParameter& p, double v) {
 }  // namespace
 
 std::string CalibrationTarget::label() const {
-  std::string l = series + " H" + fmt(height) + " #" + std::to_string(impact);
+  char h[32];
+  std::snprintf(h, sizeof h, "%g", height);
+  std::string l = series + " H" + h + " #" + std::to_string(impact);
   if (relative_to > 0) l += "/#" + std::to_string(relative_to);
   return l + " " + observable;
 }
