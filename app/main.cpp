@@ -23,8 +23,8 @@ int run(int argc, char** argv) {
   app.require_subcommand(0, 1);
   dem::app::DemoOptions demo;
   dem::app::BenchOptions bench;
-  auto* demo_cmd =
-      app.add_subcommand("demo", "drop a rock on a small prepared bed (the default job)");
+  auto* demo_cmd = app.add_subcommand(
+      "demo", "drop a rock on a small prepared bed (seconds; the default job is the centre case)");
   dem::app::add_demo_options(*demo_cmd, demo);
   auto* bench_cmd =
       app.add_subcommand("bench", "time steps of the 76,801-sphere bed with the peers' model");

@@ -112,6 +112,32 @@ TEST(CaseFiles, ImpossibleValues) {
                  {"'contact.damping'", "expected one of \"local\", \"viscous\", \"none\""});
 }
 
+TEST(CaseFiles, ModelOptionsOfTheReadings) {  // rock damping, sand-rock rule, settling
+  const std::string text = base_case();
+  const std::vector<std::string> ok = {"rock.local_damping=0.4", "contact.rock_stiffness=facet",
+                                       "run.settle_damping=0.7", "run.settle_ratio=1e-3"};
+  const ImpactCase c = load_impact_case(write("case.toml", text), ok).front();
+  EXPECT_DOUBLE_EQ(c.rock.local_damping, 0.4);
+  EXPECT_EQ(c.contact.rock_stiffness, "facet");
+  EXPECT_DOUBLE_EQ(c.run.settle_damping, 0.7);
+  EXPECT_DOUBLE_EQ(c.run.settle_ratio, 1e-3);
+  EXPECT_LT(load_impact_case(write("case.toml", text)).front().run.settle_damping, 0.0);
+  const ImpactCase e = load_impact_case(write("case.toml", text),
+                                        {"contact.rock_stiffness=estar", "contact.rock_estar=60e6"})
+                           .front();
+  EXPECT_DOUBLE_EQ(e.contact.rock_estar, 60e6);
+  // a different reading is a different impact: the keys differ
+  EXPECT_NE(c.settings_key(), load_impact_case(write("case.toml", text)).front().settings_key());
+  expect_refused(text, {"--set rock.local_damping", "expected a number in [0"},
+                 {"rock.local_damping=1.5"});
+  expect_refused(text, {"--set contact.rock_stiffness", "\"ball\", \"facet\", \"estar\""},
+                 {"contact.rock_stiffness=cube"});
+  expect_refused(text, {"'contact.rock_estar'", "needs the modulus"},
+                 {"contact.rock_stiffness=estar"});
+  expect_refused(text, {"--set contact.rock_estar", "only with"}, {"contact.rock_estar=1e7"});
+  expect_refused(text, {"--set run.settle_damping", "[0, 0.99]"}, {"run.settle_damping=2"});
+}
+
 TEST(CaseFiles, BedFileErrorsNameTheBedFile) {
   const std::string bed = read_file(kCases + "/tiny_bed.toml");
   auto refused_bed = [&](const std::string& text, const std::vector<std::string>& needles) {

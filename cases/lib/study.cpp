@@ -131,17 +131,22 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   // Per case: the impacts, and how each ended.
   for (const auto& r : results) {
     md << "\n## " << r.name
-       << ": every impact\n\n| series | H (m) | impact | peak F (kN) | t_peak (ms) | duration (ms) "
-          "| max pen. (m) | residual (m) | ended by | rock speed then (m/s) "
-          "|\n|---|---|---|---|---|---|---|---|---|---|\n";
+       << ": every impact\n\nThe impact force is the sand's on the rock (a wall's force on "
+          "the rock, if it touched one, is the last column); the paper's penetration is compared "
+          "with the maximum.\n\n| series | H (m) | impact | peak F (kN) | t_peak (ms) | duration "
+          "(ms) | pen. at peak (m) | max pen. (m) | residual (m) | ended by | rock speed then "
+          "(m/s) | rebound (m/s) | wall force (kN) |\n|---|---|---|---|---|---|---|---|---|---|---|"
+          "---|---|\n";
     for (const auto& s : r.series)
       for (const auto& i : s.impacts)
         md << "| " << s.name << (s.variant.empty() ? "" : " (" + s.variant + ")") << " | "
            << s.height_m << " | " << i.index << " | " << f1(i.peak_force_kN) << " | "
            << f1(i.peak_time_s * 1e3, 2) << " | " << f1(i.contact_duration_s * 1e3, 1)
-           << (i.duration_complete ? "" : "+") << " | " << f1(i.max_penetration_m, 3) << " | "
-           << f1(i.residual_penetration_m, 3) << " | " << i.ended_by << " | "
-           << f1(i.end_speed_m_s, 3) << " |\n";
+           << (i.duration_complete ? "" : "+") << " | " << f1(i.penetration_at_peak_m, 3) << " | "
+           << f1(i.max_penetration_m, 3) << " | " << f1(i.residual_penetration_m, 3) << " | "
+           << i.ended_by << " | " << f1(i.end_speed_m_s, 3) << " | " << f1(i.rebound_speed_m_s, 2)
+           << " | " << (std::isfinite(i.first_wall_contact_s) ? f1(i.peak_wall_force_kN) : "-")
+           << " |\n";
     md << "\nFigures: ";
     for (const auto& s : r.series)
       md << "[force " << s.dir << "](" << r.name << "/figures/force_" << s.dir << ".png), ";
