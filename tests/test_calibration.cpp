@@ -162,6 +162,28 @@ TEST(Calibration, BadFilesAreRefusedWithThePlace) {
   }
 }
 
+TEST(ImpactEnd, ARockThatReboundsFallsBackUnlessTheReboundEndsTheImpact) {
+  const fs::path dir = scratch("rebound");
+  const std::string base = "run " + kCases + "/tiny_single.toml --quiet --no-figures --cache " +
+                           cache().string() + " --set run.max_time=0.5 --set run.rest_speed=0.02";
+  std::string log;
+  ASSERT_EQ(run(base + " --out " + (dir / "left").string(), &log), 0) << log;
+  const cases::ImpactResult left = first_impact(dir / "left");
+  ASSERT_EQ(run(base + " --set run.end_on_rebound=false --out " + (dir / "back").string(), &log), 0)
+      << log;
+  const cases::ImpactResult back = first_impact(dir / "back");
+  std::printf("rebound %.3f m/s: ended by '%s' at %.3f s; falling back: '%s' at %.3f s\n",
+              left.rebound_speed_m_s, left.ended_by.c_str(), left.end_time_s, back.ended_by.c_str(),
+              back.end_time_s);
+  EXPECT_GT(left.rebound_speed_m_s, 0.1);  // the rock on this bed does rebound
+  EXPECT_EQ(left.ended_by, "left the bed");
+  EXPECT_NE(back.ended_by, "left the bed");
+  EXPECT_GT(back.end_time_s, left.end_time_s);
+  EXPECT_EQ(back.peak_force_kN, left.peak_force_kN);  // the same impact until the rebound
+  // (falling back, this small rock may roll to a side wall: recorded apart, never as impact force)
+  EXPECT_EQ(cases::impact_observable(back, "touched_wall") > 0.0, back.peak_wall_force_kN > 0.0);
+}
+
 TEST(Calibration, ObjectiveIsTheWeightedRmsOfRelativeErrors) {
   std::vector<cases::CalibrationTarget> t(2);
   t[0].value = 100.0, t[0].weight = 1.0;

@@ -169,6 +169,7 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.run.max_time = u.number("max_time", 0.25, 0.0, 100.0, "s", true);
   c.run.rest_speed = u.number("rest_speed", 0.05, 0.0, 100.0, "m/s");
   c.run.rest_time = u.number("rest_time", 0.02, 0.0, 100.0, "s");
+  c.run.end_on_rebound = u.boolean("end_on_rebound", true);
   c.run.settle_time = u.number("settle_time", 0.05, 0.0, 100.0, "s");
   c.run.settle_ke = u.number("settle_ke", 0.0, 0.0, 1e6, "J");
   c.run.settle_ratio = u.number("settle_ratio", 0.0, 0.0, 1.0, "");
@@ -245,7 +246,8 @@ std::string ImpactCase::settings_key() const {
     << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "," << fmt(rock.local_damping) << "|"
     << fmt(run.time_step) << "," << fmt(run.max_time) << "," << fmt(run.rest_speed) << ","
     << fmt(run.rest_time) << "," << fmt(run.settle_time) << "," << fmt(run.settle_ke) << ","
-    << fmt(run.settle_ratio) << "," << fmt(run.settle_damping);
+    << fmt(run.settle_ratio) << "," << fmt(run.settle_damping)
+    << (run.end_on_rebound ? "" : ",falls back");
   return m.str();
 }
 

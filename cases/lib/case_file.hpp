@@ -61,6 +61,8 @@ struct RunSettings {
   double max_time = 0.25;             // s after the first contact
   double rest_speed = 0.05;           // m/s: at rest below this ...
   double rest_time = 0.02;            // ... for this long, without contact force change
+  bool end_on_rebound = true;         // a rock that has left the bed ends the impact (else it falls
+                                      // back, and only rest or max_time end it)
   double settle_time = 0.05;          // s of settling after each impact (rock deleted)
   double settle_ke = 0.0;             // J per particle: stop settling earlier below this
   double settle_ratio = 0.0;          // ... or below this mean unbalanced force / mean weight

@@ -110,8 +110,8 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     }
     // end criteria
     const double speed = std::sqrt(norm2(b.velocity));
-    const bool left = b.sand_contacts == 0 && b.velocity.z > 0.0;
-    if (speed < c.run.rest_speed || left) {
+    const bool left = c.run.end_on_rebound && b.sand_contacts == 0 && b.velocity.z > 0.0;
+    if ((speed < c.run.rest_speed && b.sand_contacts > 0) || left) {  // (not at a flight's apex)
       if (still_since < 0) still_since = t;
     } else {
       still_since = -1;
