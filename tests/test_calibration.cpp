@@ -14,6 +14,7 @@
 
 #include "cases/lib/calibrate.hpp"
 #include "cases/lib/impact.hpp"
+#include "dem_cli.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
 #include "engine/files.hpp"
@@ -23,29 +24,16 @@ namespace fs = std::filesystem;
 namespace dem {
 namespace {
 
-const std::string kDem = DEM_BINARY;
 const std::string kCases = DEM_TEST_CASES;
 
 fs::path scratch(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("dem_calibration_" + std::to_string(::getpid())) / name;
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
+  return test::scratch_dir("dem_calibration", name);
 }
-
 fs::path cache() {
-  const fs::path p = fs::path(DEM_TEST_CACHE) / ("format-" + std::to_string(kCheckpointVersion));
-  fs::create_directories(p);
-  return p;
+  return test::bed_cache();
 }
-
 int run(const std::string& args, std::string* output = nullptr) {
-  const std::string log =
-      (fs::temp_directory_path() / ("dem_cal_" + std::to_string(::getpid()) + ".log")).string();
-  const int rc = std::system((kDem + " " + args + " > " + log + " 2>&1").c_str());
-  if (output) *output = read_file(log);
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return test::run_dem(args, output);
 }
 
 // The first impact's results of a `dem run` output directory.

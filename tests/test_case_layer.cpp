@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "cases/lib/impact.hpp"
+#include "dem_cli.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/files.hpp"
 
@@ -27,27 +28,13 @@ const std::string kDem = DEM_BINARY;
 const std::string kCases = DEM_TEST_CASES;
 
 fs::path scratch(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("dem_case_layer_" + std::to_string(::getpid())) / name;
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p;
+  return test::scratch_dir("dem_case_layer", name);
 }
-
-// Prepared beds shared by the test processes of this build (the tiny bed is prepared once;
-// concurrent writers rename the same bytes into place).
 fs::path cache() {
-  const fs::path p = fs::path(DEM_TEST_CACHE) / ("format-" + std::to_string(kCheckpointVersion));
-  fs::create_directories(p);
-  return p;
+  return test::bed_cache();
 }
-
 int run(const std::string& args, std::string* output = nullptr) {
-  const std::string log =
-      (fs::temp_directory_path() / ("dem_cmd_" + std::to_string(::getpid()) + ".log")).string();
-  const int rc = std::system((kDem + " " + args + " > " + log + " 2>&1").c_str());
-  if (output) *output = read_file(log);
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return test::run_dem(args, output);
 }
 
 std::string tiny_run(const fs::path& out, const std::string& extra = "") {

@@ -151,9 +151,7 @@ CalibrationSpec load_calibration(const std::string& path,
     for (const auto& other : c.parameters)
       if (other.key == q.key) p->fail("key", "the parameter '" + q.key + "' is given twice");
     if (p->has("values")) {
-      const toml::node* v = doc.root.get("parameter");  // located through the reader below
-      (void)v;
-      p->touch("values");
+      p->touch("values");  // read below, as TOML values of any type
       if (p->has("bounds") || p->has("scale") || p->has("start"))
         p->fail("values", "a parameter has either values (discrete) or bounds, not both");
     } else {
