@@ -17,6 +17,7 @@ option(DEM_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(DEM_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
 option(DEM_TSAN "Build with ThreadSanitizer" OFF)
 option(DEM_FUZZ "Build the libFuzzer targets (clang)" OFF)
+option(DEM_MPI "Spread run/study/calibrate over MPI ranks when an MPI library is found" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(xtl REQUIRED)       # Debian's xsimd 8 target links xtl: find it first
@@ -24,6 +25,10 @@ find_package(xsimd REQUIRED)
 find_package(TBB REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
+if(DEM_MPI AND NOT DEM_FUZZ)
+  set(MPI_CXX_SKIP_MPICXX ON)  # the C API only (no deprecated C++ bindings)
+  find_package(MPI COMPONENTS CXX)  # optional: without it dem runs in one process
+endif()
 
 add_library(dem_warnings INTERFACE)
 target_compile_options(dem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wmissing-field-initializers

@@ -92,6 +92,8 @@ int run_case_command(const RunOptions& o) {
   ro.quiet = o.quiet;
   StopOnSignal stop;
   ro.stop = stop.flag();
+  ro.pool = o.pool;
+  if (o.pool) o.pool->watch(ro.stop, o.quiet);
   cases::CaseResult r;
   try {
     r = cases::run_case(variants, ro);
@@ -143,6 +145,8 @@ int run_study_command(const StudyOptions& o) {
   so.quiet = o.quiet, so.figures = !o.no_figures, so.set = o.set;
   StopOnSignal stop;
   so.stop = stop.flag();
+  so.pool = o.pool;
+  if (o.pool) o.pool->watch(so.stop, o.quiet);
   try {
     std::size_t failed = 0;
     const std::string report = cases::run_study(so, &failed);
@@ -184,6 +188,8 @@ int run_calibrate_command(const CalibrateOptions& o) {
   co.quiet = o.quiet, co.figures = !o.no_figures;
   StopOnSignal stop;
   co.stop = stop.flag();
+  co.pool = o.pool;
+  if (o.pool) o.pool->watch(co.stop, o.quiet);
   try {
     const cases::CalibrationResult r = cases::run_calibration(spec, co);
     const cases::Evaluation& b = r.evaluations[r.best];

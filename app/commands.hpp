@@ -3,6 +3,8 @@
 #include <string>
 #include <vector>
 
+#include "cases/lib/work_units.hpp"
+
 namespace dem::app {
 
 struct DemoOptions {
@@ -44,6 +46,7 @@ struct RunOptions {
   std::vector<std::string> set;
   int threads = 0;
   bool no_figures = false, quiet = false;
+  cases::WorkPool* pool = nullptr;  // the other MPI ranks (mpi_runtime.hpp), or none
 };
 void add_run_options(CLI::App& cmd, RunOptions& o);
 int run_case_command(const RunOptions& o);
@@ -53,6 +56,7 @@ struct StudyOptions {
   std::vector<std::string> set;
   int threads = 0;
   bool no_figures = false, quiet = false;
+  cases::WorkPool* pool = nullptr;  // the other MPI ranks (mpi_runtime.hpp), or none
 };
 void add_study_options(CLI::App& cmd, StudyOptions& o);
 int run_study_command(const StudyOptions& o);
@@ -61,6 +65,7 @@ struct CalibrateOptions {
   std::vector<std::string> set;
   int threads = 0;
   bool no_figures = false, quiet = false;
+  cases::WorkPool* pool = nullptr;  // the other MPI ranks (mpi_runtime.hpp), or none
 };
 void add_calibrate_options(CLI::App& cmd, CalibrateOptions& o);
 int run_calibrate_command(const CalibrateOptions& o);

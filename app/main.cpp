@@ -6,6 +6,8 @@
 //   dem study DIR       run a whole study (cases/paper) and write its report
 //   dem calibrate CAL   fit a case's parameters to target results
 //   dem bench ...       time steps of the large bed (the peers' model), per-phase breakdown
+// Under mpirun (or srun), run, study and calibrate spread their series over the ranks
+// (mpi_runtime.hpp); the other commands run on rank 0 alone.
 #include <malloc.h>
 
 #include <CLI/CLI.hpp>
@@ -14,10 +16,11 @@
 
 #include "commands.hpp"
 #include "engine/errors.hpp"
+#include "mpi_runtime.hpp"
 
 namespace {
 
-int run(int argc, char** argv) {
+int run(int argc, char** argv, dem::cases::WorkPool* pool) {
   CLI::App app{
       "dem: a SIMD- and cache-optimised discrete element engine (rockfall on sand cushions)"};
   app.require_subcommand(0, 1);
@@ -47,6 +50,7 @@ int run(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
+  run.pool = study.pool = calibrate.pool = pool;
   if (*bench_cmd) return dem::app::run_bench(bench);
   if (*prepare_cmd) return dem::app::run_prepare(prepare);
   if (*run_cmd) return dem::app::run_case_command(run);
@@ -58,6 +62,7 @@ int run(int argc, char** argv) {
   def.file = dem::app::default_case_path();
   def.set = {"heights=[10]"};
   def.out = "results/default";
+  def.pool = pool;
   std::fprintf(
       stderr,
       "dem: the default case: %s at H = 10 m (prepares the 76,801-grain bed once, then four "
@@ -73,7 +78,14 @@ int main(int argc, char** argv) {
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   try {
-    return run(argc, argv);
+    dem::app::MpiRuntime mpi(argc, argv);  // MPI_Init when launched by mpirun, else nothing
+    if (mpi.rank() > 0) return mpi.serve();
+    try {
+      return run(argc, argv, mpi.pool());
+    } catch (const dem::Error& e) {  // reported before the other ranks are released
+      std::fprintf(stderr, "dem: error: %s\n", e.what());
+      return 2;
+    }
   } catch (const dem::Error& e) {
     std::fprintf(stderr, "dem: error: %s\n", e.what());
     return 2;

@@ -18,7 +18,8 @@ add_custom_target(dem_engine_fingerprint DEPENDS ${DEM_FINGERPRINT})
 
 add_library(dem_cases STATIC lib/bed.cpp lib/bench_bed.cpp lib/toml_reader.cpp lib/case_file.cpp
                              lib/prepare.cpp lib/impact.cpp lib/vtk_output.cpp lib/series.cpp
-                             lib/labiouse.cpp lib/study.cpp lib/plate.cpp lib/calibrate.cpp)
+                             lib/labiouse.cpp lib/study.cpp lib/plate.cpp lib/calibrate.cpp
+                             lib/work_units.cpp)
 target_include_directories(dem_cases PUBLIC ${PROJECT_SOURCE_DIR}
                                      PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_compile_definitions(dem_cases PRIVATE DEM_VERSION_STRING="${PROJECT_VERSION}")

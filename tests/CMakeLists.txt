@@ -39,3 +39,17 @@ target_compile_definitions(test_calibration PRIVATE DEM_BINARY="$<TARGET_FILE:de
                                                     DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
                                                     DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
 add_dependencies(test_calibration dem)
+dem_test(test_work_units)
+target_compile_definitions(test_work_units PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
+                                                   DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
+                                                   DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
+add_dependencies(test_work_units dem)
+# mpirun dem ...: the same results from 1, 2 and 3 ranks as from one process (when MPI is built in)
+if(MPI_CXX_FOUND AND MPIEXEC_EXECUTABLE)
+  dem_test(test_mpi)
+  target_compile_definitions(test_mpi PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
+                                              DEM_MPIEXEC="${MPIEXEC_EXECUTABLE}"
+                                              DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"
+                                              DEM_TEST_CACHE="${CMAKE_CURRENT_BINARY_DIR}/bed-cache")
+  add_dependencies(test_mpi dem)
+endif()

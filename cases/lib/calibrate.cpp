@@ -271,10 +271,7 @@ class Evaluator {
     Evaluation e;
     e.index = int(done_.size()) + 1;
     e.phase = phase, e.assignment = assignment, e.u = u;
-    std::string key = spec_.case_file + "|" + kEngineFingerprint;
-    for (const auto& s : spec_.set) key += "|" + s;
-    for (const auto& a : assignment) key += "|" + a;
-    const fs::path dir = fs::path(out_) / "evaluations" / hex(fnv1a64(key));
+    const fs::path dir = dir_of(assignment);
     const fs::path record = dir / "evaluation.toml";
     const auto w0 = Clock::now();
     std::vector<StoredImpact> impacts;
@@ -292,6 +289,25 @@ class Evaluator {
     report_progress(e);
     return e;
   }
+  // Runs the series of these evaluations on the pool's processes first, all at once (those
+  // stored already are left out); evaluate() then finds their impacts stored.
+  void prefetch(const std::vector<std::vector<std::string>>& assignments) {
+    if (!o_.pool) return;
+    std::vector<CaseRequest> requests;
+    for (const auto& a : assignments) {
+      const fs::path dir = dir_of(a);
+      if (fs::exists(dir / "evaluation.toml")) continue;
+      CaseRequest q;
+      q.case_file = spec_.case_file;
+      q.overrides = overrides_of(a);
+      q.out_dir = dir.string();
+      q.store_dir = store();
+      q.cache_dir = o_.cache_dir;
+      q.threads = o_.threads;
+      requests.push_back(std::move(q));
+    }
+    if (!requests.empty()) o_.pool->run(requests);
+  }
   const std::vector<Evaluation>& done() const { return done_; }
   std::size_t best() const {
     std::size_t b = 0;
@@ -302,18 +318,33 @@ class Evaluator {
   void set_planned(int n) { planned_ = n; }
 
  private:
-  void run(const fs::path& dir, Evaluation& e, std::vector<StoredImpact>& impacts) {
+  fs::path dir_of(const std::vector<std::string>& assignment) const {
+    std::string key = spec_.case_file + "|" + kEngineFingerprint;
+    for (const auto& s : spec_.set) key += "|" + s;
+    for (const auto& a : assignment) key += "|" + a;
+    return fs::path(out_) / "evaluations" / hex(fnv1a64(key));
+  }
+  std::vector<std::string> overrides_of(const std::vector<std::string>& assignment) const {
     std::vector<std::string> set = spec_.set;
-    set.insert(set.end(), e.assignment.begin(), e.assignment.end());
+    set.insert(set.end(), assignment.begin(), assignment.end());
+    return set;
+  }
+  std::string store() const {  // shared by the evaluations: equal impacts run once
+    return (fs::path(out_) / "impacts").string();
+  }
+
+  void run(const fs::path& dir, Evaluation& e, std::vector<StoredImpact>& impacts) {
     try {
-      const std::vector<ImpactCase> variants = load_impact_case(spec_.case_file, set);
+      const std::vector<ImpactCase> variants =
+          load_impact_case(spec_.case_file, overrides_of(e.assignment));
       RunOptions ro;
       ro.out_dir = dir.string();
-      ro.store_dir = (fs::path(out_) / "impacts").string();  // shared: equal impacts run once
+      ro.store_dir = store();
       ro.cache_dir = o_.cache_dir;
       ro.threads = o_.threads;
       ro.quiet = true, ro.plots = false;
       ro.stop = o_.stop;
+      ro.pool = o_.pool;
       const CaseResult r = run_case(variants, ro);
       for (const auto& s : r.series) {
         for (const auto& i : s.impacts) impacts.push_back({s.name, s.height_m, i});
@@ -496,6 +527,11 @@ CalibrationResult run_calibration(const CalibrationSpec& spec, const Calibration
     return e.objective;
   };
 
+  if (cont.empty()) {  // only discrete readings: every combination is independent, one batch
+    std::vector<std::vector<std::string>> batch;
+    for (const auto& combo : combos) batch.push_back(assignment_of({}, combo));
+    ev.prefetch(batch);
+  }
   for (const auto& combo : combos) {
     int used = 0;
     if (cont.empty()) {
@@ -519,6 +555,11 @@ CalibrationResult run_calibration(const CalibrationSpec& spec, const Calibration
       starts.push_back(p);
     std::vector<double> best_u = given;
     double best_f = INFINITY;
+    {  // the start points are independent: one batch
+      std::vector<std::vector<std::string>> batch;
+      for (const auto& u : starts) batch.push_back(assignment_of(u, combo));
+      ev.prefetch(batch);
+    }
     for (const auto& u : starts) {
       const double f = evaluate("start", u, combo);
       ++used;
@@ -576,13 +617,23 @@ CalibrationResult run_calibration(const CalibrationSpec& spec, const Calibration
     std::vector<std::size_t> evals;  // minus, plus
   };
   std::vector<Sensitivity> table;
+  auto sensitivity_point = [&](std::size_t c, double sign) {
+    std::vector<double> u = best_eval.u;
+    u[c] = std::clamp(u[c] + sign * spec.sensitivity_step, 0.0, 1.0);
+    return u;
+  };
+  if (sens && !cont.empty()) {  // independent points: one batch
+    std::vector<std::vector<std::string>> batch;
+    for (std::size_t c = 0; c < cont.size(); ++c)
+      for (double sign : {-1.0, 1.0})
+        batch.push_back(assignment_of(sensitivity_point(c, sign), best_combo));
+    ev.prefetch(batch);
+  }
   if (sens && !cont.empty())
     for (std::size_t c = 0; c < cont.size(); ++c) {
       Sensitivity s{cont[c], {}};
       for (double sign : {-1.0, 1.0}) {
-        std::vector<double> u = best_eval.u;
-        u[c] = std::clamp(u[c] + sign * spec.sensitivity_step, 0.0, 1.0);
-        evaluate("sensitivity", u, best_combo);
+        evaluate("sensitivity", sensitivity_point(c, sign), best_combo);
         s.evals.push_back(ev.done().size() - 1);
       }
       table.push_back(s);

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "work_units.hpp"
+
 namespace dem::cases {
 
 struct CalibrationParameter {
@@ -63,6 +65,7 @@ struct CalibrationOptions {
   int threads = 0;        // 0: the case's
   bool quiet = false, figures = true;
   const std::atomic<bool>* stop = nullptr;
+  WorkPool* pool = nullptr;  // other processes (MPI): batches of points, and each point's series
 };
 
 struct Evaluation {

@@ -316,6 +316,7 @@ std::vector<ImpactCase> load_impact_case(const std::string& path,
       ImpactCase c = read_impact(doc, root, all);
       root.finish();
       c.variant = variant;
+      c.overrides = overrides;
       out.push_back(std::move(c));
     } catch (const Error& e) {
       if (variant.empty()) throw;

@@ -86,6 +86,7 @@ struct ImpactCase {
   RockSpec rock;
   RunSettings run;
   std::vector<SeriesSpec> series;
+  std::vector<std::string> overrides;  // the --set overrides it was read with (to read it again)
   std::string settings_key() const;  // everything but the series, heights and output
 };
 

@@ -11,6 +11,7 @@
 #include "case_file.hpp"
 #include "impact.hpp"
 #include "prepare.hpp"
+#include "work_units.hpp"
 
 namespace dem::cases {
 
@@ -23,6 +24,7 @@ struct RunOptions {
   bool quiet = false;
   bool plots = true;
   const std::atomic<bool>* stop = nullptr;
+  WorkPool* pool = nullptr;  // other processes that run the series first (MPI); none: all here
 };
 
 struct SeriesResult {
@@ -49,6 +51,8 @@ struct CaseResult {
 
 std::string default_cache_dir();
 CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o);
+// The case run as a pool hands it to another process (work_units.hpp).
+CaseRequest case_request(const std::vector<ImpactCase>& variants, const RunOptions& o);
 std::string summary_json(const CaseResult& r);  // the documented schema (docs/CASES.md)
 // Writes plot_results.py into the output directory and runs it with python3 (matplotlib);
 // returns a line saying what was made or why not.

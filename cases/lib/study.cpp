@@ -76,8 +76,7 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   fs::create_directories(out);
   remove_stale_temporaries(out);  // report files of a study killed while writing them
 
-  std::vector<CaseResult> results;
-  for (const auto& variants : cases) {
+  auto run_options = [&](const std::vector<ImpactCase>& variants) {
     RunOptions ro;
     ro.out_dir = out + "/" + variants.front().name;
     ro.store_dir = out + "/impacts";  // shared: the "after O" series reuse the centre impacts
@@ -85,6 +84,18 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
     ro.threads = o.threads;
     ro.quiet = o.quiet;
     ro.stop = o.stop;
+    ro.pool = o.pool;
+    return ro;
+  };
+  if (o.pool) {  // every case's series at once, spread over the processes
+    std::vector<CaseRequest> requests;
+    for (const auto& variants : cases)
+      requests.push_back(case_request(variants, run_options(variants)));
+    o.pool->run(requests);
+  }
+  std::vector<CaseResult> results;
+  for (const auto& variants : cases) {
+    const RunOptions ro = run_options(variants);
     if (!o.quiet)
       std::fprintf(stderr, "study %s: case %s\n", name.c_str(), variants.front().name.c_str());
     results.push_back(run_case(variants, ro));

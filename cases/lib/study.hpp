@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "work_units.hpp"
+
 namespace dem::cases {
 
 struct StudyOptions {
@@ -17,6 +19,7 @@ struct StudyOptions {
   bool quiet = false, figures = true;
   std::vector<std::string> set;  // applied to every case
   const std::atomic<bool>* stop = nullptr;
+  WorkPool* pool = nullptr;  // other processes that run the cases' series first (MPI)
 };
 
 // Returns the path of report.md. Throws Interrupted (impact.hpp) on a stop request.
