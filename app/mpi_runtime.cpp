@@ -153,7 +153,7 @@ class MpiPool final : public cases::WorkPool {
   void run(const std::vector<cases::CaseRequest>& requests) override {
     const auto t0 = Clock::now();
     const cases::UnitGraph g = cases::plan_units(requests);
-    cases::Scheduler sched(g.after);
+    cases::Scheduler sched(g.after, cases::Scheduler::priorities_of(g.units));
     std::size_t todo = 0;
     for (std::size_t u = 0; u < g.units.size(); ++u)
       if (done_.count(g.units[u].key))

@@ -21,10 +21,11 @@ namespace {
 
 const std::string kCases = DEM_TEST_CASES;
 using cases::Scheduler;
+using After = std::vector<std::vector<std::size_t>>;
 
 TEST(Scheduler, HandsOutOnlyReadyUnitsLowestFirst) {
   // 0: bed; 1, 2: series on it; 3 waits for 1 (shares its first impact).
-  Scheduler s({{}, {0}, {0}, {0, 1}});
+  Scheduler s(After{{}, {0}, {0}, {0, 1}});
   EXPECT_EQ(s.take(), 0u);
   EXPECT_FALSE(s.take().has_value());  // everything else waits for the bed
   s.finish(0);
@@ -42,11 +43,23 @@ TEST(Scheduler, HandsOutOnlyReadyUnitsLowestFirst) {
   EXPECT_EQ(s.running(), 0u);
 }
 
+TEST(Scheduler, TheLongestReadyUnitGoesFirst) {
+  // bed; three series of equal bounds at 10, 50 and 30 m; one short series at 50 m
+  Scheduler s(After{{}, {0}, {0}, {0}, {0}},
+              {{0.0, 0.0}, {1.0, 10.0}, {1.0, 50.0}, {1.0, 30.0}, {0.5, 50.0}});
+  EXPECT_EQ(s.take(), 0u);
+  s.finish(0);
+  EXPECT_EQ(s.take(), 2u);  // the same bound: the highest drop first
+  EXPECT_EQ(s.take(), 3u);
+  EXPECT_EQ(s.take(), 1u);
+  EXPECT_EQ(s.take(), 4u);  // the shortest bound last
+}
+
 TEST(Scheduler, AUnitFinishedBeforeItRanReleasesItsDependents) {
-  Scheduler s({{}, {0}});
+  Scheduler s(After{{}, {0}});
   s.finish(0);  // run by an earlier batch
   EXPECT_EQ(s.take(), 1u);
-  EXPECT_THROW(Scheduler({{1}, {}}), Error);  // a unit may only wait for an earlier one
+  EXPECT_THROW(Scheduler(After{{1}, {}}), Error);  // a unit may only wait for an earlier one
 }
 
 TEST(WorkUnits, ThePlanSharesTheBedAndTheCentreImpacts) {

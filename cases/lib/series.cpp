@@ -421,6 +421,9 @@ UnitGraph plan_units(const std::vector<CaseRequest>& requests) {
       u.kind = WorkUnit::Kind::series, u.request = q, u.job = j;
       u.label = first.name + " / " + series_dir(jobs[j]);
       u.key = series_unit_key(q.out_dir, j);
+      u.bound_s =
+          double(jobs[j].s->points.size()) * (jobs[j].c->run.max_time + jobs[j].c->run.settle_time);
+      u.height_m = jobs[j].h;
       add(std::move(u), std::move(a), std::move(k));
     }
   }

@@ -2,6 +2,7 @@
 
 #include <toml++/toml.h>
 
+#include <cmath>
 #include <sstream>
 #include <utility>
 
@@ -109,24 +110,31 @@ UnitOutcome UnitOutcome::from_text(const std::string& text) {
   return o;
 }
 
-Scheduler::Scheduler(std::vector<std::vector<std::size_t>> after)
-    : after_(std::move(after)), state_(after_.size(), 0) {
+Scheduler::Scheduler(std::vector<std::vector<std::size_t>> after, std::vector<Priority> priority)
+    : after_(std::move(after)), priority_(std::move(priority)), state_(after_.size(), 0) {
+  priority_.resize(after_.size(), Priority{0.0, 0.0});
   for (std::size_t u = 0; u < after_.size(); ++u)
     for (std::size_t d : after_[u])
       if (d >= u) throw Error("work units: a unit may only wait for an earlier one");
 }
 
+std::vector<Scheduler::Priority> Scheduler::priorities_of(const std::vector<WorkUnit>& units) {
+  std::vector<Priority> p;
+  for (const auto& u : units)  // a bed first: everything on it waits for it
+    p.emplace_back(u.kind == WorkUnit::Kind::bed ? INFINITY : u.bound_s, u.height_m);
+  return p;
+}
+
 std::optional<std::size_t> Scheduler::take() {
+  std::optional<std::size_t> best;
   for (std::size_t u = 0; u < after_.size(); ++u) {
     if (state_[u] != 0) continue;
     bool ready = true;
     for (std::size_t d : after_[u]) ready = ready && state_[d] == 2;
-    if (!ready) continue;
-    state_[u] = 1;
-    ++running_;
-    return u;
+    if (ready && (!best || priority_[u] > priority_[*best])) best = u;
   }
-  return std::nullopt;
+  if (best) state_[*best] = 1, ++running_;
+  return best;
 }
 
 void Scheduler::finish(std::size_t unit) {

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace dem::cases {
@@ -39,6 +40,10 @@ struct WorkUnit {
   std::size_t job = 0;  // series: its index in the case's plan (series.hpp, plan order)
   std::string label;    // for progress lines: "tiny / centre-H2" or "bed tiny"
   std::string key;      // identifies the work (a series: its output directory and job)
+  // Which to hand out first among the ready ones (longest first, so the last to finish is a
+  // short one): the bound on its simulated seconds (impacts x (max_time + settle_time)), then
+  // the drop height (the impact's energy: a higher drop takes longer to come to rest).
+  double bound_s = 0, height_m = 0;
 
   std::string to_text() const;  // a TOML table: what travels to another process
   static WorkUnit from_text(const std::string& text);
@@ -60,15 +65,19 @@ struct UnitGraph {
   std::vector<std::string> refused;  // requests whose case could not be read (their run says why)
 };
 
-// Dynamic assignment: hands out the lowest-numbered unit whose dependencies have finished. A
-// unit that failed counts as finished for the ones that wait on it (they then do its part
-// themselves, or fail with their own message).
 // The units of these case runs, in the order one process would run them (series.cpp).
 UnitGraph plan_units(const std::vector<CaseRequest>& requests);
 
+// Dynamic assignment: hands out, of the units whose dependencies have finished, the one of
+// highest priority (priority[u] > priority[v], compared as pairs), the lowest-numbered of equals.
+// A unit that failed counts as finished for the ones that wait on it (they then do its part
+// themselves, or fail with their own message).
 class Scheduler {
  public:
-  explicit Scheduler(std::vector<std::vector<std::size_t>> after);
+  using Priority = std::pair<double, double>;
+  explicit Scheduler(std::vector<std::vector<std::size_t>> after,
+                     std::vector<Priority> priority = {});
+  static std::vector<Priority> priorities_of(const std::vector<WorkUnit>& units);
   std::optional<std::size_t> take();
   void finish(std::size_t unit);
   bool all_finished() const { return finished_ == after_.size(); }
@@ -76,6 +85,7 @@ class Scheduler {
 
  private:
   std::vector<std::vector<std::size_t>> after_;
+  std::vector<Priority> priority_;
   std::vector<int> state_;  // 0 waiting, 1 running, 2 finished
   std::size_t finished_ = 0, running_ = 0;
 };
