@@ -2,7 +2,8 @@
 // process writes, byte for byte but for the wall-clock fields (summary.json, every series' CSV
 // history and impact table, the report); a rank killed mid-run takes the job down, and the job
 // run again with another rank count continues from the stored impacts and ends with the same
-// results; a calibration gives the same evaluations and the same best point.
+// results; a series that goes unstable is recorded and the others finish, as in one process; a
+// calibration gives the same evaluations and the same best point.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -69,6 +70,9 @@ std::map<std::string, std::string> results_of(const fs::path& dir, bool resumed 
       if (line.rfind("## ", 0) == 0) cases_table = line == "## Cases";
       if (cases_table && line.rfind("| tiny", 0) == 0)
         line = std::regex_replace(line, wall_column, "|");
+      // paths into the output directory (a failure names its last state) compare as OUT/...
+      for (std::size_t at; (at = line.find(dir.string())) != std::string::npos;)
+        line.replace(at, dir.string().size(), "OUT");
       kept += std::regex_replace(line, wall_figure, "(wall)") + "\n";
     }
     out[rel] = kept;
@@ -116,6 +120,21 @@ TEST(Mpi, ACalibrationOnThreeRanksFindsWhatOneProcessFinds) {
   ASSERT_EQ(test::run_dem(args + " --out " + (dir / "one").string(), &log), 0) << log;
   ASSERT_EQ(run_mpi(3, args + " --out " + (dir / "three").string(), &log), 0) << log;
   expect_same_results(dir / "one", dir / "three");  // calibration.json, report, best case
+}
+
+TEST(Mpi, AnUnstableSeriesIsRecordedAndTheOthersGoOnAsInOneProcess) {
+  // A guard this tight stops only the second impact of "P1 after O" at 2 m on the tiny bed
+  // (0.15: none, 0.1: every first impact); the other three series finish.
+  const fs::path dir = test::scratch_dir("dem_mpi", "unstable");
+  const std::string args = "run " + kCases + "/tiny_pairs.toml --no-figures --quiet --cache " +
+                           test::bed_cache().string() + " --set run.max_overlap=0.12 --out ";
+  std::string log;
+  ASSERT_EQ(test::run_dem(args + (dir / "one").string(), &log), 4) << log;
+  ASSERT_EQ(run_mpi(3, args + (dir / "three").string(), &log), 4) << log;
+  expect_same_results(dir / "one", dir / "three");
+  const std::string summary = read_file((dir / "three" / "summary.json").string());
+  EXPECT_NE(summary.find("\"impacts_failed\" : 1"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"impacts_run\" : 5"), std::string::npos) << summary;
 }
 
 // The pids of this job's rank `rank` (from the environment mpirun gives it).

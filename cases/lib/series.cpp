@@ -463,7 +463,7 @@ UnitOutcome run_unit(const WorkUnit& unit, const std::atomic<bool>* stop, bool q
 
 CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o) {
   if (variants.empty()) throw Error("run: no case to run");
-  const auto w0 = Clock::now();
+  auto w0 = Clock::now();
   const ImpactCase& first = variants.front();
   CaseResult res;
   res.name = first.name, res.file = first.file, res.version = DEM_VERSION_STRING;
@@ -479,8 +479,12 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
   if (const int n = remove_stale_temporaries(o.out_dir))
     say("removed " + std::to_string(n) + " unfinished file(s) of an interrupted run from " +
         o.out_dir);
-  // Other processes run the series first (their results are stored); this run assembles them.
-  if (o.pool) o.pool->run({case_request(variants, o)});
+  // Other processes run the series first (their results are stored); this run assembles them
+  // (its own seconds counted from here: those of the series are theirs, added below).
+  if (o.pool) {
+    o.pool->run({case_request(variants, o)});
+    w0 = Clock::now();
+  }
 
   const CaseBed cb = open_case_bed(variants, o, res.threads, say);
   say(std::string(cb.bed.reused ? "bed: reused " : "bed: prepared ") + cb.bed.checkpoint + " (" +
