@@ -170,7 +170,7 @@ std::size_t stored_impacts(const fs::path& store) {
 TEST(Mpi, ARankKilledMidRunThenTheJobRunAgainEndsWithTheSameResults) {
   const fs::path dir = test::scratch_dir("dem_mpi", "killed");
   const std::string args = "run " + kCases + "/tiny_pairs.toml --no-figures --cache " +
-                           test::bed_cache().string() + " --set run.max_time=0.3 --out ";
+                           test::bed_cache().string() + " --set run.max_time=0.15 --out ";
   std::string log;
   ASSERT_EQ(test::run_dem(args + (dir / "one").string() + " --quiet", &log), 0) << log;
   const std::size_t total = stored_impacts(dir / "one" / "impacts");  // 6: two are shared

@@ -120,6 +120,7 @@ Scheduler::Scheduler(std::vector<std::vector<std::size_t>> after, std::vector<Pr
 
 std::vector<Scheduler::Priority> Scheduler::priorities_of(const std::vector<WorkUnit>& units) {
   std::vector<Priority> p;
+  p.reserve(units.size());
   for (const auto& u : units)  // a bed first: everything on it waits for it
     p.emplace_back(u.kind == WorkUnit::Kind::bed ? INFINITY : u.bound_s, u.height_m);
   return p;
