@@ -126,6 +126,9 @@ std::string host_name() {
   return b;
 }
 
+constexpr const char* kNotShared =
+    "dem on MPI needs the output directory on a file system every rank shares";
+
 // Runs a unit on this rank after checking that it sees rank 0's files.
 cases::UnitOutcome run_checked(const Command& c, const std::atomic<bool>* stop, bool quiet,
                                int rank) {
@@ -138,11 +141,16 @@ cases::UnitOutcome run_checked(const Command& c, const std::atomic<bool>* stop, 
     cases::UnitOutcome o;
     o.ok = false;
     o.message = "rank " + std::to_string(rank) + " on " + host_name() + " does not see " + c.probe +
-                " that rank 0 wrote: dem on MPI needs the output directory on a file system "
-                "every rank shares";
+                " that rank 0 wrote: " + kNotShared;
     return o;
   }
-  return cases::run_unit(cases::WorkUnit::from_text(c.unit), stop, quiet);
+  try {
+    return cases::run_unit(cases::WorkUnit::from_text(c.unit), stop, quiet);
+  } catch (const std::exception& e) {  // a message that cannot be read: that unit fails
+    cases::UnitOutcome o;
+    o.ok = false, o.message = e.what();
+    return o;
+  }
 }
 
 // Rank 0's pool: a dispatcher thread answers the other ranks while this thread runs units too.
@@ -184,6 +192,10 @@ class MpiPool final : public cases::WorkPool {
         done_.insert(w.key);
         if (w.kind == cases::WorkUnit::Kind::series) ledger_[w.key] = o.counts;
         say("mpi: rank " + std::to_string(rank) + " finished " + w.label);
+      } else if (o.message.find(kNotShared) != std::string::npos) {
+        // A rank that cannot see the store would fail every unit it is given: stop the job.
+        std::fprintf(stderr, "dem: error: %s\n", o.message.c_str());
+        MPI_Abort(MPI_COMM_WORLD, 2);
       } else {
         interrupted = interrupted || o.message == "interrupted";
         say("mpi: rank " + std::to_string(rank) + ": " + w.label + " failed: " + o.message +
@@ -194,7 +206,7 @@ class MpiPool final : public cases::WorkPool {
     auto command_for = [&](std::size_t u) {
       Command c;
       c.index = u, c.unit = g.units[u].to_text(), c.quiet = quiet_;
-      c.probe = probes[g.units[u].request.store_dir], c.token = token;
+      c.probe = probes.at(g.units[u].request.store_dir), c.token = token;
       return c;
     };
     bool stop_dispatch = false;

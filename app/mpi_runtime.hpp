@@ -2,7 +2,7 @@
 // `mpirun -np N dem run|study|calibrate ...`: rank 0 runs the command as one process would; the
 // series it has to run (and the beds, and a calibration's batches of points) are handed out one
 // at a time to whichever rank asks next, rank 0 included (dynamic assignment: series differ in
-// length by 2-3x). Every rank stores the impacts it runs under their keys, in the same
+// length by 2-5x). Every rank stores the impacts it runs under their keys, in the same
 // directories, so the ranks must share a file system (checked: a rank that does not see rank 0's
 // files fails its units with a message); rank 0 then assembles the results from the store, as a
 // resumed run does, and writes every output. Results are the same as one process's: a series is

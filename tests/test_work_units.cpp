@@ -131,6 +131,10 @@ TEST(WorkUnits, AnUnstableImpactIsStoredAndReadBackNotRunAgain) {
   const std::string summary = read_file((out / "summary.json").string());
   EXPECT_NE(summary.find("\"impacts_failed\" : 1"), std::string::npos) << summary;
   EXPECT_NE(summary.find("overlap"), std::string::npos) << summary;  // the guard's message
+  // The guard is not part of the impact's key: under another guard the record is not reused.
+  std::string third;
+  EXPECT_EQ(test::run_dem(cmd + " --set run.max_overlap=0.5", &third), 0) << third;
+  EXPECT_EQ(third.find("(stored; delete"), std::string::npos) << third;
 }
 
 }  // namespace

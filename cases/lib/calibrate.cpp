@@ -296,13 +296,15 @@ class Evaluator {
     std::vector<CaseRequest> requests;
     for (const auto& a : assignments) {
       const fs::path dir = dir_of(a);
-      if (fs::exists(dir / "evaluation.toml")) continue;
+      bool again = false;  // the same point twice in a batch: run once
+      for (const auto& q : requests) again = again || q.out_dir == dir.string();
+      if (again || fs::exists(dir / "evaluation.toml")) continue;
       CaseRequest q;
       q.case_file = spec_.case_file;
       q.overrides = overrides_of(a);
       q.out_dir = dir.string();
       q.store_dir = store();
-      q.cache_dir = o_.cache_dir;
+      q.cache_dir = o_.cache_dir.empty() ? default_cache_dir() : o_.cache_dir;
       q.threads = o_.threads;
       requests.push_back(std::move(q));
     }

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "engine/checkpoint.hpp"
@@ -185,6 +186,28 @@ struct SeriesOutput {
 
 constexpr const char* kFailureRecord = "failure.toml";  // an impact that went unstable
 
+// The stored failure of an impact, if one was recorded under this overlap guard (the guard is
+// not part of an impact's key: it changes nothing but whether the impact stops).
+std::optional<toml::table> stored_failure(const fs::path& item, double max_overlap) {
+  const std::string rec = (item / kFailureRecord).string();
+  if (!fs::exists(rec)) return std::nullopt;
+  toml::table t;
+  try {
+    t = toml::parse_file(rec);
+  } catch (const toml::parse_error& e) {
+    throw Error(rec + ": a stored failure record that cannot be read (" +
+                std::string(e.description()) + "); delete " + item.string() +
+                " to run the impact again");
+  }
+  double guard = -1.0;  // (written with 17 digits: read back as the same number)
+  if (const toml::node* g = t.get("max_overlap")) {
+    if (g->is_floating_point()) guard = *g->value<double>();
+    if (g->is_integer()) guard = double(*g->value<std::int64_t>());
+  }
+  if (std::abs(guard - max_overlap) > 1e-12) return std::nullopt;
+  return t;
+}
+
 // Runs (or reuses from the store) the impacts of one series.
 SeriesResult run_series(const Job& job, const CaseBed& cb, const SeriesOutput& out,
                         const RunOptions& o, int threads, Progress& pg, SeriesCounts& counts,
@@ -226,17 +249,9 @@ SeriesResult run_series(const Job& job, const CaseBed& cb, const SeriesOutput& o
       last_state = ckpt.string();
       ++counts.impacts_reused;
       say("  " + sr.dir + " " + tag + ": finished earlier, reused (" + item.string() + ")");
-    } else if (fs::exists(item / kFailureRecord)) {  // went unstable before: it would again
-      const std::string rec = (item / kFailureRecord).string();
-      toml::table t;
-      try {
-        t = toml::parse_file(rec);
-      } catch (const toml::parse_error& e) {
-        throw Error(rec + ": a stored failure record that cannot be read (" +
-                    std::string(e.description()) + "); delete " + item.string() +
-                    " to run the impact again");
-      }
-      sr.failed = t["failed"].value_or(tag + ": unstable");
+    } else if (const auto failure = stored_failure(item, c.run.max_overlap)) {
+      // went unstable before, under the same guard (its key leaves the guard out): it would again
+      sr.failed = (*failure)["failed"].value_or(tag + ": unstable");
       ++counts.impacts_failed;
       say("  " + sr.dir + " " + sr.failed + " (stored; delete " + item.string() +
           " to run it again)");
@@ -293,8 +308,9 @@ SeriesResult run_series(const Job& job, const CaseBed& cb, const SeriesOutput& o
         // Recorded under the impact's key: the engine is deterministic, the same impact would
         // go unstable again (a resumed run, or another process, reads it instead).
         std::ostringstream rec;
+        rec.precision(17);
         rec << "kind = \"unstable impact\"\nfailed = " << toml::value<std::string>(sr.failed)
-            << "\n";
+            << "\nmax_overlap = " << c.run.max_overlap << "\n";
         write_file_atomically((item / kFailureRecord).string(), rec.str());
         say("  " + sr.dir + " " + sr.failed +
             "; the impacts finished before are kept, the series stops here");
@@ -364,7 +380,9 @@ CaseRequest case_request(const std::vector<ImpactCase>& variants, const RunOptio
   CaseRequest q;
   q.case_file = variants.front().file;
   q.overrides = variants.front().overrides;
-  q.out_dir = o.out_dir, q.store_dir = store_of(o), q.cache_dir = o.cache_dir;
+  // the cache as this process resolves it ($DEM_CACHE need not reach the other ranks)
+  q.out_dir = o.out_dir, q.store_dir = store_of(o);
+  q.cache_dir = o.cache_dir.empty() ? default_cache_dir() : o.cache_dir;
   q.bed_file = o.bed_file;
   q.threads = o.threads > 0 ? o.threads : variants.front().run.threads;
   return q;

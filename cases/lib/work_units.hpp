@@ -5,7 +5,7 @@
 // whoever runs it, the run that assembles the results afterwards finds them stored and reuses
 // them. A unit waits for another when it needs what the other stores first: its bed, or the
 // impacts it shares with an earlier series (the first, centre impact of an "after O" series).
-// Nothing here knows about MPI: the pool that hands the units out does (app/mpi_pool.cpp).
+// Nothing here knows about MPI: the pool that hands the units out does (app/mpi_runtime.cpp).
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
