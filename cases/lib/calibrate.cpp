@@ -17,6 +17,7 @@
 #include "case_file.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
+#include "text_format.hpp"
 #include "engine/files.hpp"
 #include "engine_fingerprint.hpp"
 #include "impact.hpp"
@@ -47,23 +48,9 @@ std::string fixed(double v, int digits) {
   return b;
 }
 
-std::string hex(std::uint64_t h) {
-  char b[17];
-  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
-  return b;
-}
-
 std::string relative_to(const std::string& file, const std::string& path) {
   if (path.empty() || path[0] == '/') return path;
   return (fs::path(file).parent_path() / path).lexically_normal().string();
-}
-
-std::string eta_text(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0) return "?";
-  char b[64];
-  const long s = long(seconds);
-  std::snprintf(b, sizeof b, "%ldh%02ldm%02lds", s / 3600, (s / 60) % 60, s % 60);
-  return b;
 }
 
 // A continuous parameter's value at normalised u (linear or logarithmic between the bounds),

@@ -13,6 +13,7 @@
 
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
+#include "text_format.hpp"
 #include "engine/files.hpp"
 #include "engine_fingerprint.hpp"
 #include "plot_script.hpp"
@@ -25,12 +26,6 @@ namespace fs = std::filesystem;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-std::string hex(std::uint64_t h) {
-  char b[17];
-  std::snprintf(b, sizeof b, "%016llx", (unsigned long long)h);
-  return b;
-}
 
 std::string slug(const std::string& s) {
   std::string o;
@@ -61,17 +56,6 @@ std::vector<double> z_by_id(const SimulationState& st) {
   std::vector<double> z(st.next_particle_id, 0.0);
   for (std::size_t i = 0; i < st.store.size(); ++i) z[st.store.id[i]] = st.store.z[i];
   return z;
-}
-
-std::string eta_text(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0) return "?";
-  char b[64];
-  const long s = long(seconds);
-  if (s >= 3600)
-    std::snprintf(b, sizeof b, "%ldh%02ldm", s / 3600, (s / 60) % 60);
-  else
-    std::snprintf(b, sizeof b, "%ldm%02lds", s / 60, s % 60);
-  return b;
 }
 
 void copy_into(const fs::path& from, const fs::path& to) {
