@@ -293,6 +293,11 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   st.body_history.resize(r.count(4 + 4 + 24));
   for (BodyShear& s : st.body_history)
     s.sand = r.get<std::uint32_t>(), s.body = r.get<std::uint32_t>(), s.shear = get_vec3(r);
+  if (version < 5)  // the body's index then
+    for (BodyShear& s : st.body_history) {
+      if (s.body >= st.bodies.size()) r.fail("a sand-body history entry names no body");
+      s.body = st.bodies[s.body].id;
+    }
   r.section("the counters");
   st.time = r.get<double>();
   for (std::uint64_t* v : {&st.steps, &st.rebuilds, &st.body_list_rebuilds, &st.prunes})

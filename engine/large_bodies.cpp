@@ -7,13 +7,13 @@
 
 namespace dem {
 
-std::vector<BodyShear> BodyContacts::carry_history(
-    const std::vector<std::uint32_t>& new_of_old) const {
+std::vector<BodyShear> BodyContacts::carry_history(const std::vector<std::uint32_t>& new_of_old,
+                                                   const std::vector<LargeBody>& bodies) const {
   std::vector<BodyShear> out;
   for (std::size_t e = 0; e < size(); ++e)
     if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0)
       out.push_back({new_of_old.empty() ? sand[e] : new_of_old[sand[e]],
-                     body[e],
+                     bodies[body[e]].id,
                      {shear_x[e], shear_y[e], shear_z[e]}});
   std::sort(out.begin(), out.end(), [](const BodyShear& a, const BodyShear& b) {
     return a.sand != b.sand ? a.sand < b.sand : a.body < b.body;
@@ -51,13 +51,14 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
                   &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
     a->assign(n, 0.0);
-  std::size_t h = 0;
+  std::size_t h = 0;  // (sand, body id) order is (sand, body index) order: one merge
   for (std::size_t e = 0; e < n; ++e) {
     sand[e] = entries[e].first, body[e] = entries[e].second;
+    const BodyId id = bodies[body[e]].id;
     while (h < history.size() &&
-           (history[h].sand < sand[e] || (history[h].sand == sand[e] && history[h].body < body[e])))
+           (history[h].sand < sand[e] || (history[h].sand == sand[e] && history[h].body < id)))
       ++h;
-    if (h < history.size() && history[h].sand == sand[e] && history[h].body == body[e])
+    if (h < history.size() && history[h].sand == sand[e] && history[h].body == id)
       shear_x[e] = history[h].shear.x, shear_y[e] = history[h].shear.y,
       shear_z[e] = history[h].shear.z;
   }
@@ -98,6 +99,23 @@ void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {
     lb.contact_torque += Vec3d{body_torque_x[e], body_torque_y[e], body_torque_z[e]};
     lb.sand_contacts += touching[e];
   }
+}
+
+void BodyContacts::remove_body(std::uint32_t index) {
+  std::size_t kept = 0;
+  for (std::size_t e = 0; e < size(); ++e) {
+    if (body[e] == index) continue;
+    sand[kept] = sand[e], body[kept] = body[e] > index ? body[e] - 1 : body[e];
+    touching[kept] = touching[e], normal_magnitude[kept] = normal_magnitude[e];
+    for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x,
+                    &torque_y, &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+      (*a)[kept] = (*a)[e];
+    ++kept;
+  }
+  sand.resize(kept), body.resize(kept), touching.resize(kept), normal_magnitude.resize(kept);
+  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+    a->resize(kept);
 }
 
 std::size_t BodyContacts::first_entry_of(std::uint32_t p) const {

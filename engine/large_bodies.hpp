@@ -42,16 +42,22 @@ struct LargeBody {
   double inv_mass() const { return kinematic ? 0.0 : 1.0 / mass; }
 };
 
-struct BodyShear {
-  std::uint32_t sand, body;
+struct BodyShear {  // a sand-body spring: the grain's index, the body's id (not its index)
+  std::uint32_t sand;
+  BodyId body;
   Vec3d shear;
 };
 
-// Sand-body candidate entries, sorted by (sand index, body index).
+// Sand-body candidate entries, sorted by (sand index, body index). The bodies are kept in id
+// order, so the body index order is the id order.
 class BodyContacts {
  public:
   std::size_t size() const { return sand.size(); }
-  std::vector<BodyShear> carry_history(const std::vector<std::uint32_t>& new_of_old) const;
+  // The springs, sorted by (sand, body id), the grains through new_of_old (empty: unchanged).
+  std::vector<BodyShear> carry_history(const std::vector<std::uint32_t>& new_of_old,
+                                       const std::vector<LargeBody>& bodies) const;
+  // Drops the entries of body `index` and renumbers those after it (bodies.erase(index)).
+  void remove_body(std::uint32_t index);
   // The grains within r + R + skin of a body, found in `grid`, binned where the grains were up
   // to binned_drift ago (the search reaches that much further).
   void build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,

@@ -127,7 +127,7 @@ SimulationState Simulation::capture_state() {
   st.body_pair_shear.assign(body_pair_shear_.begin(), body_pair_shear_.end());
   pairs_.carry_history({}, st.pair_history);
   st.wall_history = wall_contacts_.carry_history({});
-  st.body_history = body_contacts_.carry_history({});
+  st.body_history = body_contacts_.carry_history({}, bodies_);
   st.time = time_;
   st.steps = steps_;
   st.rebuilds = rebuilds_;
@@ -176,8 +176,11 @@ void Simulation::validate_restored_state(const SimulationState& st) const {
   for (const auto& w : st.wall_history)
     if (!(w.particle < n && w.wall < st.planes.size()))
       bad("a sand-wall history entry is out of range");
+  for (std::size_t k = 1; k < st.bodies.size(); ++k)
+    if (!(st.bodies[k - 1].id < st.bodies[k].id)) bad("the large bodies are not in id order");
   for (const auto& b : st.body_history)
-    if (!(b.sand < n && b.body < st.bodies.size()))
+    if (!(b.sand < n && std::any_of(st.bodies.begin(), st.bodies.end(),
+                                    [&](const LargeBody& l) { return l.id == b.body; })))
       bad("a sand-body history entry is out of range");
   if (!(st.time >= 0.0)) bad("negative time");
 }
@@ -310,10 +313,10 @@ void Simulation::remove_large_body(BodyId id) {
   const auto it =
       std::find_if(bodies_.begin(), bodies_.end(), [&](const LargeBody& b) { return b.id == id; });
   if (it == bodies_.end()) throw Error("remove_large_body: no body with id " + std::to_string(id));
+  body_contacts_.remove_body(std::uint32_t(it - bodies_.begin()));  // the others' springs stay
   bodies_.erase(it);
   for (auto p = body_pair_shear_.begin(); p != body_pair_shear_.end();)
     p = (p->first.first == id || p->first.second == id) ? body_pair_shear_.erase(p) : std::next(p);
-  body_contacts_ = BodyContacts{};
   lists_valid_ = false;
   invalidate_forces();
 }
@@ -578,12 +581,13 @@ void Simulation::check_finite() const {
       throw Error(m.str());
     }
   }
+  const auto sum = [](const Vec3d& v) { return v.x + v.y + v.z; };
   for (const auto& b : bodies_)
-    if (!std::isfinite(b.position.x + b.position.y + b.position.z + b.velocity.x + b.velocity.y +
-                       b.velocity.z))
+    if (!std::isfinite(sum(b.position) + sum(b.velocity) + sum(b.spin) + sum(b.force) +
+                       sum(b.torque)))
       throw Error("unstable: at step " + std::to_string(steps_) + " large body " +
                   std::to_string(b.id) +
-                  " has a non-finite position or velocity (time step or stiffness)");
+                  " has a non-finite position, velocity, force or torque (time step or stiffness)");
 }
 
 void Simulation::kick_drift() {
@@ -856,7 +860,7 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
     } else {
       pairs_.carry_history(new_of_old, pair_history_);
       wall_history = wall_contacts_.carry_history(new_of_old);
-      body_history = body_contacts_.carry_history(new_of_old);
+      body_history = body_contacts_.carry_history(new_of_old, bodies_);
     }
     if (ordering != Ordering::none) {
       scratch_d_.resize(n), scratch_m_.resize(n), scratch_i_.resize(n);
@@ -984,7 +988,7 @@ void Simulation::rebuild_body_lists() {
 }
 
 void Simulation::list_bodies() {
-  const auto history = body_contacts_.carry_history({});  // same sand order: no mapping
+  const auto history = body_contacts_.carry_history({}, bodies_);  // same sand order
   for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = sand_drift_;
   // the grid is binned at the listed centres, which the grains are within sand_drift_ of
   body_contacts_.build(grid_, store_, max_sand_radius_, sand_drift_, bodies_, config_.body_skin,
@@ -1028,10 +1032,13 @@ void Simulation::body_contacts(double dt) {
     b.wall_force = {}, b.body_force = {}, b.sand_normal_sum = 0.0, b.wall_contacts = 0;
   body_contacts_.add_reactions(bodies_);
   body_wall_reaction_.assign(planes_.size(), Vec3d{});
-  // body-wall
+  // body-wall (a kinematic body and a wall both have their motion prescribed: no contact)
   for (auto& b : bodies_) {
-    const SphereState<double> a{b.position, b.velocity, b.spin, b.radius,
-                                b.kinematic ? 1e-300 : 1.0 / b.mass};
+    if (b.kinematic) {
+      std::fill(b.wall_shear.begin(), b.wall_shear.end(), Vec3d{});
+      continue;
+    }
+    const SphereState<double> a{b.position, b.velocity, b.spin, b.radius, b.inv_mass()};
     for (std::size_t w = 0; w < planes_.size(); ++w) {
       double gap;
       const Plane pl = planes_[w].seen_from(b.position, gap);
@@ -1048,8 +1055,8 @@ void Simulation::body_contacts(double dt) {
   for (std::size_t i = 0; i < bodies_.size(); ++i)
     for (std::size_t j = i + 1; j < bodies_.size(); ++j) {
       LargeBody &a = bodies_[i], &b = bodies_[j];
-      const double reach = a.radius + b.radius;
-      if (norm2(b.position - a.position) >= reach * reach) {
+      const double reach = a.radius + b.radius;  // (two kinematic bodies: no contact mass)
+      if (norm2(b.position - a.position) >= reach * reach || (a.kinematic && b.kinematic)) {
         body_pair_shear_.erase({a.id, b.id});
         continue;
       }

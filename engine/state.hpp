@@ -28,7 +28,7 @@ struct SimulationState {
   std::vector<std::pair<std::pair<BodyId, BodyId>, Vec3d>> body_pair_shear;
   std::vector<CarriedShear> pair_history;  // current indices, a < b
   std::vector<WallShear> wall_history;     // current indices, sorted by (particle, wall)
-  std::vector<BodyShear> body_history;     // current indices, sorted by (sand, body index)
+  std::vector<BodyShear> body_history;     // current indices, sorted by (sand, body id)
   double time = 0.0;
   std::uint64_t steps = 0, rebuilds = 0, body_list_rebuilds = 0, prunes = 0;
   bool pruning_active = true;

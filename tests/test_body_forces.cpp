@@ -90,6 +90,53 @@ TEST(BodyForces, LocallyDampedBodyFallsWithReducedGravity) {
   EXPECT_NEAR(sim.body(b).velocity.z, -(1 - alpha) * g * t, 0.5 * g * dt);
 }
 
+// A kinematic body has prescribed motion: against another prescribed motion (a wall, a second
+// kinematic body) there is no contact mass to damp with, so there is no contact; against a grain
+// the contact mass is the grain's. Before: a kinematic body on a wall took a contact mass of
+// 1e300 (a dashpot force of ~1e150 N), two kinematic bodies 1/0 (NaN in the shear dashpot), and
+// neither was caught (the finite check looked at positions and velocities only).
+TEST(KinematicBodies, NoContactWithAWallOrAnotherKinematicBody) {
+  Simulation sim(config(1e-5));
+  const PairParams damped = PairParams::deformability(kEstar, kKappa, 0.5, 0.3, 0.3);
+  sim.set_contact(0, 0, damped);
+  sim.set_contact(0, 1, damped);
+  sim.set_contact(1, 1, damped);
+  const std::size_t floor = sim.add_plane({{0, 0, 0}, {0, 0, 1}, 1});
+  sim.add_sphere({{1.5, 1.5, 0.05}, {}, {}, 0.05, 2600, 0});  // the engine wants sand
+  // a kinematic rock pressed into the floor, moving down; two kinematic rocks overlapping
+  const BodyId on_floor = sim.add_large_sphere({{0, 0, 0.49}, {0, 0, -1}, {}, 0.5, 1000, 1, true});
+  const BodyId a = sim.add_large_sphere({{-1, 0, 2}, {0, 0, 0}, {}, 0.5, 1000, 1, true});
+  const BodyId b = sim.add_large_sphere({{-1, 0, 2.99}, {0, 0, 0}, {}, 0.5, 1000, 1, true});
+  ASSERT_NO_THROW(sim.step(5));
+  for (const BodyId id : {on_floor, a, b}) {
+    const LargeBody& body = sim.body(id);
+    EXPECT_EQ(body.wall_force.x, 0.0);
+    EXPECT_EQ(body.wall_force.z, 0.0) << "body " << id;
+    EXPECT_EQ(body.body_force.z, 0.0) << "body " << id;
+    EXPECT_EQ(body.wall_contacts, 0);
+    EXPECT_TRUE(std::isfinite(norm2(body.force) + norm2(body.torque)));
+  }
+  EXPECT_EQ(sim.wall_force(floor).z, 0.0);
+}
+
+TEST(KinematicBodies, AGrainOnAKinematicBodyUsesTheGrainsMass) {
+  // The grain resting on a kinematic body, damped at beta: its normal dashpot is
+  // 2 beta sqrt(m kn) with m the grain's mass, so an approach at v gives kn g + cn v.
+  const double r = 0.05, R = 0.5, g = 1e-4, v = 0.01, beta = 0.3, rho = 2600;
+  Simulation sim(config(1e-9));
+  sim.set_contact(0, 0, PairParams::deformability(kEstar, kKappa, 0.5, beta, beta));
+  sim.set_contact(0, 1, PairParams::deformability(kEstar, kKappa, 0.5, beta, beta));
+  sim.set_contact(1, 1, PairParams::deformability(kEstar, kKappa, 0.5, beta, beta));
+  const Vec3d centre{0, 0, 2};
+  sim.add_sphere({centre + Vec3d{0, 0, R + r - g}, {0, 0, -v}, {}, r, rho, 0});
+  const BodyId id = sim.add_large_sphere({centre, {}, {}, R, 1000.0, 1, true});
+  sim.step(1);
+  const double m = rho * 4.0 / 3.0 * M_PI * r * r * r;
+  const double kn = M_PI * r * r * kEstar / (r + R);
+  const double expected = kn * g + 2 * beta * std::sqrt(m * kn) * v;  // on the body: down
+  EXPECT_NEAR(-sim.body(id).sand_force.z, expected, 2e-3 * expected);
+}
+
 TEST(Settling, UnbalancedForceRatioFallsAsAPileComesToRest) {
   // A column of grains on the floor, dropped from just above contact, locally damped: the ratio
   // starts near 1 (free fall: every grain unbalanced by its weight) and falls below 1e-3.

@@ -81,3 +81,66 @@ TEST(ShearHistory, SurvivesRebuildsInAShearedBed) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+// Two kinematic rocks, each dragging a grain along (pressed, tangential velocity): the grains'
+// shear springs build up. Removing the first rock keeps the second one's springs: the second
+// grain's trajectory is bitwise that of a run where the first rock stays. Before: histories were
+// keyed by body index, and removing a body reset the sand springs of every body.
+std::vector<double> second_grain_trace(bool remove_first) {
+  SimulationConfig c = two_sphere_config();
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.5));
+  const double r = 0.05, R = 0.2;
+  sim.add_sphere({{-0.5, 0, 0}, {}, {}, r, 2600, 0});
+  const ParticleId second = sim.add_sphere({{0.5, 0, 0}, {}, {}, r, 2600, 0});
+  const BodyId first_rock =
+      sim.add_large_sphere({{-0.5, 0, r + R - 1e-3}, {0.02, 0, 0}, {}, R, 50.0, 0, true});
+  sim.add_large_sphere({{0.5, 0, r + R - 1e-3}, {0.02, 0, 0}, {}, R, 50.0, 0, true});
+  std::vector<double> trace;
+  for (int s = 0; s < 200; ++s) {
+    if (s == 100 && remove_first) sim.remove_large_body(first_rock);
+    sim.step();
+    const Vec3d f = sim.force(second), v = sim.velocity(second), x = sim.position(second);
+    trace.insert(trace.end(), {f.x, f.y, f.z, v.x, v.y, v.z, x.x, x.y, x.z});
+  }
+  EXPECT_GT(std::abs(sim.force(second).x), 1.0) << "the contact must carry a shear force";
+  return trace;
+}
+
+// After a removal the bodies' ids are not their indices: a checkpoint keys the springs by id,
+// and the restored run continues bitwise.
+TEST(ShearHistory, SpringsOfABodyWhoseIdIsNotItsIndexSurviveACheckpoint) {
+  Simulation sim(two_sphere_config());
+  sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.5));
+  const double r = 0.05, R = 0.2;
+  sim.add_sphere({{-0.5, 0, 0}, {}, {}, r, 2600, 0});
+  sim.add_sphere({{0.5, 0, 0}, {}, {}, r, 2600, 0});
+  const BodyId first =
+      sim.add_large_sphere({{-0.5, 0, r + R - 1e-3}, {0.02, 0, 0}, {}, R, 50.0, 0, true});
+  const BodyId second =
+      sim.add_large_sphere({{0.5, 0, r + R - 1e-3}, {0.02, 0, 0}, {}, R, 50.0, 0, true});
+  sim.step(50);
+  sim.remove_large_body(first);
+  sim.step(50);
+  const SimulationState st = sim.capture_state();
+  ASSERT_EQ(st.body_history.size(), 1u);
+  EXPECT_EQ(st.body_history[0].body, second);
+  Simulation restored(st);
+  sim.step(50);
+  restored.step(50);
+  EXPECT_EQ(test::state_by_id(sim), test::state_by_id(restored));
+  EXPECT_GT(std::abs(restored.force(1).x), 1.0);
+}
+
+TEST(ShearHistory, RemovingOneBodyKeepsTheSpringsOfTheOthers) {
+  const auto kept = second_grain_trace(false);
+  const auto removed = second_grain_trace(true);
+  ASSERT_EQ(kept.size(), removed.size());
+  for (std::size_t k = 0; k < kept.size(); ++k) ASSERT_EQ(kept[k], removed[k]) << "entry " << k;
+}
+
+}  // namespace
+}  // namespace dem
