@@ -48,7 +48,7 @@ int run_demo(const DemoOptions& o) {
 
   // The rock: radius 0.1 m, 2187 kg/m^3, from H = 2 m (v0 = sqrt(2 g H)), local damping 0.01 on the
   // sand.
-  const double R = 0.1, H = 2.0, v0 = std::sqrt(2 * 9.8 * H);
+  const double R = 0.1, H = 2.0, v0 = std::sqrt(2 * kGravity * H);
   const double mass = 2187.0 * 4.0 / 3.0 * M_PI * R * R * R;
   sim.set_local_damping(0.01);
   const BodyId rock = sim.add_large_sphere(

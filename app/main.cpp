@@ -48,7 +48,9 @@ int run(int argc, char** argv, dem::cases::WorkPool* pool) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help prints and exits 0; every usage error (an unknown subcommand or option, a missing
+    // or malformed argument) exits 2, as the other input errors do (CLI11's own codes vary)
+    return app.exit(e) == 0 ? 0 : 2;
   }
   run.pool = study.pool = calibrate.pool = pool;
   if (*bench_cmd) return dem::app::run_bench(bench);

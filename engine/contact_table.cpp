@@ -1,5 +1,6 @@
 #include "contact_table.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace dem {
@@ -38,6 +39,23 @@ bool ContactTable::uniform() const {
   for (const auto& p : table_)
     if (!(p == table_[0])) return false;
   return true;
+}
+
+double stiffest_contact(const ContactTable& t, int material, double r) {
+  double k = 0.0;
+  for (int q = 0; q < t.materials(); ++q) {
+    const PairParams& p = t(material, q);
+    const double deform_ball = M_PI * r * p.stiffness.estar / 2.0;  // rbar = r, L = 2r
+    const double deform_wall = M_PI * r * p.stiffness.estar;        // rbar = r, L = r
+    const double kn = p.stiffness.kn0 + std::max(deform_ball, deform_wall);
+    const double ks = p.stiffness.ks0 + std::max(deform_ball, deform_wall) * p.stiffness.inv_kappa;
+    k = std::max({k, kn, 2.5 * ks});
+  }
+  return k;
+}
+
+double critical_time_step(double mass, double stiffness) {
+  return stiffness > 0.0 ? std::sqrt(mass / stiffness) : INFINITY;
 }
 
 }  // namespace dem

@@ -29,4 +29,15 @@ class ContactTable {
   std::vector<PairParams> table_;
 };
 
+// Time-step estimate: the fastest single-contact oscillation, sqrt(m/k), with k the stiffest
+// contact a sphere of this material and radius can have (any partner material; the deformability
+// rule at its stiffest geometry, against a wall: rbar = L = r; rotation counts as 2.5 ks since
+// I = 2/5 m r^2). Several contacts at once shorten it, hence the safety factors. 0: no stiffness.
+double stiffest_contact(const ContactTable& t, int material, double radius);
+double critical_time_step(double mass, double stiffness);  // sqrt(m / k); inf for k = 0
+
+// The step a run takes when none is given, as a fraction of the estimate (the largest allowed
+// is SimulationConfig::time_step_safety, 0.3).
+inline constexpr double kDefaultTimeStepFraction = 0.25;
+
 }  // namespace dem

@@ -64,8 +64,9 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   }
 }
 
-void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
-                           const ParamTable& t, double dt) {
+DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
+                                     const ParamTable& t, double dt) {
+  DeepestOverlap deepest;
   for (std::size_t e = 0; e < size(); ++e) {
     const std::uint32_t p = sand[e];
     const LargeBody& lb = bodies[body[e]];
@@ -87,7 +88,9 @@ void BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& 
     const Vec3d branch = lb.position - Vec3d{s.x[p], s.y[p], s.z[p]};
     normal_magnitude[e] =
         touching[e] ? std::max(0.0, -dot(out.force, branch) / std::sqrt(norm2(branch))) : 0.0;
+    deepest.take((2.0 * out.half_overlap) / s.radius[p], p, lb.id);
   }
+  return deepest;
 }
 
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {

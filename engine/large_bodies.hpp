@@ -63,8 +63,9 @@ class BodyContacts {
   void build(const CellGrid& grid, const ParticleStore& s, double max_sand_radius,
              double binned_drift, const std::vector<LargeBody>& bodies, double skin,
              const std::vector<BodyShear>& history);
-  void compute(const SphereArrays& s, const std::vector<LargeBody>& bodies, const ParamTable& t,
-               double dt);
+  // Returns the deepest contact (for the guard; partner: the body's id).
+  DeepestOverlap compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
+                         const ParamTable& t, double dt);
   // Adds the reactions on each body (entry order, deterministic).
   void add_reactions(std::vector<LargeBody>& bodies) const;
   std::size_t first_entry_of(std::uint32_t p) const;

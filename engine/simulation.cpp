@@ -408,34 +408,18 @@ Vec3d Simulation::wall_force(std::size_t wall) const {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Time-step estimate: the fastest single-contact oscillation, sqrt(m/k) with k the stiffest
-// contact a particle can have (any partner material; rotation counts as 2.5 ks/m since
-// I = 2/5 m r^2). Multiple contacts shorten it, hence the safety factor.
+// Time-step estimate (contact_table.hpp): the lightest, stiffest contact of any sphere.
 
 double Simulation::critical_time_step() const {
-  const int nm = table_.materials();
   double best = INFINITY;
-  auto stiffest = [&](int mat, double r) {
-    double k = 0.0;
-    for (int q = 0; q < nm; ++q) {
-      const PairParams& p = table_(mat, q);
-      const double deform_ball = M_PI * r * p.stiffness.estar / 2.0;  // rbar = r, L = 2r
-      const double deform_wall = M_PI * r * p.stiffness.estar;        // rbar = r, L = r
-      const double kn = p.stiffness.kn0 + std::max(deform_ball, deform_wall);
-      const double ks =
-          p.stiffness.ks0 + std::max(deform_ball, deform_wall) * p.stiffness.inv_kappa;
-      k = std::max({k, kn, 2.5 * ks});
-    }
-    return k;
-  };
-  for (std::size_t i = 0; i < store_.size(); ++i) {
-    const double k = stiffest(store_.material[i], store_.radius[i]);
-    if (k > 0.0) best = std::min(best, std::sqrt(store_.mass(i) / k));
-  }
-  for (const auto& b : bodies_) {
-    const double k = stiffest(b.material, b.radius);
-    if (k > 0.0 && !b.kinematic) best = std::min(best, std::sqrt(b.mass / k));
-  }
+  for (std::size_t i = 0; i < store_.size(); ++i)
+    best = std::min(best, dem::critical_time_step(
+                              store_.mass(i),
+                              stiffest_contact(table_, store_.material[i], store_.radius[i])));
+  for (const auto& b : bodies_)
+    if (!b.kinematic)
+      best = std::min(best, dem::critical_time_step(
+                                b.mass, stiffest_contact(table_, b.material, b.radius)));
   return best;
 }
 
@@ -572,15 +556,23 @@ void Simulation::check_finite() const {
       throw Error(m.str());
     }
   }
-  for (const auto& [ratio, i] : block_max_overlap_) {
-    if (i != kNone && ratio > config_.max_overlap_fraction) {
-      std::ostringstream m;
-      m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
-        << " overlaps a neighbour by " << ratio << " of its radius (limit "
-        << config_.max_overlap_fraction << ")" << cause();
-      throw Error(m.str());
-    }
-  }
+  const auto too_deep = [&](std::size_t i, double ratio, const std::string& partner) {
+    std::ostringstream m;
+    m << "unstable: at step " << steps_ << " (t = " << time_ << " s) particle id " << store_.id[i]
+      << " overlaps " << partner << " by " << ratio << " of its radius (limit "
+      << config_.max_overlap_fraction << ")" << cause()
+      << "; if contacts this deep are expected, raise the guard (run.max_overlap in a case "
+         "file, SimulationConfig::max_overlap_fraction)";
+    throw Error(m.str());
+  };
+  for (const auto& [ratio, i] : block_max_overlap_)
+    if (i != kNone && ratio > config_.max_overlap_fraction) too_deep(i, ratio, "a neighbour");
+  for (const DeepestOverlap& d : block_deepest_wall_)
+    if (d.particle != ~0u && d.ratio > config_.max_overlap_fraction)
+      too_deep(d.particle, d.ratio, "wall " + std::to_string(d.partner));
+  if (deepest_body_.particle != ~0u && deepest_body_.ratio > config_.max_overlap_fraction)
+    too_deep(deepest_body_.particle, deepest_body_.ratio,
+             "large body " + std::to_string(deepest_body_.partner));
   const auto sum = [](const Vec3d& v) { return v.x + v.y + v.z; };
   for (const auto& b : bodies_)
     if (!std::isfinite(sum(b.position) + sum(b.velocity) + sum(b.spin) + sum(b.force) +
@@ -1026,7 +1018,7 @@ void Simulation::sand_sand(double dt) {
 void Simulation::body_contacts(double dt) {
   const auto t0 = Clock::now();
   const ParamTable t = param_table();
-  body_contacts_.compute(sphere_arrays(), bodies_, t, dt);
+  deepest_body_ = body_contacts_.compute(sphere_arrays(), bodies_, t, dt);
   for (auto& b : bodies_)
     b.contact_force = {}, b.contact_torque = {}, b.sand_contacts = 0, b.sand_force = {},
     b.wall_force = {}, b.body_force = {}, b.sand_normal_sum = 0.0, b.wall_contacts = 0;
@@ -1085,6 +1077,7 @@ void Simulation::begin_gather() {
   block_first_bad_.assign(blocks, kNone);
   block_first_out_.assign(blocks, kNone);
   block_max_overlap_.assign(blocks, {0.0, kNone});
+  block_deepest_wall_.assign(blocks, DeepestOverlap{});
 }
 
 void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_next) {
@@ -1108,7 +1101,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
                     we_end = W.first_entry_of(std::uint32_t(p1));
   {  // the sand-wall contacts of this block's particles, and their force on the walls
     const auto tw = Clock::now();
-    W.compute(sphere_arrays(), planes_, param_table(), dt, we, we_end);
+    block_deepest_wall_[blk] = W.compute(sphere_arrays(), planes_, param_table(), dt, we, we_end);
     W.subtract_reactions(we, we_end, block_wall_reaction_.data() + blk * walls);
     block_wall_seconds_[blk] = seconds_since(tw);
   }
@@ -1377,6 +1370,15 @@ double Simulation::unbalanced_force_ratio() const {
     weight += m * std::sqrt(norm2(g));
   }
   return weight > 0.0 ? unbalanced / weight : 0.0;
+}
+
+OverlapDepths Simulation::overlap_depths() const {
+  OverlapDepths d;
+  for (const auto& [ratio, i] : block_max_overlap_)
+    if (i != kNone) d.sand_sand = std::max(d.sand_sand, ratio);
+  for (const DeepestOverlap& w : block_deepest_wall_) d.sand_wall = std::max(d.sand_wall, w.ratio);
+  d.sand_body = deepest_body_.ratio;
+  return d;
 }
 
 OverlapSet Simulation::overlaps() const {

@@ -13,6 +13,7 @@
 // particle block: sand_pairs.hpp), so the state is bitwise the same for any thread count.
 // Within step(n), each gather block also does the next step's kick_drift for its particles
 // while they are in cache (when no observer is due in between): the same state bitwise.
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cstdint>
@@ -57,6 +58,11 @@ struct PhaseTimes {  // seconds of busy time per phase, summed over steps
 struct Energies {  // J
   double kinetic_sand = 0, kinetic_bodies = 0, gravitational = 0, elastic = 0;
   double total() const { return kinetic_sand + kinetic_bodies + gravitational + elastic; }
+};
+
+struct OverlapDepths {  // the deepest contact of each kind, overlap g over the grain's radius
+  double sand_sand = 0, sand_wall = 0, sand_body = 0;
+  double deepest() const { return std::max({sand_sand, sand_wall, sand_body}); }
 };
 
 struct OverlapSet {  // for checks against brute force: ids, first < second
@@ -137,6 +143,9 @@ class Simulation {
   const std::vector<Plane>& walls() const { return planes_; }
   Vec3d wall_force(std::size_t wall) const;  // force of the sand on the wall, last evaluation
   double critical_time_step() const;         // estimate without the safety factor
+  double default_time_step() const {         // the step a run takes when none is given
+    return kDefaultTimeStepFraction * critical_time_step();
+  }
   std::size_t pair_count() const { return pairs_.size(); }
   const SandPairs& pairs() const { return pairs_; }                   // for kernel benchmarks
   const double* packed_kinematics() const { return packed_.data(); }  // for kernel benchmarks
@@ -150,6 +159,7 @@ class Simulation {
   // the mean contact force as the scale; the weight is the same for every packing).
   double unbalanced_force_ratio() const;
   OverlapSet overlaps() const;  // touching pairs from the candidate lists
+  OverlapDepths overlap_depths() const;  // last force evaluation (what the guard compares)
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }
 
@@ -233,6 +243,8 @@ class Simulation {
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
+  std::vector<DeepestOverlap> block_deepest_wall_;  // ... of the block's sand-wall contacts
+  DeepestOverlap deepest_body_;                     // ... of the sand-body contacts
   std::vector<double> block_inner_drift2_;  // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;

@@ -12,20 +12,28 @@ namespace dem {
 // turned round; a seeded random order, to measure what the Morton order is worth).
 enum class Ordering { morton, none, reversed, shuffled };
 
+inline constexpr double kGravity = 9.8;  // m/s^2: the spec's g (the study's v0 = sqrt(2 g H))
+// The largest time step allowed, as a fraction of the critical estimate (contact_table.hpp).
+inline constexpr double kTimeStepSafety = 0.3;
+
 struct SimulationConfig {
   Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
-  Vec3d gravity{0.0, 0.0, -9.8};
+  Vec3d gravity{0.0, 0.0, -kGravity};
   double time_step = 1e-5;  // s
   double skin = 0.02;       // Verlet skin of the sand pair lists, m
   double inner_skin =
       0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/20; = skin: no pruning
   double body_skin = 0.1;                 // skin of the large-body candidate lists, m
   double local_damping = 0.0;             // alpha for sand (translation and rotation)
-  double time_step_safety = 0.3;          // dt must be <= safety * critical estimate ...
+  double time_step_safety = kTimeStepSafety;  // dt must be <= safety * critical estimate ...
   bool allow_unstable_time_step = false;  // ... unless this is set
-  // Instability guard: a run stops when a sand-sand overlap exceeds this fraction of a grain's
-  // radius, or a grain leaves the domain through its floor or sides (the top is open).
-  double max_overlap_fraction = 0.5;
+  // Instability guard: a run stops when a contact's overlap exceeds this fraction of the grain's
+  // radius (every kind: sand-sand, sand-wall, sand-body), or a grain leaves the domain through
+  // its floor or sides (the top is open). 1: a grain's centre has reached its partner's surface
+  // (two equal grains half into each other, a grain half through a wall or into the rock): no
+  // linear contact law is meant to go there, and the paper's own contacts stay below 0.8
+  // (docs/VALIDATION.md). A model whose soft contacts go deeper by design says so in its case.
+  double max_overlap_fraction = 1.0;
   bool stop_outside_domain = true;  // false: grains beyond the floor or sides are allowed (clamped)
   int threads = 1;
   KernelKind kernel = KernelKind::packed;

@@ -195,8 +195,9 @@ ParamsOf<Batch> wall_params(const ParamTable& t, const SphereArrays& s,
 
 }  // namespace
 
-void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
-                           const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
+DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,
+                                     const ParamTable& t, double dt, std::size_t begin,
+                                     std::size_t end) {
   // Planes only (no disc, whose rim needs its own geometry): W entries at a time through the
   // same templated law, the ragged tail as one padded batch (its extra lanes repeat its first
   // entry and are not stored), so an entry's result never depends on where it sits.
@@ -205,6 +206,7 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
   if (!planes_only) return compute_scalar(s, planes, t, dt, begin, end);
   const PlaneTables tables(planes);
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
+  DeepestOverlap deepest;
   auto run = [&]<LawTerms terms>() {
     for (std::size_t e0 = begin; e0 < end; e0 += W) {
       const std::size_t n = std::min(W, end - e0);
@@ -236,17 +238,25 @@ void WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& plan
       put(shear.x, shear_x), put(shear.y, shear_y), put(shear.z, shear_z);
       put(out.force.x, force_x), put(out.force.y, force_y), put(out.force.z, force_z);
       put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
+      const Batch ratio = (Batch(2.0) * out.half_overlap) / a.radius;  // g / r
+      if (xsimd::any(ratio > Batch(deepest.ratio))) {  // rare: the lanes in entry order
+        alignas(64) double lane[W];
+        ratio.store_aligned(lane);
+        for (std::size_t l = 0; l < n; ++l) deepest.take(lane[l], p[l], wall[e0 + l]);
+      }
     }
   };
   if (!t.uniform)
     run.template operator()<LawTerms{}>();
   else
     with_law_terms(t.pairs[0], run);
+  return deepest;
 }
 
-void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
-                                  const ParamTable& t, double dt, std::size_t begin,
-                                  std::size_t end) {
+DeepestOverlap WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
+                                            const ParamTable& t, double dt, std::size_t begin,
+                                            std::size_t end) {
+  DeepestOverlap deepest;
   for (std::size_t e = begin; e < end; ++e) {
     const std::uint32_t p = particle[e];
     const Plane& w = planes[wall[e]];
@@ -262,7 +272,9 @@ void WallContacts::compute_scalar(const SphereArrays& s, const std::vector<Plane
     const double arm = s.radius[p] - out.half_overlap;
     torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
     torque_z[e] = arm * out.moment.z;
+    deepest.take((2.0 * out.half_overlap) / s.radius[p], p, wall[e]);
   }
+  return deepest;
 }
 
 void WallContacts::subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const {

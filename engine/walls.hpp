@@ -7,6 +7,7 @@
 
 #include "aligned.hpp"
 #include "box.hpp"
+#include "deepest_overlap.hpp"
 #include "kernels/views.hpp"
 #include "particle_store.hpp"
 
@@ -64,10 +65,12 @@ class WallContacts {
   // Forces on the particles of entries [begin, end); the gather calls it for the entries of
   // each particle block just before it sums them (the entries are still in cache). Vector law
   // when every wall is a whole plane, else (a disc among them) the scalar one for every entry.
-  void compute(const SphereArrays& s, const std::vector<Plane>& planes, const ParamTable& t,
-               double dt, std::size_t begin, std::size_t end);
-  void compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes, const ParamTable& t,
-                      double dt, std::size_t begin, std::size_t end);
+  // Returns the deepest of these contacts (for the guard).
+  DeepestOverlap compute(const SphereArrays& s, const std::vector<Plane>& planes,
+                         const ParamTable& t, double dt, std::size_t begin, std::size_t end);
+  DeepestOverlap compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
+                                const ParamTable& t, double dt, std::size_t begin,
+                                std::size_t end);
   // Force of the sand of entries [begin, end) on each wall, subtracted from per_wall in entry
   // order (deterministic).
   void subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const;

@@ -234,6 +234,20 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
   EXPECT_EQ(after, before.size());
 }
 
+// Usage errors exit 2 like every other input error (CLI11 returned 109 for an unknown subcommand
+// and its own codes for the rest); --help exits 0.
+TEST(CommandLine, UsageErrorsExitTwoAndHelpZero) {
+  const std::string dem = DEM_BINARY;
+  for (const char* bad :
+       {" frobnicate", " run", " run --no-such-option x.toml", " bench --steps many",
+        " prepare a.toml b.toml", " --threads 2"}) {
+    const int rc = std::system((dem + bad + " > /dev/null 2>&1").c_str());
+    EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
+  }
+  for (const char* help : {" --help", " run --help", " calibrate -h"})
+    EXPECT_EQ(WEXITSTATUS(std::system((dem + help + " > /dev/null 2>&1").c_str())), 0) << help;
+}
+
 TEST(CaseFiles, UnstableRunStopsWithAMessageAndALastCheckpoint) {
   // A forced time step far above the limit: the guard stops the run with the step, the particle
   // and the cause, writes the last state, and the results finished before stay as they were.

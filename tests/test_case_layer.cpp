@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include <map>
 #include <sstream>
 #include <thread>
+#include <vector>
 
 #include "cases/lib/impact.hpp"
 #include "dem_cli.hpp"
@@ -295,6 +297,69 @@ bool wait_for_files(const fs::path& dir, const std::string& name, int count, dou
 void expect_no_temporaries(const fs::path& out) {
   for (const auto& e : fs::recursive_directory_iterator(out))
     EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
+}
+
+// A bed handed over as a data file whose box does not start at z = 0: the penetration is measured
+// from the bed's own surface. The same bed lifted by 3 m gives the same impact (to round-off: the
+// coordinates differ in their last bits). Before: the surface, stored above the box floor, was
+// used as an absolute height, and the lifted bed reported a penetration 3 m too small.
+TEST(CaseLayer, APenetrationIsMeasuredFromTheSurfaceOfAShiftedBed) {
+  std::string log;
+  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
+      << log;
+  std::string ckpt;
+  for (const auto& e : fs::directory_iterator(cache()))
+    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
+      ckpt = e.path().string();
+  ASSERT_FALSE(ckpt.empty()) << log;
+  const fs::path dir = scratch("shifted");
+  const std::string flat = (dir / "flat.data").string(), lifted = (dir / "lifted.data").string();
+  ASSERT_EQ(run("bench --bed " + ckpt + " --write-data " + flat, &log), 0) << log;
+  {  // the same file, every z (box and grains) 3 m higher
+    std::istringstream in(read_file(flat));
+    std::ostringstream out;
+    out.precision(17);
+    std::string line;
+    bool atoms = false;
+    while (std::getline(in, line)) {
+      std::istringstream words(line);
+      std::vector<std::string> w;
+      for (std::string x; words >> x;) w.push_back(x);
+      if (w.size() == 4 && w[2] == "zlo") {
+        out << std::stod(w[0]) + 3.0 << " " << std::stod(w[1]) + 3.0 << " zlo zhi\n";
+        continue;
+      }
+      if (!w.empty() && w[0] == "Atoms") atoms = true;
+      if (atoms && w.size() >= 7 && std::isdigit(static_cast<unsigned char>(w[0][0]))) {
+        w[6] = [&] {
+          std::ostringstream z;
+          z.precision(17);
+          z << std::stod(w[6]) + 3.0;
+          return z.str();
+        }();
+        for (std::size_t k = 0; k < w.size(); ++k) out << (k ? " " : "") << w[k];
+        out << "\n";
+        continue;
+      }
+      out << line << "\n";
+    }
+    write_file_atomically(lifted, out.str());
+  }
+  auto first_impact = [&](const std::string& bed, const std::string& name) {
+    const fs::path out = scratch(name);
+    std::string said;
+    EXPECT_EQ(run("run " + kCases + "/tiny_single.toml --quiet --no-figures --bed " + bed +
+                      " --out " + out.string(),
+                  &said),
+              0)
+        << said;
+    return cases::impact_result_from_toml(
+        read_file((out / "centre-H2" / "impact_1.toml").string()), name);
+  };
+  const cases::ImpactResult a = first_impact(flat, "flat"), b = first_impact(lifted, "lifted");
+  ASSERT_GT(a.max_penetration_m, 0.005);
+  EXPECT_NEAR(b.max_penetration_m, a.max_penetration_m, 0.02 * a.max_penetration_m);
+  EXPECT_NEAR(b.peak_force_kN, a.peak_force_kN, 0.02 * a.peak_force_kN);
 }
 
 TEST(CaseLayer, ResumesAfterSigkillWithTheSameResults) {

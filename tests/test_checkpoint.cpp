@@ -25,6 +25,7 @@ SimulationConfig config(int threads) {
   c.threads = threads;
   c.particle_block = 128;
   c.materials = 2;
+  c.max_overlap_fraction = 4.0;  // the soft rock (E* 3e5 Pa) dropped into the pile engulfs grains
   return c;
 }
 

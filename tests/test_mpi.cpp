@@ -123,18 +123,19 @@ TEST(Mpi, ACalibrationOnThreeRanksFindsWhatOneProcessFinds) {
 }
 
 TEST(Mpi, AnUnstableSeriesIsRecordedAndTheOthersGoOnAsInOneProcess) {
-  // A guard this tight stops only the second impact of "P1 after O" at 2 m on the tiny bed
-  // (0.15: none, 0.1: every first impact); the other three series finish.
+  // A guard this tight stops the first (centre) impact at 2 m on the tiny bed, which "P1 after O"
+  // shares: both 2 m series fail (the deepest contacts, sand-rock: 0.363 r at 2 m, 0.334 r at
+  // 1.5 m, every second impact below 0.29 r); the two 1.5 m series finish.
   const fs::path dir = test::scratch_dir("dem_mpi", "unstable");
   const std::string args = "run " + kCases + "/tiny_pairs.toml --no-figures --quiet --cache " +
-                           test::bed_cache().string() + " --set run.max_overlap=0.12 --out ";
+                           test::bed_cache().string() + " --set run.max_overlap=0.35 --out ";
   std::string log;
   ASSERT_EQ(test::run_dem(args + (dir / "one").string(), &log), 4) << log;
   ASSERT_EQ(run_mpi(3, args + (dir / "three").string(), &log), 4) << log;
   expect_same_results(dir / "one", dir / "three");
   const std::string summary = read_file((dir / "three" / "summary.json").string());
-  EXPECT_NE(summary.find("\"impacts_failed\" : 1"), std::string::npos) << summary;
-  EXPECT_NE(summary.find("\"impacts_run\" : 5"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"impacts_failed\" : 2"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("\"impacts_run\" : 3"), std::string::npos) << summary;
 }
 
 // The pids of this job's rank `rank` (from the environment mpirun gives it).

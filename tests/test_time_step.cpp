@@ -107,3 +107,50 @@ TEST(Instability, ForcedOversizedStepStopsWithAMessageNotNaNs) {
 
 }  // namespace
 }  // namespace dem
+
+namespace dem {
+namespace {
+
+// The overlap guard covers every contact type: a grain driven through a soft wall, or deep into
+// a large body, stops the run with a message naming the contact. Before: only sand-sand overlaps
+// were compared, and these runs went on (the wall here lies inside the domain, so the
+// out-of-domain guard does not see the grain either).
+std::string stop_message(bool into_body) {
+  SimulationConfig c;
+  c.domain = {{-1, -1, -1}, {1, 1, 1}};
+  c.gravity = {0, 0, 0};
+  c.time_step = 1e-4;
+  c.materials = 2;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
+  sim.set_contact(0, 1, PairParams::given(1e3, 1e2, 0.5));  // soft: the grain goes deep
+  sim.set_contact(1, 1, PairParams::given(2e6, 2e5, 0.5));
+  if (into_body)
+    sim.add_large_sphere({{0, 0, -0.5}, {}, {}, 0.4, 100.0, 1, true});
+  else
+    sim.add_plane({{0, 0, -0.1}, {0, 0, 1}, 1});
+  sim.add_sphere({{0.6, 0.6, 0.6}, {}, {}, 0.05, 2600, 0});  // a bystander
+  sim.add_sphere({{0, 0, -0.04}, {0, 0, -5}, {}, 0.05, 2600, 0});
+  try {
+    sim.step(2000);  // the grain would stop at an overlap of 0.18 m, 3.7 r
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "not stopped";
+}
+
+TEST(Instability, AGrainThroughAWallIsStopped) {
+  const std::string m = stop_message(false);
+  EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
+  EXPECT_NE(m.find("overlaps wall 0 by"), std::string::npos) << m;
+  EXPECT_NE(m.find("run.max_overlap"), std::string::npos) << m;  // says how to go on
+}
+
+TEST(Instability, AGrainDeepInALargeBodyIsStopped) {
+  const std::string m = stop_message(true);
+  EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
+  EXPECT_NE(m.find("overlaps large body 0 by"), std::string::npos) << m;
+}
+
+}  // namespace
+}  // namespace dem

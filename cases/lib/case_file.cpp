@@ -5,7 +5,9 @@
 #include <functional>
 #include <sstream>
 
+#include "engine/contact_table.hpp"
 #include "engine/errors.hpp"
+#include "prepare.hpp"
 #include "toml_reader.hpp"
 
 namespace dem::cases {
@@ -178,7 +180,8 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.run.output_interval = u.number("output_interval", 1e-4, 0.0, 1.0, "s", true);
   c.run.snapshots = u.choice("snapshots", "cut", {"cut", "full", "none"});
   c.run.threads = int(u.integer("threads", 2, 1, 1024));
-  c.run.max_overlap = u.number("max_overlap", 0.5, 0.0, 2.0, "(of the radius)", true);
+  c.run.max_overlap = u.number("max_overlap", SimulationConfig{}.max_overlap_fraction, 0.0, 20.0,
+                               "(of the radius)", true);
   c.run.force_time_step = u.boolean("force_time_step", false);
   if (c.run.time_step > 0.0 && c.bed.source == "lattice") {
     const double crit = critical_time_step_estimate(c);
@@ -212,17 +215,10 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
 }  // namespace
 
 double critical_time_step_estimate(const ImpactCase& c) {
-  const double r = c.bed.spec.rmin, R = c.rock.radius;
+  // the engine's estimate for the lightest grain, before any grain exists
+  const double r = c.bed.spec.rmin;
   const double m = c.bed.spec.density * 4.0 / 3.0 * M_PI * r * r * r;
-  const ContactModel& k = c.contact;
-  const double rock_kn = k.rock_stiffness == "facet"   ? M_PI * r * k.estar
-                         : k.rock_stiffness == "estar" ? M_PI * r * r * k.rock_estar / (r + R)
-                                                       : M_PI * r * r * k.estar / (r + R);
-  const double kn = k.stiffness == "given"
-                        ? std::max({k.kn_sand, k.kn_wall, k.kn_rock})
-                        : std::max({M_PI * r * k.estar / 2.0, M_PI * r * k.estar, rock_kn});
-  const double stiffest = std::max(kn, 2.5 * kn / k.kappa);
-  return std::sqrt(m / stiffest);
+  return critical_time_step(m, stiffest_contact(contact_table(c.contact), kSand, r));
 }
 
 double RockSpec::rock_mass() const {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bed.hpp"
+#include "engine/simulation_config.hpp"
 
 namespace dem::cases {
 
@@ -70,7 +71,7 @@ struct RunSettings {
   double output_interval = 1e-4;  // s between CSV rows
   std::string snapshots = "cut";  // "cut" (a slab through the impact point), "full", "none"
   int threads = 2;
-  double max_overlap = 0.5;      // instability guard: sand-sand overlap / radius
+  double max_overlap = 1.0;      // instability guard: any contact's overlap / the grain's radius
   bool force_time_step = false;  // run a time step above the stability limit anyway
 };
 
@@ -93,7 +94,6 @@ struct ImpactCase {
 // sqrt(m/k) of the lightest grain of the bed spec against its stiffest contact (the engine's
 // estimate, before any bed exists): for checking a case's time step before any work.
 double critical_time_step_estimate(const ImpactCase& c);
-inline constexpr double kTimeStepSafety = 0.3;  // as SimulationConfig::time_step_safety
 
 // Reads a bed file (the [bed] and [preparation] tables).
 BedCase load_bed_case(const std::string& path, const std::vector<std::string>& overrides = {});

@@ -12,7 +12,7 @@ namespace dem::cases {
 
 namespace {
 using Clock = std::chrono::steady_clock;
-constexpr double kG = 9.8;
+constexpr double kG = kGravity;  // the spec's g, as the engine's
 }  // namespace
 
 void apply_impact_stage(Simulation& sim, const ImpactCase& c) {
@@ -24,7 +24,7 @@ void apply_impact_stage(Simulation& sim, const ImpactCase& c) {
   if (c.run.time_step > 0.0) {
     sim.set_time_step(c.run.time_step);
   } else {
-    sim.set_time_step(0.25 * sim.critical_time_step());
+    sim.set_time_step(sim.default_time_step());
   }
 }
 
@@ -64,7 +64,7 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   double t_contact = -1, next_sample = 0, still_since = -1, last_progress = 0;
   double vz_before = -r.v0;
   bool fell_below_weight = false;
-  auto penetration = [&](const LargeBody& b) { return ctx.surface - (b.position.z - R); };
+  auto penetration = [&](const LargeBody& b) { return ctx.surface_z - (b.position.z - R); };
   for (;;) {
     if (ctx.stop && ctx.stop->load()) throw Interrupted();
     sim.step(1);
@@ -72,7 +72,8 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     const double t_abs = sim.time();
     if (t_contact < 0) {
       if (b.sand_contacts == 0) {
-        if (b.position.z - R < -1.0) throw Error("impact: the rock fell through the bed");
+        if (b.position.z - R < sim.config().domain.lower.z - 1.0)  // 1 m below the floor
+          throw Error("impact: the rock fell through the bed");
         continue;
       }
       t_contact = t_abs - dt;  // the contact began during this step
@@ -94,6 +95,10 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     r.peak_wall_force_kN = std::max(r.peak_wall_force_kN, std::sqrt(norm2(b.wall_force)) / 1e3);
     if (b.wall_contacts > 0 && std::isnan(r.first_wall_contact_s)) r.first_wall_contact_s = t;
     r.rebound_speed_m_s = std::max(r.rebound_speed_m_s, b.velocity.z);
+    const OverlapDepths depth = sim.overlap_depths();
+    r.deepest_sand_overlap = std::max(r.deepest_sand_overlap, depth.sand_sand);
+    r.deepest_wall_overlap = std::max(r.deepest_wall_overlap, depth.sand_wall);
+    r.deepest_rock_overlap = std::max(r.deepest_rock_overlap, depth.sand_body);
     if (!fell_below_weight && r.peak_force_kN > 0 && fz < M * kG) {
       fell_below_weight = true;
       r.contact_duration_s = t;
@@ -225,6 +230,9 @@ std::string impact_result_toml(const ImpactResult& r) {
   num("penetration_pulse_end_m", r.penetration_pulse_end_m);
   num("penetration_at_rest_m", r.penetration_at_rest_m);
   num("rebound_speed_m_s", r.rebound_speed_m_s);
+  num("deepest_sand_overlap", r.deepest_sand_overlap);
+  num("deepest_wall_overlap", r.deepest_wall_overlap);
+  num("deepest_rock_overlap", r.deepest_rock_overlap);
   m << "duration_complete = " << (r.duration_complete ? "true" : "false") << "\n";
   num("max_penetration_m", r.max_penetration_m),
       num("max_penetration_time_s", r.max_penetration_time_s);
@@ -264,6 +272,10 @@ ImpactResult impact_result_from_toml(const std::string& text, const std::string&
   r.penetration_pulse_end_m = num("penetration_pulse_end_m");
   r.penetration_at_rest_m = num("penetration_at_rest_m");
   r.rebound_speed_m_s = num("rebound_speed_m_s");
+  const auto optional_num = [&](const char* k) { return doc.root.get(k) ? num(k) : double(NAN); };
+  r.deepest_sand_overlap = optional_num("deepest_sand_overlap");
+  r.deepest_wall_overlap = optional_num("deepest_wall_overlap");
+  r.deepest_rock_overlap = optional_num("deepest_rock_overlap");
   r.max_penetration_m = num("max_penetration_m"),
   r.max_penetration_time_s = num("max_penetration_time_s");
   r.residual_penetration_m = num("residual_penetration_m");

@@ -41,6 +41,9 @@ struct ImpactResult {
   double penetration_at_rest_m = NAN;
   double penetration_50ms_m = NAN, penetration_100ms_m = NAN;
   double rebound_speed_m_s = 0;  // the rock's largest upward speed after the peak
+  // The deepest contacts of the impact, overlap over the grain's radius (the guard, run.max_overlap,
+  // compares them): sand-sand, sand-wall, sand-rock. NaN: not recorded (an older result).
+  double deepest_sand_overlap = 0, deepest_wall_overlap = 0, deepest_rock_overlap = 0;
   std::string ended_by;          // "rest", "left the bed", "max_time"
   double end_time_s = 0, end_speed_m_s = 0;
   std::uint64_t steps = 0;
@@ -55,7 +58,7 @@ class Interrupted : public std::runtime_error {
 
 struct ImpactContext {
   const ImpactCase* c = nullptr;
-  double surface = 0;  // the series' initial top surface (m above the floor)
+  double surface_z = 0;  // the series' initial top surface: its height z in the domain, m
   const std::atomic<bool>* stop = nullptr;
   std::function<void(double t, const ImpactResult& so_far)> progress;  // every ~0.5 s wall
 };

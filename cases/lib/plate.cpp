@@ -17,7 +17,7 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
   Simulation sim(bed, threads);
   sim.set_contact_table(contact_table(model));
   sim.set_local_damping(spec.damping);
-  sim.set_time_step(0.25 * sim.critical_time_step());
+  sim.set_time_step(sim.default_time_step());
   const double R = 0.5 * spec.diameter, area = M_PI * R * R;
   // The plate's face starts 1 mm above the highest grain under it.
   const ParticleStore& s = sim.particles();

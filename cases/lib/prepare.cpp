@@ -137,7 +137,7 @@ using Clock = std::chrono::steady_clock;
 
 double auto_time_step(Simulation& sim, double given) {
   if (given > 0.0) return given;
-  return 0.25 * sim.critical_time_step();
+  return sim.default_time_step();
 }
 
 // Settles in chunks until the mean kinetic energy per grain is below the target.
@@ -278,7 +278,7 @@ PreparedBed load_bed_file(const std::string& path, const BedCase& bed, int threa
   sim.set_contact_table(contact_table(bed.contact));
   sim.add_box_walls(data.box, true, kWall);
   add_sand_from_data(sim, data, kSand);
-  sim.set_time_step(0.25 * sim.critical_time_step());
+  sim.set_time_step(sim.default_time_step());
   out.report = measure_bed(sim, data.box, rmax);
   out.state = sim.capture_state();
   return out;

@@ -251,7 +251,7 @@ SeriesResult run_series(const Job& job, const CaseBed& cb, const SeriesOutput& o
       dt = sim->config().time_step;
       ImpactContext ctx;
       ctx.c = &c;
-      ctx.surface = cb.bed.report.surface_m;
+      ctx.surface_z = cb.box.upper.z;  // the floor's z + the surface's height above it
       ctx.stop = o.stop;
       const auto impact_start = Clock::now();
       const std::uint64_t impact_steps0 = sim->steps();
@@ -587,6 +587,10 @@ std::string summary_json(const CaseResult& r) {
                     {"peak_force_ma_kN", i.peak_force_ma_kN},
                     {"penetration_at_peak_m", i.penetration_at_peak_m},
                     {"rebound_speed_m_s", i.rebound_speed_m_s}};
+      for (const auto& [key, v] : {std::pair{"deepest_sand_overlap", i.deepest_sand_overlap},
+                                   {"deepest_wall_overlap", i.deepest_wall_overlap},
+                                   {"deepest_rock_overlap", i.deepest_rock_overlap}})
+        if (std::isfinite(v)) t.insert(key, v);
       if (std::isfinite(i.first_wall_contact_s))
         t.insert("first_wall_contact_s", i.first_wall_contact_s);
       if (std::isfinite(i.penetration_pulse_end_m))

@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kG = 9.8;
+constexpr double kG = kGravity;  // the spec's g, as the engine's
 constexpr double kMattersPercent = 10.0;  // a first impact "matters" above this difference
 
 std::string f1(double v, int digits = 1) {
