@@ -483,30 +483,47 @@ void Simulation::evaluate_initial_forces() {
 }
 
 void Simulation::step(std::uint64_t n) {
+  run_steps(n, nullptr, nullptr);
+}
+
+std::uint64_t Simulation::step(std::uint64_t n, const Watcher& watch, const Observer& look) {
+  return run_steps(n, &watch, &look);
+}
+
+std::uint64_t Simulation::run_steps(std::uint64_t n, const Watcher* watch, const Observer* look) {
   ensure_ready();
   drift_done_ = false;  // the only reset needed: the last step of a call never fuses
+  struct WatchScope {   // the watcher is this call's only
+    const Watcher*& slot;
+    ~WatchScope() { slot = nullptr; }
+  } scope{watcher_ = watch};
   for (std::uint64_t s = 0; s < n; ++s) {
     Graph& G = *graph_;
     // The next step's kick and drift fused into this step's gather, block by block, when no one
-    // looks at the state in between (no observer due, not the last step): the same operations
-    // on the same values, so the same state bitwise; one pass over the particles fewer.
+    // looks at the state in between (no observer due, not the last step, the watcher going on):
+    // the same operations on the same values, so the same state bitwise; one pass over the
+    // particles fewer.
     fuse_drift_ = s + 1 < n && !observer_due(steps_ + 1);
+    watch_reply_ = Watch::go_on;
     G.arena.execute([&] {
       G.start->try_put(tbb::flow::continue_msg());
       G.g->wait_for_all();
     });
-    drift_done_ = fuse_drift_;
+    drift_done_ = fuse_drift_;  // (the watcher may have turned it off)
     if (G.error) {
       std::exception_ptr e = G.error;
       G.error = nullptr;
       lists_valid_ = forces_valid_ = false;
       std::rethrow_exception(e);
     }
-    time_ += config_.time_step;
-    ++steps_;
-    check_finite();  // (after a fused step that fails, the state is the next drift ahead)
+    check_finite();  // (after a fused step that fails, the sand is the next drift ahead)
     notify_observers();
+    if (watch_reply_ != Watch::go_on) {
+      (*look)(*this);
+      if (watch_reply_ == Watch::stop) return s + 1;
+    }
   }
+  return n;
 }
 
 bool Simulation::observer_due(std::uint64_t step) const {
@@ -583,8 +600,12 @@ void Simulation::check_finite() const {
 }
 
 void Simulation::kick_drift() {
-  if (drift_done_) return;  // the previous step's gather did it (step(): fused)
   const auto t0 = Clock::now();
+  if (drift_done_) {  // the previous step's gather did the sand's (step(): fused)
+    advance_walls_and_bodies();
+    times_.integrate += seconds_since(t0);
+    return;
+  }
   begin_drift();
   for_blocks(store_.size(), config_.particle_block,
              [&](std::size_t b, std::size_t p0, std::size_t p1) { kick_drift_block(b, p0, p1); });
@@ -1078,6 +1099,7 @@ void Simulation::begin_gather() {
   block_first_out_.assign(blocks, kNone);
   block_max_overlap_.assign(blocks, {0.0, kNone});
   block_deepest_wall_.assign(blocks, DeepestOverlap{});
+  block_kinetic_.assign(blocks, 0.0);
 }
 
 void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_next) {
@@ -1097,6 +1119,8 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
 
   std::size_t first_bad = kNone, first_out = kNone;
   std::pair<double, std::size_t> worst{0.0, kNone};
+  const bool measure_kinetic = watcher_ != nullptr && kick;  // (for the watcher's next call)
+  double kinetic2 = 0.0;
   const std::size_t we = W.first_entry_of(std::uint32_t(p0)),
                     we_end = W.first_entry_of(std::uint32_t(p1));
   {  // the sand-wall contacts of this block's particles, and their force on the walls
@@ -1134,7 +1158,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       const Batch sign = xsimd::select(v > zero, one, zero) - xsimd::select(v < zero, one, zero);
       return f - balpha * xsimd::abs(f) * sign;
     };
-    Batch worst_ratio(0.0), worst_at(-1.0), drift2_lanes(0.0), inner2_lanes(0.0);
+    Batch worst_ratio(0.0), worst_at(-1.0), drift2_lanes(0.0), inner2_lanes(0.0), kinetic_lanes(0.0);
     alignas(64) double lane_index[L];
     for (std::size_t l = 0; l < L; ++l) lane_index[l] = double(l);
     const Batch lanes = Batch::load_aligned(lane_index);
@@ -1171,6 +1195,9 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
                     drift2_lanes, inner2_lanes);
       else
         store_velocities(i, {v1x, v1y, v1z}, {w1x, w1y, w1z});
+      if (measure_kinetic)  // 2 x the kinetic energy at v(t+dt), w(t+dt)
+        kinetic_lanes += mass * (v1x * v1x + v1y * v1y + v1z * v1z) +
+                         (one / ld(s.inv_inertia)) * (w1x * w1x + w1y * w1y + w1z * w1z);
       const Batch all = x + y + z + v1x + v1y + v1z + w1x + w1y + w1z;
       const auto finite = xsimd::isfinite(all);
       const auto out = x < Batch(dom.lower.x - margin) || x > Batch(dom.upper.x + margin) ||
@@ -1190,7 +1217,9 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
       block_drift2_[blk] = simd::largest_lane(drift2_lanes);
       block_inner_drift2_[blk] = simd::largest_lane(inner2_lanes);
     }
-    alignas(64) double ratios[L], at[L];
+    alignas(64) double ratios[L], at[L], kinetic[L];
+    kinetic_lanes.store_aligned(kinetic);
+    for (std::size_t l = 0; l < L; ++l) kinetic2 += kinetic[l];  // lane by lane, in order
     worst_ratio.store_aligned(ratios), worst_at.store_aligned(at);
     for (std::size_t l = 0; l < L; ++l) {  // the largest ratio, at its first particle
       const auto p = std::size_t(at[l]);
@@ -1213,6 +1242,11 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
     const double im = s.inv_mass[p] * half, ii = s.inv_inertia[p] * half;
     s.vx[p] = v.x + f.x * im, s.vy[p] = v.y + f.y * im, s.vz[p] = v.z + f.z * im;  // v(t+dt)
     s.wx[p] = w.x + t.x * ii, s.wy[p] = w.y + t.y * ii, s.wz[p] = w.z + t.z * ii;
+    if (measure_kinetic)
+      kinetic2 += (1.0 / s.inv_mass[p]) * (s.vx[p] * s.vx[p] + s.vy[p] * s.vy[p] +
+                                            s.vz[p] * s.vz[p]) +
+                  (1.0 / s.inv_inertia[p]) *
+                      (s.wx[p] * s.wx[p] + s.wy[p] * s.wy[p] + s.wz[p] * s.wz[p]);
     const double all =
         s.x[p] + s.y[p] + s.z[p] + s.vx[p] + s.vy[p] + s.vz[p] + s.wx[p] + s.wy[p] + s.wz[p];
     if (!std::isfinite(all) && first_bad == kNone) first_bad = p;
@@ -1224,6 +1258,7 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
   block_first_bad_[blk] = first_bad;
   block_first_out_[blk] = first_out;
   block_max_overlap_[blk] = worst;
+  block_kinetic_[blk] = 0.5 * kinetic2;
   block_gather_seconds_[blk] = seconds_since(tg);
   if (drift_next && vec_end < p1) {  // the tail's next kick and drift (the batches had theirs)
     const auto td = Clock::now();
@@ -1232,8 +1267,10 @@ void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_
   }
 }
 
-void Simulation::end_gather(bool kick) {
+void Simulation::end_gather() {
   const std::size_t walls = planes_.size(), blocks = block_first_bad_.size();
+  gathered_kinetic_ = 0.0;  // block by block, in block order
+  for (std::size_t b = 0; b < blocks; ++b) gathered_kinetic_ += block_kinetic_[b];
   // Force on each wall: the sand's, block by block in block order, then the large bodies'.
   wall_reaction_.assign(walls, Vec3d{});
   for (std::size_t b = 0; b < blocks; ++b)
@@ -1241,7 +1278,6 @@ void Simulation::end_gather(bool kick) {
       wall_reaction_[w] += block_wall_reaction_[b * walls + w];
   for (std::size_t w = 0; w < walls && w < body_wall_reaction_.size(); ++w)
     wall_reaction_[w] += body_wall_reaction_[w];
-  integrate_bodies_second_half(kick);
   // Phase rows: the blocks' summed times over the thread count (their share of wall-clock time).
   double wall_s = 0.0, gather_s = 0.0;
   for (std::size_t b = 0; b < blocks; ++b)
@@ -1252,14 +1288,24 @@ void Simulation::end_gather(bool kick) {
 
 void Simulation::gather_kick(bool kick, double dt, bool drift_next) {
   begin_gather();
+  // The bodies' second half kick needs only their contact forces (the bodies' node): first,
+  // so that a watcher sees them at the step's end before the sand is gathered.
+  integrate_bodies_second_half(kick);
+  if (kick) {
+    time_ += config_.time_step;
+    ++steps_;
+    if (watcher_) {
+      watch_reply_ = (*watcher_)(*this);
+      if (watch_reply_ != Watch::go_on) drift_next = fuse_drift_ = false;  // looked at after it
+    }
+  }
   if (drift_next) begin_drift();
   block_drift_seconds_.assign(block_first_bad_.size(), 0.0);
   for_blocks(store_.size(), config_.particle_block, [&](std::size_t blk, std::size_t, std::size_t) {
     gather_block(blk, kick, dt, drift_next);
   });
-  end_gather(kick);
-  if (drift_next) {
-    advance_walls_and_bodies();
+  end_gather();
+  if (drift_next) {  // (the walls and bodies move in the next step's kick_drift)
     double drift_s = 0.0;
     for (const double t : block_drift_seconds_) drift_s += t;
     times_.integrate += drift_s / double(config_.threads);

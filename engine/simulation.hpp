@@ -113,6 +113,16 @@ class Simulation {
   void rebuild_now(Ordering ordering);  // forced neighbour rebuild (with this ordering)
   using Observer = std::function<void(const Simulation&)>;
   void add_observer(std::uint64_t every, Observer f);
+  // Watched steps (an impact's loop). The watcher is called in every step as soon as the step's
+  // forces are known: the large bodies are then at the step's end (position, velocity, their
+  // contact forces by source), as are time() and steps(); the sand is not (its second half kick
+  // is still to come) and must not be read. Its answer: go on; look (after this step, `look`
+  // sees the whole state at its end); stop (the same, then step() returns). The steps it lets go
+  // on keep step(n)'s fused kick and drift; the state is bitwise that of step(1) each time.
+  // Returns the number of steps taken. The watcher must not change the simulation.
+  enum class Watch { go_on, look, stop };
+  using Watcher = std::function<Watch(const Simulation&)>;
+  std::uint64_t step(std::uint64_t n, const Watcher& watch, const Observer& look);
 
   // The whole state, for a checkpoint. Rebuilds the neighbour lists first (a normal, counted
   // rebuild), so a simulation restored from it continues bitwise as this one does.
@@ -154,6 +164,10 @@ class Simulation {
   double coordination_number() const;  // mean sand-sand contacts per particle
   Energies energies() const;
   double sand_kinetic_energy() const;  // translation + rotation of the sand only (cheap)
+  // The same at the end of the last step, summed in its gather (block by block: the same for
+  // any thread count; the last digits differ from sand_kinetic_energy's serial sum): measured in
+  // watched steps only (step(n, watch, look)), where a watcher reads the previous step's.
+  double gathered_sand_kinetic_energy() const { return gathered_kinetic_; }
   // Mean unbalanced force of the grains (contacts + gravity, undamped) over their mean weight,
   // last force evaluation: the equilibrium measure of a settling bed (PFC's `solve ratio` uses
   // the mean contact force as the scale; the weight is the same for every packing).
@@ -181,6 +195,7 @@ class Simulation {
   void store_velocities(std::size_t i, const Batch3& v, const Batch3& w);
   void advance_walls_and_bodies();  // moving walls and large bodies: first half kick, drift
   bool observer_due(std::uint64_t step) const;
+  std::uint64_t run_steps(std::uint64_t n, const Watcher* watch, const Observer* look);
   void neighbours();
   void rebuild(Ordering ordering, const Histories* given = nullptr);
   bool rebuild_partially();  // false: too many grains moved (a full rebuild is due)
@@ -206,7 +221,7 @@ class Simulation {
   void gather_kick(bool kick, double dt, bool drift_next);
   void begin_gather();
   void gather_block(std::size_t blk, bool kick, double dt, bool drift_next);
-  void end_gather(bool kick);
+  void end_gather();
   void integrate_bodies_second_half(bool kick);
   SphereArrays sphere_arrays() const;
   ParamTable param_table() const;
@@ -239,12 +254,16 @@ class Simulation {
   std::vector<double> block_gather_seconds_;  // per gather block: its time, walls included
   std::vector<double> block_drift_seconds_;   // per gather block: the fused kick and drift
   bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
-  bool drift_done_ = false;  // ... and so the next step's kick_drift has nothing to do
+  bool drift_done_ = false;  // ... and so the next step's kick_drift has only the bodies to do
+  const Watcher* watcher_ = nullptr;  // step(n, watch, look): called in each step's gather
+  Watch watch_reply_ = Watch::go_on;  // its answer in this step
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
   std::vector<DeepestOverlap> block_deepest_wall_;  // ... of the block's sand-wall contacts
   DeepestOverlap deepest_body_;                     // ... of the sand-body contacts
+  std::vector<double> block_kinetic_;  // per gather block: the sand's kinetic energy (watched)
+  double gathered_kinetic_ = 0.0;
   std::vector<double> block_inner_drift2_;  // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;

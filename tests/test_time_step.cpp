@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "engine/simulation.hpp"
+#include "support.hpp"
 
 namespace dem {
 namespace {
@@ -75,6 +76,76 @@ TEST(Observers, CalledAtTheirIntervalWithTheCurrentState) {
   sim.step(100);
   EXPECT_EQ(seen, (std::vector<std::uint64_t>{25, 50, 75, 100}));
   EXPECT_NEAR(heights.back(), 0.5 - 0.5 * 9.8 * 0.01 * 0.01, 1e-9);  // free fall for 0.01 s
+}
+
+// A rock falling into a small bed, watched in every step (as an impact is): the watcher sees the
+// rock at the step's end, `look` the whole state where asked, and the run stops where the watcher
+// says. All of it bitwise as stepping one step at a time and reading after each; the steps in
+// between keep the fused kick and drift.
+struct Watched {
+  std::vector<double> rock;   // per step: time, position, velocity, sand force of the rock
+  std::vector<double> looks;  // per look: the steps, and every grain's state
+  std::vector<double> end;    // the state at the end, and 200 steps after
+};
+Watched watched_fall(bool one_step_at_a_time) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
+  c.time_step = 5e-5;
+  c.skin = 0.004;
+  c.particle_block = 128;
+  c.materials = 2;
+  c.threads = 2;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+  sim.set_contact(0, 1, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+  sim.set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
+  sim.add_box_walls(c.domain, true);
+  for (const auto& s : test::lattice_spheres(600, c.domain, 0.01, 0.02, 5)) sim.add_sphere(s);
+  sim.set_local_damping(0.3);
+  sim.step(10000);  // settled
+  double top = 0.0;
+  for (std::size_t i = 0; i < sim.particle_count(); ++i)
+    top = std::max(top, sim.particles().z[i] + sim.particles().radius[i]);
+  const BodyId rock =
+      sim.add_large_sphere({{0.15, 0.15, top + 0.051}, {0.1, 0, -2.0}, {}, 0.05, 1.0, 1});
+  Watched w;
+  const std::uint64_t start = sim.steps();
+  const auto watch = [&](const Simulation& s) {
+    const LargeBody& b = s.body(rock);
+    w.rock.insert(w.rock.end(), {s.time(), b.position.z, b.velocity.z, b.sand_force.z});
+    const std::uint64_t k = s.steps() - start;
+    if (k == 1500) return Simulation::Watch::stop;
+    return k % 7 == 0 || k == 2 ? Simulation::Watch::look : Simulation::Watch::go_on;
+  };
+  const auto look = [&](const Simulation& s) {
+    w.looks.push_back(double(s.steps()));
+    const auto st = test::state_by_id(s);
+    w.looks.insert(w.looks.end(), st.begin(), st.end());
+  };
+  if (one_step_at_a_time) {
+    for (;;) {
+      sim.step(1);
+      const Simulation::Watch a = watch(sim);
+      if (a != Simulation::Watch::go_on) look(sim);
+      if (a == Simulation::Watch::stop) break;
+    }
+  } else {
+    EXPECT_EQ(sim.step(100000, watch, look), 1500u);
+  }
+  w.end = test::state_by_id(sim);
+  sim.step(200);
+  const auto later = test::state_by_id(sim);
+  w.end.insert(w.end.end(), later.begin(), later.end());
+  EXPECT_GT(sim.body(rock).sand_force.z, 1e-3) << "the sand must carry the rock";
+  return w;
+}
+
+TEST(Observers, WatchedStepsAreBitwiseThoseOfSingleSteps) {
+  const Watched single = watched_fall(true), watched = watched_fall(false);
+  ASSERT_EQ(single.rock.size(), 4u * 1500u);
+  EXPECT_EQ(single.rock, watched.rock);
+  EXPECT_EQ(single.looks, watched.looks);
+  EXPECT_EQ(single.end, watched.end);
 }
 
 }  // namespace

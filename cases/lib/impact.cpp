@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <sstream>
 
 #include "engine/errors.hpp"
@@ -63,18 +64,36 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   const double dt = sim.config().time_step;
   double t_contact = -1, next_sample = 0, still_since = -1, last_progress = 0;
   double vz_before = -r.v0;
-  bool fell_below_weight = false;
+  bool fell_below_weight = false, interrupted = false, first_step = true;
+  std::optional<ImpactSample> pending;  // a sample waiting for its step's bed energy
   auto penetration = [&](const LargeBody& b) { return ctx.surface_z - (b.position.z - R); };
-  for (;;) {
-    if (ctx.stop && ctx.stop->load()) throw Interrupted();
-    sim.step(1);
-    const LargeBody& b = sim.body(rock);
-    const double t_abs = sim.time();
+  // Every step the engine's watcher (Simulation::step) sees the rock at the step's end, before
+  // the sand of that step is gathered; what the gather measures (the sand's kinetic energy, the
+  // deepest sand-sand and sand-wall contacts) it reads at the next step's call, the last step's
+  // after the stop. No step needs the whole state: every one keeps the engine's fused pass.
+  const auto take_gathered = [&](const Simulation& s) {  // of the step before
+    const OverlapDepths depth = s.overlap_depths();
+    r.deepest_sand_overlap = std::max(r.deepest_sand_overlap, depth.sand_sand);
+    r.deepest_wall_overlap = std::max(r.deepest_wall_overlap, depth.sand_wall);
+    if (pending) {
+      pending->bed_kinetic = s.gathered_sand_kinetic_energy();
+      samples.push_back(*pending);
+      pending.reset();
+    }
+  };
+  using Watch = Simulation::Watch;
+  const auto watch = [&](const Simulation& s) -> Watch {
+    if (ctx.stop && ctx.stop->load()) return interrupted = true, Watch::stop;
+    if (!first_step) take_gathered(s);
+    first_step = false;
+    const LargeBody& b = s.body(rock);
+    r.deepest_rock_overlap = std::max(r.deepest_rock_overlap, s.overlap_depths().sand_body);
+    const double t_abs = s.time();
     if (t_contact < 0) {
       if (b.sand_contacts == 0) {
-        if (b.position.z - R < sim.config().domain.lower.z - 1.0)  // 1 m below the floor
+        if (b.position.z - R < s.config().domain.lower.z - 1.0)  // 1 m below the floor
           throw Error("impact: the rock fell through the bed");
-        continue;
+        return Watch::go_on;
       }
       t_contact = t_abs - dt;  // the contact began during this step
     }
@@ -95,10 +114,6 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     r.peak_wall_force_kN = std::max(r.peak_wall_force_kN, std::sqrt(norm2(b.wall_force)) / 1e3);
     if (b.wall_contacts > 0 && std::isnan(r.first_wall_contact_s)) r.first_wall_contact_s = t;
     r.rebound_speed_m_s = std::max(r.rebound_speed_m_s, b.velocity.z);
-    const OverlapDepths depth = sim.overlap_depths();
-    r.deepest_sand_overlap = std::max(r.deepest_sand_overlap, depth.sand_sand);
-    r.deepest_wall_overlap = std::max(r.deepest_wall_overlap, depth.sand_wall);
-    r.deepest_rock_overlap = std::max(r.deepest_rock_overlap, depth.sand_body);
     if (!fell_below_weight && r.peak_force_kN > 0 && fz < M * kG) {
       fell_below_weight = true;
       r.contact_duration_s = t;
@@ -108,9 +123,9 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     if (std::isnan(r.penetration_50ms_m) && t >= 0.05) r.penetration_50ms_m = pen;
     if (std::isnan(r.penetration_100ms_m) && t >= 0.1) r.penetration_100ms_m = pen;
     if (t >= next_sample - 1e-12) {
-      samples.push_back({t, fz / 1e3, fm / 1e3, pen, b.position.z, b.velocity.z,
-                         sim.sand_kinetic_energy(), wall_z / 1e3, b.sand_normal_sum / 1e3,
-                         ma / 1e3});
+      pending = ImpactSample{t,           fz / 1e3,     fm / 1e3, pen, b.position.z,
+                             b.velocity.z, 0.0,         wall_z / 1e3, b.sand_normal_sum / 1e3,
+                             ma / 1e3};
       next_sample += c.run.output_interval;
     }
     // end criteria
@@ -135,9 +150,13 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
       r.end_speed_m_s = speed;
       r.residual_penetration_m = pen;
       if (end == "rest") r.penetration_at_rest_m = pen;
-      break;
+      return Watch::stop;
     }
-  }
+    return Watch::go_on;
+  };
+  while (r.ended_by.empty() && !interrupted)  // (a watcher's stop ends the call)
+    sim.step(std::uint64_t(1) << 40, watch, take_gathered);  // (look: after the stop)
+  if (interrupted) throw Interrupted();
   if (!fell_below_weight) r.duration_complete = false, r.contact_duration_s = r.end_time_s;
   r.rock = rock;
   r.steps = sim.steps() - s0;
