@@ -88,8 +88,10 @@ int run_bench(const BenchOptions& o) {
   DataFile bed = o.bed.empty() ? cases::large_bed() : cases::read_bed(o.bed);
   if (o.tile > 1 || o.crop > 0) bed = cases::tiled_bed(bed, o.tile, o.crop);
   const Ordering ordering = o.ordering == "morton" ? Ordering::morton : Ordering::none;
-  auto sim = cases::bed_simulation(bed, o.threads, kernel_from_string(o.kernel.c_str()), ordering,
-                                   o.inner_skin);
+  const std::optional<KernelKind> kernel = kernel_from_string(o.kernel.c_str());
+  if (!kernel)
+    throw Error("bench: unknown kernel '" + o.kernel + "' (expected 'scalar', 'simd' or 'packed')");
+  auto sim = cases::bed_simulation(bed, o.threads, *kernel, ordering, o.inner_skin);
   if (!o.write_data.empty()) {
     write_lammps_data(o.write_data, *sim,
                       "dem bed export (atom_style sphere: id type diameter density x y z)");

@@ -1,11 +1,11 @@
 #pragma once
 // The engine's public API: add spheres, walls and large bodies, step, read forces, observe.
 //
-// One time step (velocity Verlet, kick-drift-kick), as a oneTBB flow graph:
+// One time step (velocity Verlet, kick-drift-kick), its phases in order (advance_one_step):
 //
 //   kick_drift ──> neighbours ──┬─> sand_sand ──┬──> gather_kick
-//   (v += F dt/2m,  (skin check, │               │   (sand-wall contacts of the block, then
-//    x += v dt)      rebuild)    └─> bodies ─────┘    the sum per particle in a fixed order,
+//   (v += F dt/2m,  (skin check, │   (side by    │   (sand-wall contacts of the block, then
+//    x += v dt)      rebuild)    └─> bodies  side)┘   the sum per particle in a fixed order,
 //                                                      gravity, local damping, v += F dt/2m)
 //
 // Contact forces use x(t+dt) and v(t+dt/2): the shear increment ks*vt*dt is the exact relative
@@ -172,13 +172,14 @@ class Simulation {
   // last force evaluation: the equilibrium measure of a settling bed (PFC's `solve ratio` uses
   // the mean contact force as the scale; the weight is the same for every packing).
   double unbalanced_force_ratio() const;
-  OverlapSet overlaps() const;  // touching pairs from the candidate lists
+  OverlapSet overlaps() const;           // touching pairs from the candidate lists
   OverlapDepths overlap_depths() const;  // last force evaluation (what the guard compares)
   const PhaseTimes& phase_times() const { return times_; }
   void reset_phase_times() { times_ = {}; }
 
  private:
-  struct Graph;
+  struct Workers;  // the task arena of the configured number of threads
+  void advance_one_step();
   void invalidate_forces() { forces_valid_ = false; }
   void ensure_ready();
   void configure_grid();  // cells for the largest grain, sized against the number of grains
@@ -221,6 +222,9 @@ class Simulation {
   void gather_kick(bool kick, double dt, bool drift_next);
   void begin_gather();
   void gather_block(std::size_t blk, bool kick, double dt, bool drift_next);
+  void reduce_block(std::size_t blk, std::size_t p0, std::size_t p1, double dt);
+  std::size_t integrate_block(std::size_t blk, std::size_t p0, std::size_t p1, bool kick,
+                              bool drift_next);
   void end_gather();
   void integrate_bodies_second_half(bool kick);
   SphereArrays sphere_arrays() const;
@@ -255,8 +259,8 @@ class Simulation {
   std::vector<double> block_drift_seconds_;   // per gather block: the fused kick and drift
   bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
   bool drift_done_ = false;  // ... and so the next step's kick_drift has only the bodies to do
-  const Watcher* watcher_ = nullptr;  // step(n, watch, look): called in each step's gather
-  Watch watch_reply_ = Watch::go_on;  // its answer in this step
+  const Watcher* watcher_ = nullptr;          // step(n, watch, look): called in each step's gather
+  Watch watch_reply_ = Watch::go_on;          // its answer in this step
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
@@ -300,7 +304,7 @@ class Simulation {
   std::uint64_t grains_relisted_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;
-  std::unique_ptr<Graph> graph_;
+  std::unique_ptr<Workers> workers_;
 };
 
 }  // namespace dem

@@ -23,10 +23,10 @@ struct SimulationConfig {
   double skin = 0.02;       // Verlet skin of the sand pair lists, m
   double inner_skin =
       0.0;  // inner (pruned) list: pairs within this gap, m; 0: skin/20; = skin: no pruning
-  double body_skin = 0.1;                 // skin of the large-body candidate lists, m
-  double local_damping = 0.0;             // alpha for sand (translation and rotation)
+  double body_skin = 0.1;                     // skin of the large-body candidate lists, m
+  double local_damping = 0.0;                 // alpha for sand (translation and rotation)
   double time_step_safety = kTimeStepSafety;  // dt must be <= safety * critical estimate ...
-  bool allow_unstable_time_step = false;  // ... unless this is set
+  bool allow_unstable_time_step = false;      // ... unless this is set
   // Instability guard: a run stops when a contact's overlap exceeds this fraction of the grain's
   // radius (every kind: sand-sand, sand-wall, sand-body), or a grain leaves the domain through
   // its floor or sides (the top is open). 1: a grain's centre has reached its partner's surface

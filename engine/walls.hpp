@@ -69,8 +69,7 @@ class WallContacts {
   DeepestOverlap compute(const SphereArrays& s, const std::vector<Plane>& planes,
                          const ParamTable& t, double dt, std::size_t begin, std::size_t end);
   DeepestOverlap compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
-                                const ParamTable& t, double dt, std::size_t begin,
-                                std::size_t end);
+                                const ParamTable& t, double dt, std::size_t begin, std::size_t end);
   // Force of the sand of entries [begin, end) on each wall, subtracted from per_wall in entry
   // order (deterministic).
   void subtract_reactions(std::size_t begin, std::size_t end, Vec3d* per_wall) const;

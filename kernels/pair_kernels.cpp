@@ -4,7 +4,6 @@
 #include <cstring>
 #include <string>
 
-#include "engine/errors.hpp"
 #include "kinematics.hpp"
 
 namespace dem {
@@ -21,11 +20,10 @@ const char* to_string(KernelKind k) {
   return "?";
 }
 
-KernelKind kernel_from_string(const char* name) {
-  if (std::strcmp(name, "simd") == 0) return KernelKind::simd;
-  if (std::strcmp(name, "scalar") == 0) return KernelKind::scalar;
-  if (std::strcmp(name, "packed") == 0) return KernelKind::packed;
-  throw Error(std::string("unknown kernel '") + name + "' (expected 'scalar', 'simd' or 'packed')");
+std::optional<KernelKind> kernel_from_string(const char* name) {
+  for (const KernelKind k : {KernelKind::scalar, KernelKind::simd, KernelKind::packed})
+    if (std::strcmp(name, to_string(k)) == 0) return k;
+  return std::nullopt;
 }
 
 std::size_t simd_width() {

@@ -2,6 +2,7 @@
 // What the kernels read and write, as plain pointers: the signature shows the data touched.
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 
 #include "contact_params.hpp"
 
@@ -50,6 +51,6 @@ struct ParamTable {
 enum class KernelKind { scalar, simd, packed };
 
 const char* to_string(KernelKind k);
-KernelKind kernel_from_string(const char* name);  // throws dem::Error on an unknown name
+std::optional<KernelKind> kernel_from_string(const char* name);  // nullopt: an unknown name
 
 }  // namespace dem

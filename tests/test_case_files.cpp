@@ -238,9 +238,8 @@ TEST(CaseFiles, ARefusedRunChangesNoEarlierResult) {
 // and its own codes for the rest); --help exits 0.
 TEST(CommandLine, UsageErrorsExitTwoAndHelpZero) {
   const std::string dem = DEM_BINARY;
-  for (const char* bad :
-       {" frobnicate", " run", " run --no-such-option x.toml", " bench --steps many",
-        " prepare a.toml b.toml", " --threads 2"}) {
+  for (const char* bad : {" frobnicate", " run", " run --no-such-option x.toml",
+                          " bench --steps many", " prepare a.toml b.toml", " --threads 2"}) {
     const int rc = std::system((dem + bad + " > /dev/null 2>&1").c_str());
     EXPECT_EQ(WEXITSTATUS(rc), 2) << bad;
   }

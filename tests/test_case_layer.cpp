@@ -353,8 +353,8 @@ TEST(CaseLayer, APenetrationIsMeasuredFromTheSurfaceOfAShiftedBed) {
                   &said),
               0)
         << said;
-    return cases::impact_result_from_toml(
-        read_file((out / "centre-H2" / "impact_1.toml").string()), name);
+    return cases::impact_result_from_toml(read_file((out / "centre-H2" / "impact_1.toml").string()),
+                                          name);
   };
   const cases::ImpactResult a = first_impact(flat, "flat"), b = first_impact(lifted, "lifted");
   ASSERT_GT(a.max_penetration_m, 0.005);

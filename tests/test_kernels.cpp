@@ -209,7 +209,7 @@ TEST(Kernels, NamesRoundTripAndUnknownIsRefused) {
   EXPECT_EQ(kernel_from_string("simd"), KernelKind::simd);
   EXPECT_EQ(kernel_from_string("scalar"), KernelKind::scalar);
   EXPECT_EQ(kernel_from_string("packed"), KernelKind::packed);
-  EXPECT_THROW(kernel_from_string("avx9000"), Error);
+  EXPECT_FALSE(kernel_from_string("avx9000").has_value());
 }
 
 }  // namespace

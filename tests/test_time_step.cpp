@@ -83,9 +83,10 @@ TEST(Observers, CalledAtTheirIntervalWithTheCurrentState) {
 // says. All of it bitwise as stepping one step at a time and reading after each; the steps in
 // between keep the fused kick and drift.
 struct Watched {
-  std::vector<double> rock;   // per step: time, position, velocity, sand force of the rock
-  std::vector<double> looks;  // per look: the steps, and every grain's state
-  std::vector<double> end;    // the state at the end, and 200 steps after
+  std::vector<double> rock;      // per step: time, height, velocity, sand force, deepest grain
+  std::vector<double> looks;     // per look: the steps, and every grain's state
+  std::vector<double> gathered;  // per step: what its gather measured (deepest contacts)
+  std::vector<double> end;       // the state at the end, and 200 steps after
 };
 Watched watched_fall(bool one_step_at_a_time) {
   SimulationConfig c;
@@ -110,14 +111,22 @@ Watched watched_fall(bool one_step_at_a_time) {
       sim.add_large_sphere({{0.15, 0.15, top + 0.051}, {0.1, 0, -2.0}, {}, 0.05, 1.0, 1});
   Watched w;
   const std::uint64_t start = sim.steps();
+  // what a step's gather measured: read after it, or (watched) at the next step's watcher
+  const auto gathered = [&](const Simulation& s) {
+    const OverlapDepths d = s.overlap_depths();
+    w.gathered.insert(w.gathered.end(), {d.sand_sand, d.sand_wall});
+  };
   const auto watch = [&](const Simulation& s) {
+    if (!one_step_at_a_time && s.steps() - start > 1) gathered(s);  // the step before's
     const LargeBody& b = s.body(rock);
-    w.rock.insert(w.rock.end(), {s.time(), b.position.z, b.velocity.z, b.sand_force.z});
+    w.rock.insert(w.rock.end(), {s.time(), b.position.z, b.velocity.z, b.sand_force.z,
+                                 s.overlap_depths().sand_body});  // (the bodies' phase's)
     const std::uint64_t k = s.steps() - start;
     if (k == 1500) return Simulation::Watch::stop;
     return k % 7 == 0 || k == 2 ? Simulation::Watch::look : Simulation::Watch::go_on;
   };
   const auto look = [&](const Simulation& s) {
+    if (!one_step_at_a_time && s.steps() - start == 1500) gathered(s);  // the last step's
     w.looks.push_back(double(s.steps()));
     const auto st = test::state_by_id(s);
     w.looks.insert(w.looks.end(), st.begin(), st.end());
@@ -125,6 +134,7 @@ Watched watched_fall(bool one_step_at_a_time) {
   if (one_step_at_a_time) {
     for (;;) {
       sim.step(1);
+      gathered(sim);
       const Simulation::Watch a = watch(sim);
       if (a != Simulation::Watch::go_on) look(sim);
       if (a == Simulation::Watch::stop) break;
@@ -142,9 +152,11 @@ Watched watched_fall(bool one_step_at_a_time) {
 
 TEST(Observers, WatchedStepsAreBitwiseThoseOfSingleSteps) {
   const Watched single = watched_fall(true), watched = watched_fall(false);
-  ASSERT_EQ(single.rock.size(), 4u * 1500u);
+  ASSERT_EQ(single.rock.size(), 5u * 1500u);
   EXPECT_EQ(single.rock, watched.rock);
   EXPECT_EQ(single.looks, watched.looks);
+  ASSERT_EQ(single.gathered.size(), 2u * 1500u);
+  EXPECT_EQ(single.gathered, watched.gathered);
   EXPECT_EQ(single.end, watched.end);
 }
 

@@ -88,7 +88,7 @@ struct ImpactCase {
   RunSettings run;
   std::vector<SeriesSpec> series;
   std::vector<std::string> overrides;  // the --set overrides it was read with (to read it again)
-  std::string settings_key() const;  // everything but the series, heights and output
+  std::string settings_key() const;    // everything but the series, heights and output
 };
 
 // sqrt(m/k) of the lightest grain of the bed spec against its stiffest contact (the engine's

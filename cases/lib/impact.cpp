@@ -123,8 +123,9 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     if (std::isnan(r.penetration_50ms_m) && t >= 0.05) r.penetration_50ms_m = pen;
     if (std::isnan(r.penetration_100ms_m) && t >= 0.1) r.penetration_100ms_m = pen;
     if (t >= next_sample - 1e-12) {
-      pending = ImpactSample{t,           fz / 1e3,     fm / 1e3, pen, b.position.z,
-                             b.velocity.z, 0.0,         wall_z / 1e3, b.sand_normal_sum / 1e3,
+      pending = ImpactSample{t,       fz / 1e3,     fm / 1e3,
+                             pen,     b.position.z, b.velocity.z,
+                             0.0,     wall_z / 1e3, b.sand_normal_sum / 1e3,
                              ma / 1e3};
       next_sample += c.run.output_interval;
     }
@@ -154,7 +155,7 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     }
     return Watch::go_on;
   };
-  while (r.ended_by.empty() && !interrupted)  // (a watcher's stop ends the call)
+  while (r.ended_by.empty() && !interrupted)                 // (a watcher's stop ends the call)
     sim.step(std::uint64_t(1) << 40, watch, take_gathered);  // (look: after the stop)
   if (interrupted) throw Interrupted();
   if (!fell_below_weight) r.duration_complete = false, r.contact_duration_s = r.end_time_s;

@@ -41,10 +41,11 @@ struct ImpactResult {
   double penetration_at_rest_m = NAN;
   double penetration_50ms_m = NAN, penetration_100ms_m = NAN;
   double rebound_speed_m_s = 0;  // the rock's largest upward speed after the peak
-  // The deepest contacts of the impact, overlap over the grain's radius (the guard, run.max_overlap,
-  // compares them): sand-sand, sand-wall, sand-rock. NaN: not recorded (an older result).
+  // The deepest contacts of the impact, overlap over the grain's radius (the guard,
+  // run.max_overlap, compares them): sand-sand, sand-wall, sand-rock. NaN: not recorded (an older
+  // result).
   double deepest_sand_overlap = 0, deepest_wall_overlap = 0, deepest_rock_overlap = 0;
-  std::string ended_by;          // "rest", "left the bed", "max_time"
+  std::string ended_by;  // "rest", "left the bed", "max_time"
   double end_time_s = 0, end_speed_m_s = 0;
   std::uint64_t steps = 0;
   double wall_s = 0;

@@ -13,10 +13,10 @@
 
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
-#include "text_format.hpp"
 #include "engine/files.hpp"
 #include "engine_fingerprint.hpp"
 #include "plot_script.hpp"
+#include "text_format.hpp"
 #include "vtk_output.hpp"
 
 namespace dem::cases {
