@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "cases/lib/impact.hpp"
+#include "cases/lib/plate.hpp"
 #include "dem_cli.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/files.hpp"
@@ -360,6 +361,51 @@ TEST(CaseLayer, APenetrationIsMeasuredFromTheSurfaceOfAShiftedBed) {
   ASSERT_GT(a.max_penetration_m, 0.005);
   EXPECT_NEAR(b.max_penetration_m, a.max_penetration_m, 0.02 * a.max_penetration_m);
   EXPECT_NEAR(b.peak_force_kN, a.peak_force_kN, 0.02 * a.peak_force_kN);
+}
+
+// The virtual plate bearing test on the tiny bed: the plate goes down to first contact, the
+// settlements count from there (the seating step's is not zero by construction), grow with the
+// load, the steps of the M_E interval are held, and M_E = D dp/ds is positive. (The study runs
+// it on the large bed.) Before: the settlements counted from the seated plate (0.00 mm at the
+// first step by construction), and with the servo steering by the instantaneous force no step
+// of this test was held (the few grains under a plate make it jump by tens of per cent).
+TEST(CaseLayer, PlateBearingTestOnATinyBed) {
+  std::string log;
+  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
+      << log;
+  std::string ckpt;
+  for (const auto& e : fs::directory_iterator(cache()))
+    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
+      ckpt = e.path().string();
+  ASSERT_FALSE(ckpt.empty()) << log;
+  const Checkpoint bed = read_checkpoint(ckpt);
+  const cases::ImpactCase c = cases::load_impact_case(kCases + "/tiny_single.toml", {}).front();
+  cases::PlateTestSpec spec;
+  spec.diameter = 0.15;  // 5 grain diameters
+  spec.loads_kN_m2 = {2, 5, 10, 15, 20};
+  spec.me_from = 10, spec.me_to = 20;
+  const Box& dom = bed.state.config.domain;
+  std::vector<std::string> said;
+  const cases::PlateTestResult r = cases::plate_bearing_test(
+      bed.state, c.contact, 0.5 * (dom.lower.x + dom.upper.x), 0.5 * (dom.lower.y + dom.upper.y),
+      spec, 2, [&](const std::string& line) { said.push_back(line); });
+  ASSERT_EQ(r.curve.size(), 5u);
+  EXPECT_GT(r.contact_s, 0.0);
+  EXPECT_LT(r.contact_s, 0.03);  // 1 mm above the surface at 0.05 m/s: 0.02 s
+  EXPECT_GT(r.curve[0][1], 0.0) << "the seating load settles the plate from its first contact";
+  for (std::size_t k = 1; k < r.curve.size(); ++k)
+    EXPECT_GT(r.curve[k][1], r.curve[k - 1][1]) << "step " << k;
+  for (std::size_t k = 2; k < r.held.size(); ++k) EXPECT_TRUE(r.held[k]) << "step " << k;
+  EXPECT_EQ(r.me_from, 10.0);  // the interval asked for, held
+  EXPECT_GT(r.me_kN_m2, 0.0);
+  std::ostringstream all;
+  for (const auto& l : said) all << l << "\n";
+  std::printf("plate test on the tiny bed: M_E %.0f kN/m^2, contact after %.4f s\n%s", r.me_kN_m2,
+              r.contact_s, all.str().c_str());
+  // a plate that does not fit on the bed is refused
+  spec.diameter = 2.0;
+  EXPECT_THROW(cases::plate_bearing_test(bed.state, c.contact, 0.25, 0.25, spec, 2, nullptr),
+               Error);
 }
 
 TEST(CaseLayer, ResumesAfterSigkillWithTheSameResults) {

@@ -13,12 +13,17 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
                                    double y, const PlateTestSpec& spec, int threads,
                                    const std::function<void(const std::string&)>& progress) {
   if (spec.loads_kN_m2.size() < 2) throw Error("plate test: needs at least two load steps");
+  if (!(spec.diameter > 0.0)) throw Error("plate test: the plate diameter must be positive");
   const auto w0 = std::chrono::steady_clock::now();
   Simulation sim(bed, threads);
   sim.set_contact_table(contact_table(model));
   sim.set_local_damping(spec.damping);
   sim.set_time_step(sim.default_time_step());
   const double R = 0.5 * spec.diameter, area = M_PI * R * R;
+  const Box& dom = bed.config.domain;
+  if (x - R < dom.lower.x || x + R > dom.upper.x || y - R < dom.lower.y || y + R > dom.upper.y)
+    throw Error("plate test: a " + std::to_string(spec.diameter) +
+                " m plate does not fit on the bed");
   // The plate's face starts 1 mm above the highest grain under it.
   const ParticleStore& s = sim.particles();
   double top = -INFINITY;
@@ -32,39 +37,50 @@ PlateTestResult plate_bearing_test(const SimulationState& bed, const ContactMode
   plate.material = kWall;
   const std::size_t w = sim.add_plane(plate);
   PlateTestResult res;
-  double z_seat = NAN;  // plate height when the seating load is held: settlement zero
+  // Down to the surface at the servo's largest speed: the settlements count from first contact.
+  sim.set_wall_velocity(w, {0, 0, -spec.max_speed});
+  while (!(sim.wall_force(w).z > 0.0)) {
+    if (sim.walls()[w].point.z < top - 2.0 * spec.diameter)
+      throw Error("plate test: the plate met no resistance (sank a diameter into the bed)");
+    sim.step(1);
+  }
+  const double z_contact = sim.walls()[w].point.z;
+  res.contact_s = sim.time() - bed.time;
   for (std::size_t k = 0; k < spec.loads_kN_m2.size(); ++k) {
     const double target = spec.loads_kN_m2[k] * 1e3 * area;  // N
     const double t0 = sim.time();
-    double held_since = -1;
     bool held = false;
+    // The servo steers by the force averaged over its interval (a few grains under a plate make
+    // the instantaneous force jump by tens of per cent at every contact change); the load is
+    // held when the mean force over hold_time is within the tolerance of the target.
+    double f = sim.wall_force(w).z;  // the force of the sand on the plate: up
+    double window_sum = 0.0, window_t = 0.0;
     while (sim.time() - t0 < spec.max_step_time) {
-      const double f = sim.wall_force(w).z;  // the force of the sand on the plate: up
       const double err = (target - f) / target;
       const double v = spec.max_speed * std::clamp(err / 0.2, -1.0, 1.0);  // proportional servo
       sim.set_wall_velocity(w, {0, 0, -v});
-      sim.step(10);
-      if (std::abs(err) < spec.tolerance) {
-        if (held_since < 0) held_since = sim.time();
-        if (sim.time() - held_since >= spec.hold_time) {
+      double sum = 0.0;
+      for (int n = 0; n < 10; ++n) sim.step(1), sum += sim.wall_force(w).z;
+      f = sum / 10.0;
+      window_sum += sum * sim.config().time_step, window_t += 10.0 * sim.config().time_step;
+      if (window_t >= spec.hold_time - 1e-12) {
+        if (std::abs(window_sum / window_t - target) < spec.tolerance * target) {
           held = true;
           break;
         }
-      } else {
-        held_since = -1;
+        window_sum = window_t = 0.0;
       }
     }
     res.converged &= held;
     res.held.push_back(held);
     sim.set_wall_velocity(w, {});
     const double z = sim.walls()[w].point.z;
-    if (k == 0) z_seat = z;
-    res.curve.push_back({spec.loads_kN_m2[k], z_seat - z});
+    res.curve.push_back({spec.loads_kN_m2[k], z_contact - z});
     if (progress) {
       char line[160];
       std::snprintf(line, sizeof line, "plate test: %.0f kN/m^2 %s, settlement %.2f mm",
                     spec.loads_kN_m2[k], held ? "held" : "NOT held (time limit)",
-                    1e3 * (z_seat - z));
+                    1e3 * (z_contact - z));
       progress(line);
     }
   }

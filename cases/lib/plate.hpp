@@ -16,7 +16,11 @@
 namespace dem::cases {
 
 struct PlateTestSpec {
-  double diameter = 0.3;                                        // m
+  // m: the standard's 0.3 m plate. It should span many grains (the standard assumes grains much
+  // smaller than the plate); on the large bed (mean grain diameter 0.09 m) 0.3 m spans ~3 and the
+  // M_E it gives is a property of the few grains under it: a larger plate (study key
+  // labiouse.plate_diameter) measures the bed.
+  double diameter = 0.3;
   std::vector<double> loads_kN_m2{10, 50, 100, 150, 200, 250};  // the first one seats the plate
   double me_from = 150, me_to = 250;  // kN/m^2: the load interval M_E is taken over
   double max_speed = 0.05;            // m/s: the servo's largest plate speed
@@ -27,13 +31,15 @@ struct PlateTestSpec {
 };
 
 struct PlateTestResult {
-  std::vector<std::array<double, 2>> curve;  // (pressure kN/m^2, settlement m) at each step
-  std::vector<bool> held;                    // whether each step was held within the tolerance
+  // (pressure kN/m^2, settlement m) at each step, the settlement from the plate's first contact
+  std::vector<std::array<double, 2>> curve;
+  double contact_s = 0;    // simulated time until first contact
+  std::vector<bool> held;  // whether each step was held within the tolerance
   double me_kN_m2 = 0;
   double me_from = 0, me_to = 0;  // the interval used: the spec's, or if a load of it could not
                                   // be held (the plate punched in), the highest two consecutive
                                   // held steps above the seating load
-  bool converged = true;  // every step held within the tolerance
+  bool converged = true;          // every step held within the tolerance
   double simulated_s = 0, wall_s = 0;
 };
 

@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kG = kGravity;  // the spec's g, as the engine's
+constexpr double kG = kGravity;           // the spec's g, as the engine's
 constexpr double kMattersPercent = 10.0;  // a first impact "matters" above this difference
 
 std::string f1(double v, int digits = 1) {
@@ -64,6 +64,8 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   const std::string lab_series = lab.text("series", "centre");
   const double me = lab.number("me", 5200.0, 0.0, 1e9, "kN/m^2", true);
   const bool plate_test = lab.boolean("plate_bearing", false);
+  PlateTestSpec plate_spec;
+  plate_spec.diameter = lab.number("plate_diameter", plate_spec.diameter, 0.0, 1e3, "m");
   TableReader& pos = root.table("positions");
   const std::string pos_case = pos.text("case", "");
   root.finish();
@@ -171,6 +173,7 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
   if (const CaseResult* lr = result_of(lab_case)) {
     const RockSpec& rock = lr->variants.front().rock;
     PlateTestResult plate;
+    double plate_grain_diameter = 0.0;  // the bed's mean grain diameter
     bool plate_done = false;
     std::string md_plate_error;
     if (plate_test) {
@@ -179,12 +182,14 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
           load_or_prepare_bed(c.bed, o.threads > 0 ? o.threads : c.run.threads,
                               o.cache_dir.empty() ? default_cache_dir() : o.cache_dir, nullptr);
       const Box& dom = bed.state.config.domain;
+      for (const double r : bed.state.store.radius) plate_grain_diameter += 2.0 * r;
+      plate_grain_diameter /= double(std::max<std::size_t>(1, bed.state.store.size()));
       auto say = [&](const std::string& l) {
         if (!o.quiet) std::fprintf(stderr, "  %s\n", l.c_str());
       };
       try {
         plate = plate_bearing_test(bed.state, c.contact, 0.5 * (dom.lower.x + dom.upper.x),
-                                   0.5 * (dom.lower.y + dom.upper.y), PlateTestSpec{},
+                                   0.5 * (dom.lower.y + dom.upper.y), plate_spec,
                                    o.threads > 0 ? o.threads : c.run.threads, say);
         plate_done = true;
       } catch (const Error& e) {  // the study's results stand without it
@@ -273,16 +278,26 @@ std::string run_study(const StudyOptions& o, std::size_t* impacts_failed) {
     if (!md_plate_error.empty())
       md << "\nThe plate bearing test failed: " << md_plate_error << "\n";
     if (plate_done) {
-      const PlateTestSpec ps;
+      const PlateTestSpec& ps = plate_spec;
+      const double spans = ps.diameter / plate_grain_diameter;
       md << "\n### M_E of the impacted bed: a virtual plate bearing test\n\nA rigid plate of "
          << ps.diameter << " m pushed into the centre of the prepared bed under load control "
          << "(servo), each load step held until the settlement stopped; M_E = D dp/ds between "
          << ps.me_from << " and " << ps.me_to << " kN/m^2 (SN 670 317). Local damping "
-         << ps.damping
-         << " during the test (quasi-static).\n\n| load (kN/m^2) | settlement (mm) |\n|---|---|\n";
+         << ps.damping << " during the test (quasi-static). The plate spans " << f1(spans, 1)
+         << " mean grain diameters of this bed"
+         << (spans < 10.0
+                 ? ": the standard assumes grains much smaller than the plate, and an M_E measured "
+                   "on so few grains is theirs more than the bed's (a larger plate: "
+                   "`plate_diameter` in the study's [labiouse])"
+                 : "")
+         << ". Settlements count from the plate's first contact with the surface.\n\n"
+         << "| load (kN/m^2) | settlement (mm) |\n|---|---|\n";
       for (std::size_t k = 0; k < plate.curve.size(); ++k)
         md << "| " << plate.curve[k][0] << " | " << f1(1e3 * plate.curve[k][1], 2)
-           << (plate.held[k] ? "" : " (not held: the plate kept sinking at its largest speed)")
+           << (plate.held[k]
+                   ? ""
+                   : " (not held: the load did not stay within the tolerance in the step's time)")
            << " |\n";
       md << "\n**M_E measured = " << f1(plate.me_kN_m2, 0) << " kN/m^2** over " << plate.me_from
          << "-" << plate.me_to << " kN/m^2 (paper: " << me << ")"
