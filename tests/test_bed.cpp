@@ -1,5 +1,6 @@
 // A settled bed: statics (the walls carry its weight) and determinism (thread count).
 #include <gtest/gtest.h>
+#include <oneapi/tbb/global_control.h>
 
 #include <algorithm>
 #include <array>
@@ -74,6 +75,57 @@ TEST(Determinism, OneAndTwoThreadsBitwiseIdentical) {
     for (std::size_t i = 0; i < one.size(); ++i) differing += one[i] != two[i];
     EXPECT_EQ(differing, 0u) << to_string(k);
   }
+}
+
+TEST(Determinism, ThreadCountsOneToSevenBitwiseIdentical) {
+  // A rock falling into a piling bed (every contact kind), 1, 2, 3, 4 and 7 threads: each block
+  // owns its sums, every sum has a fixed order, so the thread count changes nothing.
+  // (TBB allows no more threads than cores unless told: here 7 really run, on any machine)
+  const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
+  auto run = [](int threads) {
+    Simulation sim(bed_config(threads));
+    fill_bed(sim, 800, 11);
+    sim.set_local_damping(0.5);
+    sim.step(4000);
+    double top = 0.0;
+    for (std::size_t i = 0; i < sim.particle_count(); ++i)
+      top = std::max(top, sim.particles().z[i] + sim.particles().radius[i]);
+    const BodyId rock =
+        sim.add_large_sphere({{0.2, 0.2, top + 0.061}, {0.0, 0.0, -2.0}, {}, 0.06, 50.0, 0});
+    sim.set_local_damping(0.05);
+    int touched = 0;
+    sim.add_observer(50, [&](const Simulation& s) { touched += s.body(rock).sand_contacts; });
+    sim.step(2000);
+    EXPECT_GT(touched, 0);
+    std::vector<double> state = test::state_by_id(sim);
+    const Vec3d b = sim.body(rock).position, v = sim.body(rock).velocity;
+    state.insert(state.end(), {b.x, b.y, b.z, v.x, v.y, v.z});
+    return state;
+  };
+  const auto one = run(1);
+  for (const int threads : {2, 3, 4, 7}) EXPECT_EQ(one, run(threads)) << threads << " threads";
+}
+
+TEST(SettledBed, ARestingRockIsCarriedByTheSand) {
+  // A rock set on a settled bed comes to rest: the sand's force on it is its weight.
+  Simulation sim(bed_config(2));
+  fill_bed(sim, 1000, 3);
+  cases::settle(sim, 6.0, 1e-8, 0.5, 200);
+  double top = 0.0;
+  for (std::size_t i = 0; i < sim.particle_count(); ++i)
+    top = std::max(top, sim.particles().z[i] + sim.particles().radius[i]);
+  const double M = 2.0, R = 0.05;
+  const BodyId rock =
+      sim.add_large_sphere({{0.2, 0.2, top + R + 0.002}, {}, {}, R, M, 0, false, 0.5});
+  sim.set_local_damping(0.5);
+  sim.step(40000);  // 2 s: down, settled
+  sim.set_local_damping(0.0);
+  sim.step(200);
+  const LargeBody& b = sim.body(rock);
+  EXPECT_GT(b.sand_contacts, 2);
+  EXPECT_LT(std::abs(b.velocity.z), 1e-4);
+  EXPECT_NEAR(b.sand_force.z, M * 9.8, 1e-3 * M * 9.8);
+  EXPECT_EQ(b.wall_force.z, 0.0);
 }
 
 TEST(Determinism, StepsTakenOneByOneOrTogetherAreBitwiseIdentical) {

@@ -54,6 +54,27 @@ TEST(BodyStiffness, BallBallAndFacetRulesGiveTheirStiffness) {
   EXPECT_GT(facet / ball, 10.0);
 }
 
+// The radii the engine feeds the deformability rule, contact type by contact type (the formula
+// alone is tested in test_contact_law): two unequal grains, rbar = the smaller radius and
+// L = r1 + r2; a grain on a wall, rbar = L = r. Nothing moving, one step: the normal force is
+// kn g.
+TEST(BodyStiffness, SandSandAndSandWallContactsTakeTheirRadii) {
+  const double r1 = 0.02, r2 = 0.035, g = 1e-4;
+  Simulation sim(config(1e-7));
+  for (int a = 0; a < 2; ++a)
+    for (int b = a; b < 2; ++b)
+      sim.set_contact(a, b, PairParams::deformability(kEstar, kKappa, 0.5));
+  sim.add_plane({{0, 0, 0}, {0, 0, 1}, 1});
+  const ParticleId on_wall = sim.add_sphere({{-1, 0, r1 - g}, {}, {}, r1, 2600, 0});
+  const ParticleId a = sim.add_sphere({{1, 0, 2}, {}, {}, r1, 2600, 0});
+  const ParticleId b = sim.add_sphere({{1, 0, 2 + r1 + r2 - g}, {}, {}, r2, 2600, 0});
+  sim.step(1);
+  const double kn_pair = M_PI * r1 * r1 * kEstar / (r1 + r2), kn_wall = M_PI * r1 * kEstar;
+  EXPECT_NEAR(-sim.force(a).z, kn_pair * g, 1e-6 * kn_pair * g);
+  EXPECT_NEAR(sim.force(b).z, kn_pair * g, 1e-6 * kn_pair * g);
+  EXPECT_NEAR(sim.force(on_wall).z, kn_wall * g, 1e-6 * kn_wall * g);  // (no gravity here)
+}
+
 TEST(BodyForces, ARockOnTheFloorIsCarriedByTheWallNotTheSand) {
   const double R = 0.5, M = 1145.0, g = 9.8;
   Simulation sim(config(2e-5, {0, 0, -g}));
