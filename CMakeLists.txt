@@ -34,6 +34,12 @@ add_library(dem_warnings INTERFACE)
 target_compile_options(dem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wmissing-field-initializers
                                               -Wno-sign-conversion)
 add_library(dem_arch INTERFACE)
+# No floating-point contraction anywhere: GCC's default for C++ (-ffp-contract=fast) fuses a * b + c
+# into one FMA wherever it likes, which makes results depend on inlining and on the target. Off,
+# every build does the same operations in the same order: the native (AVX-512) and the portable
+# (SSE2) builds end a run in the same state bitwise (docs/VALIDATION.md, CI compares them).
+set(DEM_FP_CONTRACT off CACHE STRING "-ffp-contract= (off: bitwise across builds; fast: GCC's default, for measurements)")
+target_compile_options(dem_arch INTERFACE -ffp-contract=${DEM_FP_CONTRACT})
 if(DEM_NATIVE)
   target_compile_options(dem_arch INTERFACE -march=native)
 endif()

@@ -69,12 +69,11 @@ void Simulation::store_velocities(std::size_t i, const Batch3& v, const Batch3& 
   };
   const Batch bhalf(0.5 * dt), bdt(dt), zero(0.0);
   const Batch im = ld(s.inv_mass) * bhalf, ii = ld(s.inv_inertia) * bhalf;
-  const Batch vx = xsimd::fma(f.x, im, v.x), vy = xsimd::fma(f.y, im, v.y),
-              vz = xsimd::fma(f.z, im, v.z);  // v(t+dt/2)
-  const Batch wx = xsimd::fma(t.x, ii, w.x), wy = xsimd::fma(t.y, ii, w.y),
-              wz = xsimd::fma(t.z, ii, w.z);
-  const Batch x = xsimd::fma(vx, bdt, x0.x), y = xsimd::fma(vy, bdt, x0.y),
-              z = xsimd::fma(vz, bdt, x0.z);  // x(t+dt)
+  const Batch vx = v.x + f.x * im, vy = v.y + f.y * im,
+              vz = v.z + f.z * im;  // v(t+dt/2)
+  const Batch wx = w.x + t.x * ii, wy = w.y + t.y * ii, wz = w.z + t.z * ii;
+  const Batch x = x0.x + vx * bdt, y = x0.y + vy * bdt,
+              z = x0.z + vz * bdt;  // x(t+dt)
   const Batch* fields[9] = {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz};
   AlignedVector<double>* arrays[9] = {&s.x, &s.y, &s.z, &s.vx, &s.vy, &s.vz, &s.wx, &s.wy, &s.wz};
   for (int k = 0; k < 9; ++k) fields[k]->store_unaligned(arrays[k]->data() + i);
@@ -95,9 +94,9 @@ void Simulation::store_velocities(std::size_t i, const Batch3& v, const Batch3& 
   }
 #endif
   const Batch dx = x - ld(ref_x_), dy = y - ld(ref_y_), dz = z - ld(ref_z_);
-  drift2 = larger(drift2, xsimd::fma(dz, dz, xsimd::fma(dy, dy, dx * dx)));
+  drift2 = larger(drift2, dx * dx + dy * dy + dz * dz);
   const Batch ix = x - ld(inner_ref_x_), iy = y - ld(inner_ref_y_), iz = z - ld(inner_ref_z_);
-  const Batch inner = xsimd::fma(iz, iz, xsimd::fma(iy, iy, ix * ix));
+  const Batch inner = ix * ix + iy * iy + iz * iz;
 #if XSIMD_WITH_AVX512F
   const __mmask8 kept = simd::flagged_lanes(keep_all_.data() + i);
   inner2 = larger(inner2, Batch(_mm512_maskz_mov_pd(__mmask8(~kept), inner)));
@@ -112,9 +111,10 @@ void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1)
   const double dt = config_.time_step, half = 0.5 * dt;
   ParticleStore& s = store_;
   // Eight particles at a time (drift_batch), the block's last few one by one with the same
-  // operations (explicit fused multiply-adds in both), so a particle's result never depends on
-  // its lane. The two loops are written out: one generic body for both (tried) made this pass
-  // 10-30 % slower (docs/PERFORMANCE.md).
+  // operations (no fused multiply-add anywhere: -ffp-contract=off, the build's rule), so a
+  // particle's result never depends on its lane, nor on the build's SIMD width. The two loops are
+  // written out: one generic body for both (tried) made this pass 10-30 % slower
+  // (docs/PERFORMANCE.md).
   using simd::Batch;
   constexpr std::size_t W = Batch::size;
   Batch drift2_lanes(0.0), inner2_lanes(0.0);
@@ -130,20 +130,20 @@ void Simulation::kick_drift_block(std::size_t b, std::size_t p0, std::size_t p1)
   double drift2 = simd::largest_lane(drift2_lanes), inner2 = simd::largest_lane(inner2_lanes);
   for (; i < p1; ++i) {
     const double im = s.inv_mass[i] * half, ii = s.inv_inertia[i] * half;
-    s.vx[i] = std::fma(s.fx[i], im, s.vx[i]), s.vy[i] = std::fma(s.fy[i], im, s.vy[i]),
-    s.vz[i] = std::fma(s.fz[i], im, s.vz[i]);  // v(t+dt/2)
-    s.wx[i] = std::fma(s.tx[i], ii, s.wx[i]), s.wy[i] = std::fma(s.ty[i], ii, s.wy[i]),
-    s.wz[i] = std::fma(s.tz[i], ii, s.wz[i]);
-    s.x[i] = std::fma(s.vx[i], dt, s.x[i]), s.y[i] = std::fma(s.vy[i], dt, s.y[i]),
-    s.z[i] = std::fma(s.vz[i], dt, s.z[i]);  // x(t+dt)
+    s.vx[i] = s.vx[i] + s.fx[i] * im, s.vy[i] = s.vy[i] + s.fy[i] * im,
+    s.vz[i] = s.vz[i] + s.fz[i] * im;  // v(t+dt/2)
+    s.wx[i] = s.wx[i] + s.tx[i] * ii, s.wy[i] = s.wy[i] + s.ty[i] * ii,
+    s.wz[i] = s.wz[i] + s.tz[i] * ii;
+    s.x[i] = s.x[i] + s.vx[i] * dt, s.y[i] = s.y[i] + s.vy[i] * dt,
+    s.z[i] = s.z[i] + s.vz[i] * dt;  // x(t+dt)
     double* k = packed_.data() + kPackedStride * i;
     k[0] = s.x[i], k[1] = s.y[i], k[2] = s.z[i], k[4] = s.vx[i], k[5] = s.vy[i], k[6] = s.vz[i];
     k[8] = s.wx[i], k[9] = s.wy[i], k[10] = s.wz[i];
     const double dx = s.x[i] - ref_x_[i], dy = s.y[i] - ref_y_[i], dz = s.z[i] - ref_z_[i];
-    drift2 = std::max(drift2, std::fma(dz, dz, std::fma(dy, dy, dx * dx)));
+    drift2 = std::max(drift2, dx * dx + dy * dy + dz * dz);
     const double ix = s.x[i] - inner_ref_x_[i], iy = s.y[i] - inner_ref_y_[i],
                  iz = s.z[i] - inner_ref_z_[i];
-    const double inner = std::fma(iz, iz, std::fma(iy, iy, ix * ix));
+    const double inner = ix * ix + iy * iy + iz * iz;
     inner2 = std::max(inner2, keep_all_[i] != 0 ? 0.0 : inner);
   }
   block_inner_drift2_[b] = std::max(block_inner_drift2_[b], inner2);  // (a gather's batches

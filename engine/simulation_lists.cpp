@@ -126,7 +126,7 @@ void Simulation::renew_inner_references(const std::uint8_t* moved) {
     for (std::size_t p = p0; p < p1; ++p) {
       const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
                    dz = s.z[p] - inner_ref_z_[p];
-      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
+      const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
       const bool renew = (moved != nullptr && moved[p] != 0) ||
                          keep_all_[p] != keep_all_before_[p] ||
                          (keep_all_[p] == 0 && d2 > limit * limit);
@@ -273,7 +273,7 @@ std::size_t Simulation::flag_moved_grains() {
     double still2 = 0.0;
     for (std::size_t p = p0; p < p1; ++p) {
       const double dx = s.x[p] - ref_x_[p], dy = s.y[p] - ref_y_[p], dz = s.z[p] - ref_z_[p];
-      const double d2 = std::fma(dz, dz, std::fma(dy, dy, dx * dx));  // as kick_drift_block
+      const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
       const bool m = d2 > limit * limit;
       moved_[p] = m, count += m;
       if (!m) still2 = std::max(still2, d2);
