@@ -124,8 +124,11 @@ class Simulation {
   using Watcher = std::function<Watch(const Simulation&)>;
   std::uint64_t step(std::uint64_t n, const Watcher& watch, const Observer& look);
 
-  // The whole state, for a checkpoint. Rebuilds the neighbour lists first (a normal, counted
-  // rebuild), so a simulation restored from it continues bitwise as this one does.
+  // The whole state, for a checkpoint, as it is: taking it changes nothing of this run. A
+  // simulation restored from it starts with a full neighbour rebuild (Morton order), so it
+  // continues bitwise as this one does after rebuild_now(Ordering::morton); without that, the
+  // two differ in round-off only (the summation order of the pair lists). The case layer always
+  // continues from the restored state, so a resumed run and an uninterrupted one are the same.
   SimulationState capture_state();
 
   // --- reading

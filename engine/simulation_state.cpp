@@ -9,8 +9,7 @@
 namespace dem {
 
 SimulationState Simulation::capture_state() {
-  ensure_ready();
-  workers_->arena.execute([&] { rebuild(config_.ordering); });
+  ensure_ready();  // (only what the next step would do first: lists and forces of a new set-up)
   SimulationState st;
   st.config = config_;
   st.table = table_;
@@ -112,7 +111,7 @@ Simulation::Simulation(const SimulationState& st, int threads)
   workers_->arena.execute([&] {
     rebuild(config_.ordering == Ordering::morton ? Ordering::morton : Ordering::none, &h);
   });
-  rebuilds_ = st.rebuilds;
+  rebuilds_ = st.rebuilds + 1;  // and this restore's own
   body_rebuilds_ = st.body_list_rebuilds;
   prunes_ = st.prunes;
   forces_valid_ = true;  // the forces of the captured evaluation travel with the state

@@ -1,8 +1,8 @@
 #pragma once
 // Everything a simulation needs to continue exactly where it stopped: the particles (in their
 // current order), walls, large bodies, contact histories and the list bookkeeping that steers
-// future steps. Captured by Simulation::capture_state() right after a neighbour rebuild, so the
-// lists themselves are a function of this state and are rebuilt identically on restore.
+// future steps. Captured by Simulation::capture_state() as it is; the restore rebuilds the lists
+// from it (a full rebuild, the same for every restore of it).
 #include <cstdint>
 #include <utility>
 #include <vector>

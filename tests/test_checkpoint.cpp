@@ -64,6 +64,7 @@ TEST(Checkpoint, RoundTripContinuesBitwise) {
   for (int threads : {1, 2}) {
     auto sim = piling_bed(threads);
     const SimulationState st = sim->capture_state();
+    sim->rebuild_now(Ordering::morton);  // what the restore does first
     ASSERT_FALSE(st.pair_history.empty());
     ASSERT_FALSE(st.wall_history.empty());
     ASSERT_FALSE(st.body_history.empty()) << "the rock has no shear history yet";
@@ -108,11 +109,26 @@ TEST(Checkpoint, DroppingTheShearHistoryChangesTheTrajectory) {
   // The round trip test can fail: without the histories the continuation differs.
   auto sim = piling_bed(1);
   SimulationState st = sim->capture_state();
+  sim->rebuild_now(Ordering::morton);  // as the restore: only the histories differ
   st.pair_history.clear();
   Simulation restored(st);
   sim->step(200);
   restored.step(200);
   EXPECT_NE(full_state(restored), full_state(*sim));
+}
+
+// Taking a checkpoint midway (and writing it) leaves the run as it was: bitwise the state of a
+// run that took none. Before: capture_state() forced a Morton rebuild (seen failing).
+TEST(Checkpoint, TakingOneMidwayChangesNothing) {
+  auto plain = piling_bed(2), checkpointed = piling_bed(2);
+  plain->step(1000);
+  checkpointed->step(500);
+  const std::string bytes = encode_checkpoint(checkpointed->capture_state(), "midway");
+  ASSERT_GT(bytes.size(), 1000u);
+  checkpointed->step(500);
+  const auto a = full_state(*plain), b = full_state(*checkpointed);
+  EXPECT_EQ(first_difference(a, b), a.size());
+  EXPECT_EQ(plain->rebuilds(), checkpointed->rebuilds());
 }
 
 TEST(Checkpoint, FileRoundTripIsAtomicAndExact) {
@@ -121,6 +137,7 @@ TEST(Checkpoint, FileRoundTripIsAtomicAndExact) {
   std::filesystem::create_directories(dir);
   const std::string path = (dir / "a.ckpt").string();
   write_checkpoint(path, sim->capture_state(), "meta");
+  sim->rebuild_now(Ordering::morton);  // what the restore does first
   for (const auto& e : std::filesystem::directory_iterator(dir))
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   Simulation restored(read_checkpoint(path).state);
