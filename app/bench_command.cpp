@@ -101,8 +101,7 @@ int run_bench(const BenchOptions& o) {
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
-  if (o.ordering == "shuffled")
-    sim->rebuild_now(Ordering::shuffled);  // a random memory order, then kept
+  if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), partial0 = sim->partial_rebuilds(),

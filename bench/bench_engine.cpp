@@ -72,7 +72,7 @@ void BM_Step(benchmark::State& state) {
   const auto ordering = state.range(3) == 0 ? Ordering::morton : Ordering::none;
   auto sim = bed_simulation(large_bed(), threads, kind, ordering);
   if (ordering == Ordering::none) {  // shuffle once so "no ordering" means a random memory order
-    sim->rebuild_now(Ordering::shuffled);
+    shuffle_order(*sim);
   }
   if (rock) push_rock(*sim, 31.3);
   sim->step(20);  // warm: lists built, caches hot

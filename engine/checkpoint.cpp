@@ -116,7 +116,7 @@ SimulationConfig get_config(Reader& r, std::uint32_t version) {
   c.threads = r.get<std::int32_t>();
   const auto kernel = r.get<std::uint8_t>(), ordering = r.get<std::uint8_t>();
   if (kernel > std::uint8_t(KernelKind::packed)) r.fail("unknown kernel kind");
-  if (ordering > std::uint8_t(Ordering::shuffled)) r.fail("unknown particle ordering");
+  if (ordering > std::uint8_t(Ordering::none)) r.fail("unknown particle ordering");
   c.kernel = KernelKind(kernel), c.ordering = Ordering(ordering);
   c.materials = r.get<std::int32_t>();
   if (c.materials < 1 || c.materials > 256) r.fail("implausible number of materials");

@@ -291,6 +291,21 @@ void Simulation::rebuild_now(Ordering ordering) {
   workers_->arena.execute([&] { rebuild(ordering); });
 }
 
+void Simulation::rebuild_in_order(const std::vector<ParticleId>& ids) {
+  if (ids.size() != store_.size())
+    throw Error("rebuild_in_order: " + std::to_string(ids.size()) + " ids for " +
+                std::to_string(store_.size()) + " particles");
+  std::vector<std::uint32_t> old_of_new(ids.size());
+  std::vector<char> seen(ids.size(), 0);
+  for (std::size_t k = 0; k < ids.size(); ++k) {
+    const std::size_t i = index_of(ids[k]);  // throws for an unknown id
+    if (seen[i]) throw Error("rebuild_in_order: particle id " + std::to_string(ids[k]) + " twice");
+    seen[i] = 1, old_of_new[k] = std::uint32_t(i);
+  }
+  ensure_ready();
+  workers_->arena.execute([&] { rebuild(Ordering::morton, nullptr, &old_of_new); });
+}
+
 void Simulation::notify_observers() {
   for (auto& [every, f] : observers_)
     if (steps_ % every == 0) f(*this);

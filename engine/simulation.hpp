@@ -95,9 +95,12 @@ class Simulation {
   void set_time_step(double dt);
   void set_local_damping(double alpha) { config_.local_damping = alpha; }
   void set_max_overlap_fraction(double f) { config_.max_overlap_fraction = f; }
-  void set_sort_every(int n) { config_.sort_every = n; }  // see SimulationConfig::sort_every
-  void set_partial_share(double share);                   // see SimulationConfig::partial_share
-  void set_inner_renewal(double share);                   // see SimulationConfig::inner_renewal
+  // Morton re-sorting at the rebuilds the skin triggers: every n-th (1: every one, the default;
+  // 0: none after the first). A measurement knob of the benchmark, not part of the configuration
+  // (not in checkpoints).
+  void set_sort_every(int n) { sort_every_ = n; }
+  void set_partial_share(double share);  // see SimulationConfig::partial_share
+  void set_inner_renewal(double share);  // see SimulationConfig::inner_renewal
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;
@@ -111,6 +114,9 @@ class Simulation {
   // --- running
   void step(std::uint64_t n = 1);
   void rebuild_now(Ordering ordering);  // forced neighbour rebuild (with this ordering)
+  // A forced rebuild into the given memory order: the ids of every particle, each once (tests
+  // turn a pair list round; the benchmark measures a random order against the Morton one).
+  void rebuild_in_order(const std::vector<ParticleId>& ids);
   using Observer = std::function<void(const Simulation&)>;
   void add_observer(std::uint64_t every, Observer f);
   // Watched steps (an impact's loop). The watcher is called in every step as soon as the step's
@@ -201,7 +207,8 @@ class Simulation {
   bool observer_due(std::uint64_t step) const;
   std::uint64_t run_steps(std::uint64_t n, const Watcher* watch, const Observer* look);
   void neighbours();
-  void rebuild(Ordering ordering, const Histories* given = nullptr);
+  void rebuild(Ordering ordering, const Histories* given = nullptr,
+               const std::vector<std::uint32_t>* old_of_new_given = nullptr);
   bool rebuild_partially();  // false: too many grains moved (a full rebuild is due)
   std::size_t flag_moved_grains();
   ListedCentres listed_centres() const;
@@ -302,6 +309,7 @@ class Simulation {
   std::size_t searched_since_full_ = 0;
   double max_sand_radius_ = 0.0;
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
+  int sort_every_ = 1;  // set_sort_every
   double time_ = 0.0;
   std::uint64_t steps_ = 0, rebuilds_ = 0, partial_rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
   std::uint64_t grains_relisted_ = 0;

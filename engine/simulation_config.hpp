@@ -8,9 +8,8 @@
 namespace dem {
 
 // The particle order set at a rebuild. morton: along the Z curve of the cells (the default);
-// none: keep the current order; reversed, shuffled: test and measurement hooks (a pair list
-// turned round; a seeded random order, to measure what the Morton order is worth).
-enum class Ordering { morton, none, reversed, shuffled };
+// none: keep the current order. (Any other order: Simulation::rebuild_in_order.)
+enum class Ordering { morton, none };
 
 inline constexpr double kGravity = 9.8;  // m/s^2: the spec's g (the study's v0 = sqrt(2 g H))
 // The largest time step allowed, as a fraction of the critical estimate (contact_table.hpp).
@@ -38,9 +37,6 @@ struct SimulationConfig {
   int threads = 1;
   KernelKind kernel = KernelKind::packed;
   Ordering ordering = Ordering::morton;
-  // Morton re-sorting at the rebuilds the skin triggers: every sort_every-th (1: every one; 0:
-  // none after the first). A measurement knob (`dem bench --sort-every`); not in checkpoints.
-  int sort_every = 1;
   // Partial rebuilds. When the skin is used up, only the grains that moved more than
   // partial_drift x skin since they were last listed are searched again (the others keep their
   // pairs and their listed position: a pair's gap closes by at most the two drifts, each under

@@ -62,8 +62,7 @@ void Simulation::neighbours() {
       times_.partial_rebuild += seconds_since(r0);
     } else {
       const bool resort =
-          config_.sort_every == 1 ||
-          (config_.sort_every > 0 && rebuilds_ % std::uint64_t(config_.sort_every) == 0);
+          sort_every_ == 1 || (sort_every_ > 0 && rebuilds_ % std::uint64_t(sort_every_) == 0);
       rebuild(resort ? config_.ordering : Ordering::none);  // sort_every: a measurement knob
     }
     times_.rebuild += seconds_since(r0);
@@ -145,7 +144,8 @@ InnerSelection Simulation::inner_selection(bool incremental) const {
           config_.particle_block};
 }
 
-void Simulation::rebuild(Ordering ordering, const Histories* given) {
+void Simulation::rebuild(Ordering ordering, const Histories* given,
+                         const std::vector<std::uint32_t>* old_of_new_given) {
   ParticleStore& s = store_;
   const std::size_t n = s.size();
   if (n > 0) {
@@ -153,15 +153,11 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
     std::vector<std::uint32_t>& old_of_new = old_of_new_;
     std::vector<std::uint32_t>& new_of_old = new_of_old_;
     old_of_new.resize(n), new_of_old.resize(n);
-    if (ordering == Ordering::morton)
+    if (old_of_new_given)
+      old_of_new = *old_of_new_given;
+    else if (ordering == Ordering::morton)
       std::copy(grid_.order().begin(), grid_.order().end(), old_of_new.begin());
-    else if (ordering == Ordering::reversed)
-      for (std::size_t k = 0; k < n; ++k) old_of_new[k] = std::uint32_t(n - 1 - k);
-    else if (ordering == Ordering::shuffled) {
-      std::iota(old_of_new.begin(), old_of_new.end(), 0u);
-      std::shuffle(old_of_new.begin(), old_of_new.end(),
-                   std::mt19937(12345u + std::uint32_t(rebuilds_)));
-    } else
+    else
       std::iota(old_of_new.begin(), old_of_new.end(), 0u);
     for (std::size_t k = 0; k < n; ++k) new_of_old[old_of_new[k]] = std::uint32_t(k);
     // Restoring a state: the order is already the one the state was captured in, and the
@@ -175,7 +171,7 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
       wall_history = wall_contacts_.carry_history(new_of_old);
       body_history = body_contacts_.carry_history(new_of_old, bodies_);
     }
-    if (ordering != Ordering::none) {
+    if (ordering != Ordering::none || old_of_new_given) {
       scratch_d_.resize(n), scratch_m_.resize(n), scratch_i_.resize(n);
       auto permute = [&](auto& field, auto& scratch) {
         for_blocks(n, 8192, [&](std::size_t, std::size_t k0, std::size_t k1) {
@@ -193,7 +189,7 @@ void Simulation::rebuild(Ordering ordering, const Histories* given) {
           permute(field, scratch_i_);
       });
       for (std::size_t k = 0; k < n; ++k) index_of_id_[s.id[k]] = std::uint32_t(k);
-      if (ordering == Ordering::morton)
+      if (ordering == Ordering::morton && !old_of_new_given)
         grid_.mark_sorted();
       else
         grid_.bin(s.x.data(), s.y.data(), s.z.data(), n);

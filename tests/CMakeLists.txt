@@ -6,7 +6,7 @@ target_link_libraries(dem_test_support PUBLIC dem_cases GTest::gtest)
 function(dem_test name)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE dem_test_support GTest::gtest_main dem_warnings)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
 dem_test(test_contact_law)

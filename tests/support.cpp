@@ -41,4 +41,9 @@ std::vector<double> state_by_id(const Simulation& sim) {
   return out;
 }
 
+void rebuild_reversed(Simulation& sim) {
+  const auto& id = sim.particles().id;
+  sim.rebuild_in_order(std::vector<ParticleId>(id.rbegin(), id.rend()));
+}
+
 }  // namespace dem::test

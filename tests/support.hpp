@@ -11,6 +11,10 @@ namespace dem::test {
 std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rmin, double rmax,
                                         std::uint32_t seed, double density = 2600.0);
 
+// The particles' memory order turned round (Simulation::rebuild_in_order): every pair of the
+// lists then has its two particles the other way round.
+void rebuild_reversed(Simulation& sim);
+
 // Every quantity of the state of every particle, by id: for bitwise comparisons.
 std::vector<double> state_by_id(const Simulation& sim);
 

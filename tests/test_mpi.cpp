@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -122,14 +123,43 @@ TEST(Mpi, ACalibrationOnThreeRanksFindsWhatOneProcessFinds) {
   expect_same_results(dir / "one", dir / "three");  // calibration.json, report, best case
 }
 
+// The deepest contact of an impact (over the grain's radius, every kind), from its result file.
+double deepest_contact(const fs::path& impact_toml) {
+  std::istringstream in(read_file(impact_toml.string()));
+  double deepest = 0.0;
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("deepest_", 0) == 0)
+      deepest = std::max(deepest, std::stod(line.substr(line.find('=') + 1)));
+  return deepest;
+}
+
 TEST(Mpi, AnUnstableSeriesIsRecordedAndTheOthersGoOnAsInOneProcess) {
-  // A guard this tight stops the first (centre) impact at 2 m on the tiny bed, which "P1 after O"
-  // shares: both 2 m series fail (the deepest contacts, sand-rock: 0.363 r at 2 m, 0.334 r at
-  // 1.5 m, every second impact below 0.29 r); the two 1.5 m series finish.
+  // A guard between the depths of the two heights' impacts (measured first, without a guard:
+  // they depend on the bed this build prepared) stops the first (centre) impact of the deeper
+  // height, which "P1 after O" shares: both of its series fail; the other height's finish.
   const fs::path dir = test::scratch_dir("dem_mpi", "unstable");
-  const std::string args = "run " + kCases + "/tiny_pairs.toml --no-figures --quiet --cache " +
-                           test::bed_cache().string() + " --set run.max_overlap=0.35 --out ";
+  const std::string base = "run " + kCases + "/tiny_pairs.toml --no-figures --quiet --cache " +
+                           test::bed_cache().string();
   std::string log;
+  ASSERT_EQ(
+      test::run_dem(base + " --set run.max_overlap=20 --out " + (dir / "free").string(), &log), 0)
+      << log;
+  const auto depth = [&](const std::string& series, int k) {
+    return deepest_contact(dir / "free" / series / ("impact_" + std::to_string(k) + ".toml"));
+  };
+  const double all_15 = std::max(
+                   {depth("centre-H1.5", 1), depth("centre-H1.5", 2), depth("P1_after_O-H1.5", 2)}),
+               all_2 = std::max(
+                   {depth("centre-H2", 1), depth("centre-H2", 2), depth("P1_after_O-H2", 2)});
+  const double first_15 = depth("centre-H1.5", 1), first_2 = depth("centre-H2", 1);
+  ASSERT_TRUE(all_15 < first_2 || all_2 < first_15)
+      << "no guard separates the heights: " << all_15 << " " << first_2 << " " << all_2 << " "
+      << first_15;
+  const double guard = all_15 < first_2 ? 0.5 * (all_15 + first_2) : 0.5 * (all_2 + first_15);
+  std::ostringstream set;
+  set.precision(17);
+  set << " --set run.max_overlap=" << guard << " --out ";
+  const std::string args = base + set.str();
   ASSERT_EQ(test::run_dem(args + (dir / "one").string(), &log), 4) << log;
   ASSERT_EQ(run_mpi(3, args + (dir / "three").string(), &log), 4) << log;
   expect_same_results(dir / "one", dir / "three");

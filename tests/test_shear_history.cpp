@@ -20,7 +20,7 @@ SimulationConfig two_sphere_config() {
 
 // Two spheres pressed together (overlap) with a tangential relative velocity: the spring
 // builds up. `resort_at` forces a rebuild that turns the pair round (reversed order).
-std::vector<double> sheared_pair(int resort_at, Ordering ordering) {
+std::vector<double> sheared_pair(int resort_at, bool reversed) {
   Simulation sim(two_sphere_config());
   sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.5));
   const double r = 0.05;
@@ -28,7 +28,7 @@ std::vector<double> sheared_pair(int resort_at, Ordering ordering) {
   sim.add_sphere({{0, 0, 2 * r - 1e-3}, {0.02, 0, 0}, {}, r, 2600, 0});
   std::vector<double> trace;
   for (int s = 0; s < 200; ++s) {
-    if (s == resort_at) sim.rebuild_now(ordering);
+    if (s == resort_at) reversed ? test::rebuild_reversed(sim) : sim.rebuild_now(Ordering::morton);
     sim.step();
     const auto st = test::state_by_id(sim);
     trace.insert(trace.end(), st.begin(), st.end());
@@ -38,9 +38,9 @@ std::vector<double> sheared_pair(int resort_at, Ordering ordering) {
 }
 
 TEST(ShearHistory, ReorderingMidContactIsBitwiseInvisible) {
-  const auto plain = sheared_pair(-1, Ordering::morton);
-  const auto reversed = sheared_pair(100, Ordering::reversed);
-  const auto rebuilt = sheared_pair(100, Ordering::morton);
+  const auto plain = sheared_pair(-1, false);
+  const auto reversed = sheared_pair(100, true);
+  const auto rebuilt = sheared_pair(100, false);
   ASSERT_EQ(plain.size(), reversed.size());
   for (std::size_t k = 0; k < plain.size(); ++k) {
     ASSERT_EQ(plain[k], reversed[k]) << "entry " << k;
@@ -65,7 +65,7 @@ TEST(ShearHistory, SurvivesRebuildsInAShearedBed) {
     for (std::size_t i = 0; i < sim.particle_count(); ++i)
       sim.set_velocity(ParticleId(i), {0.05, 0, 0});
     for (int k = 0; k < 6; ++k) {
-      if (resort) sim.rebuild_now(Ordering::reversed);
+      if (resort) test::rebuild_reversed(sim);
       sim.step(50);
     }
     return test::state_by_id(sim);

@@ -1,9 +1,11 @@
 #include "bench_bed.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <random>
 
 #include "bed.hpp"
 #include "engine/checkpoint.hpp"
@@ -141,6 +143,13 @@ BodyId push_rock(Simulation& sim, double speed, double radius) {
   rock.mass = 1144.0 * std::pow(R / 0.5, 3);  // the peers' rock: 1144 kg at 0.5 m
   rock.kinematic = true;
   return sim.add_large_sphere(rock);
+}
+
+void shuffle_order(Simulation& sim, std::uint32_t seed) {
+  const auto& id = sim.particles().id;
+  std::vector<ParticleId> order(id.begin(), id.end());
+  std::shuffle(order.begin(), order.end(), std::mt19937(seed));
+  sim.rebuild_in_order(order);
 }
 
 }  // namespace dem::cases

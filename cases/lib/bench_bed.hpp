@@ -30,5 +30,7 @@ DataFile read_bed(const std::string& path);
 // A kinematic sphere (the peers' 0.5 m rock, 1144 kg, by default) 5 mm above the highest grain
 // under it at the centre of the box, moving down at `speed`.
 BodyId push_rock(Simulation& sim, double speed, double radius = 0.5);
+// A seeded random memory order (Simulation::rebuild_in_order): what the Morton order is worth.
+void shuffle_order(Simulation& sim, std::uint32_t seed = 12345u);
 
 }  // namespace dem::cases
