@@ -40,6 +40,16 @@ int run(const std::string& args, std::string* output = nullptr) {
   return test::run_dem(args, output);
 }
 
+// The tiny bed prepared into the shared cache (once per build), its checkpoint's path; empty
+// (and the command's output in *log) if the preparation failed.
+std::string tiny_bed_checkpoint(std::string* log) {
+  if (run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), log) != 0) return "";
+  for (const auto& e : fs::directory_iterator(cache()))
+    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
+      return e.path().string();
+  return "";
+}
+
 std::string tiny_run(const fs::path& out, const std::string& extra = "") {
   return "run " + kCases + "/tiny_impacts.toml --quiet --cache " + cache().string() + " --out " +
          out.string() + " " + extra;
@@ -225,12 +235,7 @@ TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
 // the issue names, and the rock made the lists rebuild.
 TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
   std::string log;
-  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
-      << log;
-  std::string ckpt;
-  for (const auto& e : fs::directory_iterator(cache()))
-    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
-      ckpt = e.path().string();
+  const std::string ckpt = tiny_bed_checkpoint(&log);
   ASSERT_FALSE(ckpt.empty()) << log;
   const fs::path out = scratch("bench");
   ASSERT_EQ(run("bench --bed " + ckpt +
@@ -306,12 +311,7 @@ void expect_no_temporaries(const fs::path& out) {
 // used as an absolute height, and the lifted bed reported a penetration 3 m too small.
 TEST(CaseLayer, APenetrationIsMeasuredFromTheSurfaceOfAShiftedBed) {
   std::string log;
-  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
-      << log;
-  std::string ckpt;
-  for (const auto& e : fs::directory_iterator(cache()))
-    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
-      ckpt = e.path().string();
+  const std::string ckpt = tiny_bed_checkpoint(&log);
   ASSERT_FALSE(ckpt.empty()) << log;
   const fs::path dir = scratch("shifted");
   const std::string flat = (dir / "flat.data").string(), lifted = (dir / "lifted.data").string();
@@ -371,12 +371,7 @@ TEST(CaseLayer, APenetrationIsMeasuredFromTheSurfaceOfAShiftedBed) {
 // of this test was held (the few grains under a plate make it jump by tens of per cent).
 TEST(CaseLayer, PlateBearingTestOnATinyBed) {
   std::string log;
-  ASSERT_EQ(run("prepare " + kCases + "/tiny_bed.toml --cache " + cache().string(), &log), 0)
-      << log;
-  std::string ckpt;
-  for (const auto& e : fs::directory_iterator(cache()))
-    if (e.path().filename().string().rfind("tiny-", 0) == 0 && e.path().extension() == ".ckpt")
-      ckpt = e.path().string();
+  const std::string ckpt = tiny_bed_checkpoint(&log);
   ASSERT_FALSE(ckpt.empty()) << log;
   const Checkpoint bed = read_checkpoint(ckpt);
   const cases::ImpactCase c = cases::load_impact_case(kCases + "/tiny_single.toml", {}).front();
