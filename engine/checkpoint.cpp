@@ -186,6 +186,9 @@ std::string encode_checkpoint(const SimulationState& st, std::string_view metada
   w.put<std::int32_t>(nm);
   for (int a = 0; a < nm; ++a)
     for (int b = 0; b < nm; ++b) w.put(st.table(a, b));
+  const LawPolicy& law = st.table.law();
+  w.put(std::uint8_t(law.normal)), w.put(std::uint8_t(law.friction)),
+      w.put(std::uint8_t(law.frame));
   ParticleStore store = st.store;
   store.for_each_field([&](const auto& a) { w.put_array(a); });
   w.put(st.next_particle_id), w.put(st.next_body_id);
@@ -266,6 +269,19 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
         }
       }
     }
+  if (version >= 6) {
+    r.section("the law's policy");
+    const auto choice = [&](const char* what) {
+      const auto v = r.get<std::uint8_t>();
+      if (v > 1) r.fail(std::string("unknown ") + what + " " + std::to_string(v));
+      return v;
+    };
+    LawPolicy law;
+    law.normal = NormalForce(choice("normal-force rule"));
+    law.friction = FrictionCap(choice("friction cap"));
+    law.frame = SpringFrame(choice("spring-frame rule"));
+    st.table.set_law(law);
+  }
   r.section("the particles");
   st.store.for_each_field([&](auto& a) { r.get_array(a); });
   st.next_particle_id = r.get<ParticleId>();

@@ -12,10 +12,11 @@
 
 namespace dem {
 
-// Written: version 5. Read: 1 (first), 2 (walls may be moving discs), 3 (the guard's
+// Written: version 6. Read: 1 (first), 2 (walls may be moving discs), 3 (the guard's
 // stop_outside_domain setting), 4 (a body's sand, wall and body forces apart), 5 (sand-body
-// springs keyed by the body's id; before: by its index, converted on reading).
-inline constexpr std::uint32_t kCheckpointVersion = 5;
+// springs keyed by the body's id; before: by its index, converted on reading), 6 (the law's
+// policy, after the contact table; before: the spec's).
+inline constexpr std::uint32_t kCheckpointVersion = 6;
 inline constexpr std::uint32_t kOldestCheckpointVersion = 1;
 
 struct Checkpoint {

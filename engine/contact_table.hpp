@@ -23,10 +23,14 @@ class ContactTable {
   }
   const PairParams* data() const { return table_.data(); }
   bool uniform() const;  // every pair has the same parameters: kernels may broadcast
+  // How the law treats its edge cases, for every pair (kernels/contact_law.hpp): the spec's.
+  const LawPolicy& law() const { return law_; }
+  void set_law(const LawPolicy& law) { law_ = law; }
 
  private:
   int n_;
   std::vector<PairParams> table_;
+  LawPolicy law_{};
 };
 
 // Time-step estimate: the fastest single-contact oscillation, sqrt(m/k), with k the stiffest

@@ -67,29 +67,32 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
   DeepestOverlap deepest;
-  for (std::size_t e = 0; e < size(); ++e) {
-    const std::uint32_t p = sand[e];
-    const LargeBody& lb = bodies[body[e]];
-    const SphereState<double> a = sphere_at(s, p);
-    const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
-    const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
-    Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-    const PairOutput<double> out = sphere_sphere_contact(
-        a, b, q, shear, dt, lb.facet_stiffness ? BallBallRule::a_on_facet : BallBallRule::ball);
-    shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
-    force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
-    const double arm_sand = s.radius[p] - out.half_overlap, arm_body = lb.radius - out.half_overlap;
-    torque_x[e] = arm_sand * out.moment.x, torque_y[e] = arm_sand * out.moment.y;
-    torque_z[e] = arm_sand * out.moment.z;
-    body_torque_x[e] = arm_body * out.moment.x, body_torque_y[e] = arm_body * out.moment.y;
-    body_torque_z[e] = arm_body * out.moment.z;
-    touching[e] = out.half_overlap > 0.0;
-    // |Fn|: the force on the grain along the centre line (the normal pushes it off the body)
-    const Vec3d branch = lb.position - Vec3d{s.x[p], s.y[p], s.z[p]};
-    normal_magnitude[e] =
-        touching[e] ? std::max(0.0, -dot(out.force, branch) / std::sqrt(norm2(branch))) : 0.0;
-    deepest.take((2.0 * out.half_overlap) / s.radius[p], p, lb.id);
-  }
+  with_law_policy(t.law, [&]<LawPolicy law>() {
+    for (std::size_t e = 0; e < size(); ++e) {
+      const std::uint32_t p = sand[e];
+      const LargeBody& lb = bodies[body[e]];
+      const SphereState<double> a = sphere_at(s, p);
+      const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
+      const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
+      Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
+      const PairOutput<double> out = sphere_sphere_contact<double, LawTerms{}, law>(
+          a, b, q, shear, dt, lb.facet_stiffness ? BallBallRule::a_on_facet : BallBallRule::ball);
+      shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
+      force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
+      const double arm_sand = s.radius[p] - out.half_overlap,
+                   arm_body = lb.radius - out.half_overlap;
+      torque_x[e] = arm_sand * out.moment.x, torque_y[e] = arm_sand * out.moment.y;
+      torque_z[e] = arm_sand * out.moment.z;
+      body_torque_x[e] = arm_body * out.moment.x, body_torque_y[e] = arm_body * out.moment.y;
+      body_torque_z[e] = arm_body * out.moment.z;
+      touching[e] = out.half_overlap > 0.0;
+      // |Fn|: the force on the grain along the centre line (the normal pushes it off the body)
+      const Vec3d branch = lb.position - Vec3d{s.x[p], s.y[p], s.z[p]};
+      normal_magnitude[e] =
+          touching[e] ? std::max(0.0, -dot(out.force, branch) / std::sqrt(norm2(branch))) : 0.0;
+      deepest.take((2.0 * out.half_overlap) / s.radius[p], p, lb.id);
+    }
+  });
   return deepest;
 }
 

@@ -55,6 +55,11 @@ void Simulation::set_contact(int a, int b, const PairParams& p) {
   invalidate_forces();
 }
 
+void Simulation::set_law(const LawPolicy& law) {
+  table_.set_law(law);
+  invalidate_forces();
+}
+
 void Simulation::set_contact_table(const ContactTable& t) {
   table_ = t;
   step_checked_ = false;

@@ -83,6 +83,7 @@ class Simulation {
 
   // --- set-up
   void set_contact(int material_a, int material_b, const PairParams& p);
+  void set_law(const LawPolicy& law);  // the law's edge cases, every pair (the spec's by default)
   ParticleId add_sphere(const SphereSpec& s);
   BodyId add_large_sphere(const LargeSphereSpec& s);
   void remove_large_body(BodyId id);

@@ -29,7 +29,7 @@ SphereArrays Simulation::sphere_arrays() const {
 }
 
 ParamTable Simulation::param_table() const {
-  return {table_.materials(), table_.data(), table_.uniform()};
+  return {table_.materials(), table_.data(), table_.uniform(), table_.law()};
 }
 
 void Simulation::sand_sand(double dt) {
@@ -56,43 +56,45 @@ void Simulation::body_contacts(double dt) {
     b.wall_force = {}, b.body_force = {}, b.sand_normal_sum = 0.0, b.wall_contacts = 0;
   body_contacts_.add_reactions(bodies_);
   body_wall_reaction_.assign(planes_.size(), Vec3d{});
-  // body-wall (a kinematic body and a wall both have their motion prescribed: no contact)
-  for (auto& b : bodies_) {
-    if (b.kinematic) {
-      std::fill(b.wall_shear.begin(), b.wall_shear.end(), Vec3d{});
-      continue;
-    }
-    const SphereState<double> a{b.position, b.velocity, b.spin, b.radius, b.inv_mass()};
-    for (std::size_t w = 0; w < planes_.size(); ++w) {
-      double gap;
-      const Plane pl = planes_[w].seen_from(b.position, gap);
-      const PairOutput<double> out =
-          sphere_plane_contact(a, pl.point, pl.normal, params_of(table_(b.material, pl.material)),
-                               b.wall_shear[w], dt, pl.velocity);
-      b.wall_force += out.force;
-      b.wall_contacts += out.half_overlap > 0.0;
-      b.contact_torque += (b.radius - out.half_overlap) * out.moment;
-      body_wall_reaction_[w] -= out.force;
-    }
-  }
-  // body-body
-  for (std::size_t i = 0; i < bodies_.size(); ++i)
-    for (std::size_t j = i + 1; j < bodies_.size(); ++j) {
-      LargeBody &a = bodies_[i], &b = bodies_[j];
-      const double reach = a.radius + b.radius;  // (two kinematic bodies: no contact mass)
-      if (norm2(b.position - a.position) >= reach * reach || (a.kinematic && b.kinematic)) {
-        body_pair_shear_.erase({a.id, b.id});
+  with_law_policy(table_.law(), [&]<LawPolicy law>() {
+    // body-wall (a kinematic body and a wall both have their motion prescribed: no contact)
+    for (auto& b : bodies_) {
+      if (b.kinematic) {
+        std::fill(b.wall_shear.begin(), b.wall_shear.end(), Vec3d{});
         continue;
       }
-      Vec3d& shear = body_pair_shear_[{a.id, b.id}];
-      const PairOutput<double> out = sphere_sphere_contact(
-          SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},
-          SphereState<double>{b.position, b.velocity, b.spin, b.radius, b.inv_mass()},
-          params_of(table_(a.material, b.material)), shear, dt);
-      a.body_force += out.force, b.body_force -= out.force;
-      a.contact_torque += (a.radius - out.half_overlap) * out.moment;
-      b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+      const SphereState<double> a{b.position, b.velocity, b.spin, b.radius, b.inv_mass()};
+      for (std::size_t w = 0; w < planes_.size(); ++w) {
+        double gap;
+        const Plane pl = planes_[w].seen_from(b.position, gap);
+        const PairOutput<double> out = sphere_plane_contact<double, LawTerms{}, law>(
+            a, pl.point, pl.normal, params_of(table_(b.material, pl.material)), b.wall_shear[w], dt,
+            pl.velocity);
+        b.wall_force += out.force;
+        b.wall_contacts += out.half_overlap > 0.0;
+        b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+        body_wall_reaction_[w] -= out.force;
+      }
     }
+    // body-body
+    for (std::size_t i = 0; i < bodies_.size(); ++i)
+      for (std::size_t j = i + 1; j < bodies_.size(); ++j) {
+        LargeBody &a = bodies_[i], &b = bodies_[j];
+        const double reach = a.radius + b.radius;  // (two kinematic bodies: no contact mass)
+        if (norm2(b.position - a.position) >= reach * reach || (a.kinematic && b.kinematic)) {
+          body_pair_shear_.erase({a.id, b.id});
+          continue;
+        }
+        Vec3d& shear = body_pair_shear_[{a.id, b.id}];
+        const PairOutput<double> out = sphere_sphere_contact<double, LawTerms{}, law>(
+            SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},
+            SphereState<double>{b.position, b.velocity, b.spin, b.radius, b.inv_mass()},
+            params_of(table_(a.material, b.material)), shear, dt);
+        a.body_force += out.force, b.body_force -= out.force;
+        a.contact_torque += (a.radius - out.half_overlap) * out.moment;
+        b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+      }
+  });
   // The resultant, summed in the same order for every body: sand, then walls, then bodies.
   for (auto& b : bodies_) b.contact_force = b.sand_force + b.wall_force + b.body_force;
   times_.bodies += seconds_since(t0);

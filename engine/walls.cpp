@@ -207,7 +207,7 @@ DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Pl
   const PlaneTables tables(planes);
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   DeepestOverlap deepest;
-  auto run = [&]<LawTerms terms>() {
+  auto run = [&]<LawTerms terms, LawPolicy law>() {
     for (std::size_t e0 = begin; e0 < end; e0 += W) {
       const std::size_t n = std::min(W, end - e0);
       alignas(64) std::uint32_t p[W];
@@ -226,8 +226,8 @@ DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Pl
       if (!t.uniform) looked_up = wall_params(t, s, planes, p, wall.data(), e0, n);
       const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
       const PairOutput<Batch> out =
-          sphere_plane_contact<Batch, terms>(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]}, q,
-                                             shear, Batch(dt), {pl[6], pl[7], pl[8]});
+          sphere_plane_contact<Batch, terms, law>(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]},
+                                                  q, shear, Batch(dt), {pl[6], pl[7], pl[8]});
       const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
       const auto put = [&](const Batch& x, AlignedVector<double>& to) {       // the first n lanes
         if (n == W) return x.store_unaligned(to.data() + e0);
@@ -247,9 +247,9 @@ DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Pl
     }
   };
   if (!t.uniform)
-    run.template operator()<LawTerms{}>();
+    with_law_policy(t.law, [&]<LawPolicy law>() { run.template operator()<LawTerms{}, law>(); });
   else
-    with_law_terms(t.pairs[0], run);
+    with_law(t.pairs[0], t.law, run);
   return deepest;
 }
 
@@ -257,23 +257,25 @@ DeepestOverlap WallContacts::compute_scalar(const SphereArrays& s, const std::ve
                                             const ParamTable& t, double dt, std::size_t begin,
                                             std::size_t end) {
   DeepestOverlap deepest;
-  for (std::size_t e = begin; e < end; ++e) {
-    const std::uint32_t p = particle[e];
-    const Plane& w = planes[wall[e]];
-    const SphereState<double> a = sphere_at(s, p);
-    const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
-    Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-    double gap;
-    const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
-    const PairOutput<double> out =
-        sphere_plane_contact(a, seen.point, seen.normal, q, shear, dt, w.velocity);
-    shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
-    force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
-    const double arm = s.radius[p] - out.half_overlap;
-    torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
-    torque_z[e] = arm * out.moment.z;
-    deepest.take((2.0 * out.half_overlap) / s.radius[p], p, wall[e]);
-  }
+  with_law_policy(t.law, [&]<LawPolicy law>() {
+    for (std::size_t e = begin; e < end; ++e) {
+      const std::uint32_t p = particle[e];
+      const Plane& w = planes[wall[e]];
+      const SphereState<double> a = sphere_at(s, p);
+      const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
+      Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
+      double gap;
+      const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
+      const PairOutput<double> out = sphere_plane_contact<double, LawTerms{}, law>(
+          a, seen.point, seen.normal, q, shear, dt, w.velocity);
+      shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
+      force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
+      const double arm = s.radius[p] - out.half_overlap;
+      torque_x[e] = arm * out.moment.x, torque_y[e] = arm * out.moment.y,
+      torque_z[e] = arm * out.moment.z;
+      deepest.take((2.0 * out.half_overlap) / s.radius[p], p, wall[e]);
+    }
+  });
   return deepest;
 }
 

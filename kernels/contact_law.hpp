@@ -5,6 +5,8 @@
 //
 // Sign conventions: `normal` is the unit vector from the body ("self") to its partner;
 // `relative_velocity` is v_partner - v_self at the contact point; the returned force acts on self.
+#include <cstdint>
+
 #include "simd_ops.hpp"
 #include "vec3.hpp"
 
@@ -84,11 +86,65 @@ template <class T>
   return turn.scale * (spring - turn.along * normal);
 }
 
+// Where codes differ on the linear law, each a compile-time choice of the kernels (with_law_policy
+// below). The spec's (PFC's) is the default; the other value of each is LAMMPS's (pair granular:
+// hooke, linear_history, without limit_damping). docs/VALIDATION.md measures what each changes.
+enum class NormalForce : std::uint8_t {
+  compressive,  // Fn = max(kn g - cn vn, 0): never tensile (the spec)
+  tensile,      // Fn = kn g - cn vn: the dashpot pulls while the grains separate (LAMMPS)
+};
+enum class FrictionCap : std::uint8_t {
+  elastic_spring,  // |Fs| <= mu kn g on the spring alone, no shear dashpot while slipping (the
+                   // spec)
+  damped_total,    // |Fs + Fd| <= mu |Fn|: spring and dashpot together, the damped normal (LAMMPS)
+};
+enum class SpringFrame : std::uint8_t {
+  every_step,       // the spring turned into the tangent plane at every step (the spec)
+  above_round_off,  // only where |s . n| > 1e-10 x the Coulomb limit (LAMMPS's EPSILON)
+};
+struct LawPolicy {
+  NormalForce normal = NormalForce::compressive;
+  FrictionCap friction = FrictionCap::elastic_spring;
+  SpringFrame frame = SpringFrame::every_step;
+  bool operator==(const LawPolicy&) const = default;
+};
+inline constexpr LawPolicy kSpecLaw{};
+inline constexpr LawPolicy kLammpsLaw{NormalForce::tensile, FrictionCap::damped_total,
+                                      SpringFrame::above_round_off};
+
+// Calls f.template operator()<law>() with the policy p as a compile-time constant.
+template <class F>
+void with_law_policy(const LawPolicy& p, F&& f) {
+  auto frame = [&]<NormalForce n, FrictionCap c>() {
+    if (p.frame == SpringFrame::every_step)
+      f.template operator()<LawPolicy{n, c, SpringFrame::every_step}>();
+    else
+      f.template operator()<LawPolicy{n, c, SpringFrame::above_round_off}>();
+  };
+  auto friction = [&]<NormalForce n>() {
+    if (p.friction == FrictionCap::elastic_spring)
+      frame.template operator()<n, FrictionCap::elastic_spring>();
+    else
+      frame.template operator()<n, FrictionCap::damped_total>();
+  };
+  if (p.normal == NormalForce::compressive)
+    friction.template operator()<NormalForce::compressive>();
+  else
+    friction.template operator()<NormalForce::tensile>();
+}
+
+// Componentwise choice of two vectors.
+template <class T>
+[[gnu::always_inline]] inline Vec3<T> select3(const simd::Mask<T>& m, const Vec3<T>& a,
+                                              const Vec3<T>& b) {
+  return {simd::select(m, a.x, b.x), simd::select(m, a.y, b.y), simd::select(m, a.z, b.z)};
+}
+
 // One contact, one step. Reads the contact point, the coefficients and the stored shear spring;
 // updates the shear spring (zeroed when the contact is open); returns the force on self. The
 // caller gives the normal relative velocity vn = relative_velocity . normal and the spring's
 // turn from what it has first (the ball-ball geometry has both before n).
-template <class T>
+template <LawPolicy law = kSpecLaw, class T>
 [[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c, const T& vn,
                                                              const SpringTurn<T>& turn,
                                                              const ContactCoefficients<T>& k,
@@ -96,41 +152,65 @@ template <class T>
   using simd::select;
   const auto touching = c.overlap > T(0.0);
   const Vec3<T> vt = c.relative_velocity - vn * c.normal;  // vn > 0: separating
+  const T keep = select(touching, T(1.0), T(0.0));         // an open contact drops its history
 
-  // Normal: Fn = kn g - cn vn, never tensile (Fn >= 0).
+  // Normal: Fn = kn g - cn vn; the spec's is never tensile (Fn >= 0).
   const T elastic_normal = k.normal_stiffness * c.overlap;
-  const T normal = simd::max(elastic_normal - k.normal_damping * vn, T(0.0));
-
-  // Shear spring: Fs <- rot(Fs) + ks * vt dt (the partner drags self along vt); Coulomb: |Fs| <= mu
-  // kn g.
-  const Vec3<T> spring =
-      turn.scale * (shear_spring - turn.along * c.normal) + (k.shear_stiffness * dt) * vt;
-  const T limit = k.friction * elastic_normal;
-  const T spring2 = norm2(spring);
-  const auto slipping = spring2 > limit * limit;
-  const T keep = select(touching, T(1.0), T(0.0));  // an open contact drops its history
-
-  // Shear dashpot (off while slipping, as PFC's default dashpot mode).
-  const Vec3<T> damping = (select(slipping, T(0.0), k.shear_damping) * keep) * vt;
+  T normal = elastic_normal - k.normal_damping * vn;
+  if constexpr (law.normal == NormalForce::compressive) normal = simd::max(normal, T(0.0));
   const T fn = normal * keep;
-  // The spring's final factor (the Coulomb rescaling, mu kn g / |Fs|, and keep) comes last in
-  // the chain of dependent operations; the force and moment are linear in it, so their other
-  // parts are made while it is computed.
-  const Vec3<T> rest_of_force = damping - fn * c.normal;
-  const Vec3<T> spring_moment = cross(c.normal, spring), damping_moment = cross(c.normal, damping);
-  const T factor =
-      select(slipping, limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0)) * keep;
-  shear_spring = factor * spring;
-  return {factor * spring + rest_of_force, factor * spring + damping,
-          factor * spring_moment + damping_moment};
+  // Coulomb: mu kn g (the spec) or mu |Fn| (LAMMPS).
+  const T limit = law.friction == FrictionCap::elastic_spring ? k.friction * elastic_normal
+                                                              : k.friction * simd::abs(normal);
+
+  // Shear spring: Fs <- rot(Fs) + ks * vt dt (the partner drags self along vt). LAMMPS turns it
+  // only where its normal part is above round-off.
+  SpringTurn<T> frame = turn;
+  if constexpr (law.frame == SpringFrame::above_round_off) {
+    const auto turns = simd::abs(turn.along) > T(1e-10) * limit;
+    frame = {select(turns, turn.along, T(0.0)), select(turns, turn.scale, T(1.0))};
+  }
+  const Vec3<T> spring =
+      frame.scale * (shear_spring - frame.along * c.normal) + (k.shear_stiffness * dt) * vt;
+
+  if constexpr (law.friction == FrictionCap::elastic_spring) {
+    const T spring2 = norm2(spring);
+    const auto slipping = spring2 > limit * limit;
+    // Shear dashpot (off while slipping, as PFC's default dashpot mode).
+    const Vec3<T> damping = (select(slipping, T(0.0), k.shear_damping) * keep) * vt;
+    // The spring's final factor (the Coulomb rescaling, mu kn g / |Fs|, and keep) comes last in
+    // the chain of dependent operations; the force and moment are linear in it, so their other
+    // parts are made while it is computed.
+    const Vec3<T> rest_of_force = damping - fn * c.normal;
+    const Vec3<T> spring_moment = cross(c.normal, spring),
+                  damping_moment = cross(c.normal, damping);
+    const T factor =
+        select(slipping, limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0)) * keep;
+    shear_spring = factor * spring;
+    return {factor * spring + rest_of_force, factor * spring + damping,
+            factor * spring_moment + damping_moment};
+  } else {
+    // LAMMPS: Ft = Fs + cs vt capped at mu |Fn| as a whole; a slipping spring is set back to
+    // what the capped force leaves after the dashpot (Fs = Ft - cs vt).
+    const Vec3<T> damping = (k.shear_damping * keep) * vt;
+    const Vec3<T> total = spring + damping;
+    const T total2 = norm2(total);
+    const auto slipping = total2 > limit * limit;
+    const T factor =
+        select(slipping, limit / simd::sqrt(simd::max(total2, T(1e-300))), T(1.0)) * keep;
+    const Vec3<T> shear = factor * total;
+    shear_spring = keep * select3(slipping, shear - damping, spring);
+    return {shear - fn * c.normal, shear, cross(c.normal, shear)};
+  }
 }
 // The same where the caller has only the contact point (a wall, a test).
-template <class T>
+template <LawPolicy law = kSpecLaw, class T>
 [[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,
                                                              const ContactCoefficients<T>& k,
                                                              Vec3<T>& shear_spring, const T& dt) {
-  return linear_contact(c, dot(c.relative_velocity, c.normal),
-                        spring_turn(shear_spring, c.normal, T(1.0), T(1.0)), k, shear_spring, dt);
+  return linear_contact<law>(c, dot(c.relative_velocity, c.normal),
+                             spring_turn(shear_spring, c.normal, T(1.0), T(1.0)), k, shear_spring,
+                             dt);
 }
 
 }  // namespace dem

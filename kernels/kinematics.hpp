@@ -100,6 +100,17 @@ void with_law_terms(const PairParams& p, F&& f) {
     f.template operator()<kAll>();
 }
 
+// Calls f.template operator()<terms, law>() for a uniform table of parameters p under the law
+// policy `policy`: the spec's law with the terms p needs (with_law_terms), any other policy with
+// all terms (the fast path is the peers' model under the spec's law).
+template <class F>
+void with_law(const PairParams& p, const LawPolicy& policy, F&& f) {
+  if (policy == kSpecLaw)
+    with_law_terms(p, [&]<LawTerms terms>() { f.template operator()<terms, kSpecLaw>(); });
+  else
+    with_law_policy(policy, [&]<LawPolicy law>() { f.template operator()<LawTerms{}, law>(); });
+}
+
 // The law's coefficients for a contact of rbar, length L (the deformability rule's) and contact
 // mass m_c, with only the terms `terms` evaluated.
 template <class T, LawTerms terms>
@@ -125,7 +136,7 @@ template <class T, LawTerms terms>
 // The deformability rule's geometry for a ball-ball contact: PFC's ball-ball (rbar = min r,
 // L = r1 + r2), or a as against a facet (rbar = L = r_a: a grain on a large body read as a wall).
 enum class BallBallRule : std::uint8_t { ball, a_on_facet };
-template <class T, LawTerms terms = LawTerms{}>
+template <class T, LawTerms terms = LawTerms{}, LawPolicy law = kSpecLaw>
 [[gnu::always_inline]] inline PairOutput<T> sphere_sphere_contact(
     const SphereState<T>& a, const SphereState<T>& b, const ParamsOf<T>& p, Vec3<T>& shear_spring,
     const T& dt, BallBallRule rule = BallBallRule::ball) {
@@ -151,12 +162,12 @@ template <class T, LawTerms terms = LawTerms{}>
       contact_coefficients<T, terms>(p, facet ? a.radius : simd::min(a.radius, b.radius),
                                      facet ? a.radius : a.radius + b.radius, contact_mass);
   const ContactForce<T> f =
-      linear_contact(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
+      linear_contact<law>(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
   return {f.force, f.moment, half};
 }
 
 // Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
-template <class T, LawTerms terms = LawTerms{}>
+template <class T, LawTerms terms = LawTerms{}, LawPolicy law = kSpecLaw>
 [[gnu::always_inline]] inline PairOutput<T> sphere_plane_contact(
     const SphereState<T>& a, const Vec3<T>& plane_point, const Vec3<T>& plane_normal,
     const ParamsOf<T>& p, Vec3<T>& shear_spring, const T& dt, const Vec3<T>& plane_velocity = {}) {
@@ -170,7 +181,7 @@ template <class T, LawTerms terms = LawTerms{}>
   const ContactCoefficients<T> k =
       contact_coefficients<T, terms>(p, a.radius, a.radius, contact_mass);
   const ContactForce<T> f =
-      linear_contact(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
+      linear_contact<law>(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
   return {f.force, f.moment, half};
 }
 

@@ -144,22 +144,25 @@ inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<
 
 void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
-  for (std::size_t k = begin; k < end; ++k) {
-    const std::uint32_t i = p.i[k], j = p.j[k];
-    const SphereState<double> a = load_sphere<double>(s, i), b = load_sphere<double>(s, j);
-    const ParamsOf<double> q = params_of(t.pairs[s.material[i] * t.materials + s.material[j]]);
-    Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
-    const PairOutput<double> out = sphere_sphere_contact(a, b, q, shear, dt);
-    p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
-    Vec3d ti, tj;
-    pair_torques(out, a.radius, b.radius, ti, tj);
-    const Vec3d f = out.force;
-    const double h = out.half_overlap;
-    const double for_i[8] = {f.x, f.y, f.z, h, ti.x, ti.y, ti.z, 0.0};
-    const double for_j[8] = {-f.x, -f.y, -f.z, h, tj.x, tj.y, tj.z, 0.0};
-    add_record(p.sums + kOutStride * i, for_i);
-    deliver_j(p, p.route[k], j, for_j);
-  }
+  with_law_policy(t.law, [&]<LawPolicy law>() {
+    for (std::size_t k = begin; k < end; ++k) {
+      const std::uint32_t i = p.i[k], j = p.j[k];
+      const SphereState<double> a = load_sphere<double>(s, i), b = load_sphere<double>(s, j);
+      const ParamsOf<double> q = params_of(t.pairs[s.material[i] * t.materials + s.material[j]]);
+      Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
+      const PairOutput<double> out =
+          sphere_sphere_contact<double, LawTerms{}, law>(a, b, q, shear, dt);
+      p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
+      Vec3d ti, tj;
+      pair_torques(out, a.radius, b.radius, ti, tj);
+      const Vec3d f = out.force;
+      const double h = out.half_overlap;
+      const double for_i[8] = {f.x, f.y, f.z, h, ti.x, ti.y, ti.z, 0.0};
+      const double for_j[8] = {-f.x, -f.y, -f.z, h, tj.x, tj.y, tj.z, 0.0};
+      add_record(p.sums + kOutStride * i, for_i);
+      deliver_j(p, p.route[k], j, for_j);
+    }
+  });
 }
 
 namespace {
@@ -205,7 +208,7 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
                       std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
-  auto run = [&]<LawTerms terms>(auto&& params) {
+  auto run = [&]<LawTerms terms, LawPolicy law>(auto&& params) {
     over_batches(
         p, begin, end,
         [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
@@ -214,7 +217,8 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
           const ParamsOf<Batch>& q = params(ii, jj);
           Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
                             Batch::load_unaligned(sz)};
-          const PairOutput<Batch> out = sphere_sphere_contact<Batch, terms>(a, b, q, shear, bdt);
+          const PairOutput<Batch> out =
+              sphere_sphere_contact<Batch, terms, law>(a, b, q, shear, bdt);
           shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
           Vec3<Batch> ti, tj;
           pair_torques(out, a.radius, b.radius, ti, tj);
@@ -226,12 +230,16 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
     return uniform;
   };
   if (!t.uniform)
-    run.template operator()<LawTerms{}>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
-      return gather_params(t, s.material, ii, jj);
+    with_law_policy(t.law, [&]<LawPolicy law>() {
+      run.template operator()<LawTerms{}, law>(
+          [&](const std::uint32_t* ii, const std::uint32_t* jj) {
+            return gather_params(t, s.material, ii, jj);
+          });
     });
   else
-    with_law_terms(t.pairs[0],
-                   [&]<LawTerms terms>() { run.template operator()<terms>(broadcast); });
+    with_law(t.pairs[0], t.law, [&]<LawTerms terms, LawPolicy law>() {
+      run.template operator()<terms, law>(broadcast);
+    });
 }
 
 }  // namespace

@@ -1,6 +1,6 @@
 #pragma once
 // The few operations the contact law needs beyond + - * /, with one spelling for `double` and
-// for `xsimd::batch<double>`: select (branch-free choice), sqrt, max, min.
+// for `xsimd::batch<double>`: select (branch-free choice), sqrt, max, min, abs.
 #include <cmath>
 #include <xsimd/xsimd.hpp>
 
@@ -50,6 +50,14 @@ inline double min(double a, double b) {
 template <class A>
 xsimd::batch<double, A> min(const xsimd::batch<double, A>& a, const xsimd::batch<double, A>& b) {
   return xsimd::min(a, b);
+}
+
+inline double abs(double a) {
+  return std::fabs(a);
+}
+template <class A>
+xsimd::batch<double, A> abs(const xsimd::batch<double, A>& a) {
+  return xsimd::abs(a);
 }
 
 // The largest of a batch's lanes.

@@ -44,6 +44,7 @@ struct ParamTable {
   int materials;
   const PairParams* pairs;  // materials x materials
   bool uniform;             // every entry equal: broadcast instead of gather
+  LawPolicy law{};          // how the law treats its edge cases (contact_law.hpp), every pair
 };
 
 // scalar: reference loop; simd: xsimd batches gathering from the SoA arrays; packed: xsimd

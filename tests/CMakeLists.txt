@@ -10,6 +10,7 @@ function(dem_test name)
 endfunction()
 
 dem_test(test_contact_law)
+dem_test(test_law_policy)
 dem_test(test_collisions)
 dem_test(test_rolling)
 dem_test(test_shear_history)

@@ -138,6 +138,34 @@ TEST(CaseFiles, ModelOptionsOfTheReadings) {  // rock damping, sand-rock rule, s
   expect_refused(text, {"--set run.settle_damping", "[0, 0.99]"}, {"run.settle_damping=2"});
 }
 
+TEST(CaseFiles, TheLawsPolicyIsAPresetOrEachChoice) {
+  const std::string text = base_case();
+  const ContactModel spec = load_impact_case(write("case.toml", text)).front().contact;
+  EXPECT_EQ(spec.law, kSpecLaw);
+  const ImpactCase lammps = load_impact_case(write("case.toml", text), {"contact.law=lammps"})[0];
+  EXPECT_EQ(lammps.contact.law, kLammpsLaw);
+  // a preset and one choice changed back; each choice alone
+  const ContactModel mixed =
+      load_impact_case(write("case.toml", text),
+                       {"contact.law=lammps", "contact.normal_force=compressive"})[0]
+          .contact;
+  EXPECT_EQ(mixed.law, (LawPolicy{NormalForce::compressive, FrictionCap::damped_total,
+                                  SpringFrame::above_round_off}));
+  const ContactModel cap =
+      load_impact_case(write("case.toml", text), {"contact.friction_cap=damped-total"})[0].contact;
+  EXPECT_EQ(cap.law, (LawPolicy{NormalForce::compressive, FrictionCap::damped_total,
+                                SpringFrame::every_step}));
+  // another law is another impact; the spec's keeps the keys made before the option existed
+  EXPECT_NE(lammps.settings_key(), load_impact_case(write("case.toml", text))[0].settings_key());
+  EXPECT_EQ(load_impact_case(write("case.toml", text))[0].settings_key().find("compressive"),
+            std::string::npos);
+  expect_refused(text, {"--set contact.law", "\"spec\", \"lammps\""}, {"contact.law=pfc"});
+  expect_refused(text, {"--set contact.friction_cap", "\"elastic-spring\", \"damped-total\""},
+                 {"contact.friction_cap=total"});
+  expect_refused(text, {"--set contact.spring_frame", "\"every-step\", \"above-round-off\""},
+                 {"contact.spring_frame=never"});
+}
+
 TEST(CaseFiles, BedFileErrorsNameTheBedFile) {
   const std::string bed = read_file(kCases + "/tiny_bed.toml");
   auto refused_bed = [&](const std::string& text, const std::vector<std::string>& needles) {

@@ -213,6 +213,34 @@ TEST(Checkpoint, RefusesTruncatedCorruptAndForeignFiles) {
   }
 }
 
+// The law's policy travels with the state (format 6); a byte that names no choice is refused.
+TEST(Checkpoint, TheLawsPolicyRoundTripsAndABadOneIsRefused) {
+  auto sim = piling_bed(1);
+  const std::string spec = encode_checkpoint(sim->capture_state(), "meta");
+  sim->set_law(kLammpsLaw);
+  const std::string lammps = encode_checkpoint(sim->capture_state(), "meta");
+  EXPECT_EQ(decode_checkpoint(spec, "a.ckpt").state.table.law(), kSpecLaw);
+  EXPECT_EQ(decode_checkpoint(lammps, "b.ckpt").state.table.law(), kLammpsLaw);
+  // the three policy bytes are where the two files first differ past the header
+  std::size_t at = 32;  // the header: magic, version, length, checksum
+  while (at < spec.size() && spec[at] == lammps[at]) ++at;
+  ASSERT_LT(at + 3, spec.size());
+  EXPECT_EQ(std::string(lammps.data() + at, 3), std::string("\x01\x01\x01", 3));
+  const char* what[] = {"normal-force rule", "friction cap", "spring-frame rule"};
+  for (int k = 0; k < 3; ++k) {
+    std::string bad = lammps;
+    bad[at + std::size_t(k)] = 7;
+    try {
+      decode_checkpoint(bad, "bad.ckpt", false);
+      FAIL() << what[k];
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find(std::string("unknown ") + what[k] + " 7"), std::string::npos) << m;
+      EXPECT_NE(m.find("bad.ckpt"), std::string::npos) << m;
+    }
+  }
+}
+
 TEST(Checkpoint, RestoreRefusesInconsistentState) {
   auto sim = piling_bed(1);
   SimulationState st = sim->capture_state();

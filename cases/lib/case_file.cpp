@@ -21,6 +21,20 @@ std::string relative_to(const std::string& file, const std::string& path) {
   return (std::filesystem::path(file).parent_path() / path).lexically_normal().string();
 }
 
+LawPolicy read_law(TableReader& t, LawPolicy law) {
+  const std::string preset = t.has("law") ? t.choice("law", "spec", {"spec", "lammps"}) : "";
+  if (preset == "spec") law = kSpecLaw;
+  if (preset == "lammps") law = kLammpsLaw;
+  const auto pick = [&]<class E>(const char* key, E current) {
+    const char* names[] = {to_string(E(0)), to_string(E(1))};
+    return t.choice(key, to_string(current), {names[0], names[1]}) == names[0] ? E(0) : E(1);
+  };
+  law.normal = pick("normal_force", law.normal);
+  law.friction = pick("friction_cap", law.friction);
+  law.frame = pick("spring_frame", law.frame);
+  return law;
+}
+
 ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
   ContactModel c = defaults;
   c.stiffness = t.choice("stiffness", c.stiffness, {"deformability", "given"});
@@ -48,6 +62,7 @@ ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
     t.fail("rock_estar", "only with rock_stiffness = \"estar\"");
   if (c.stiffness == "given" && c.rock_stiffness != "ball")
     t.fail("rock_stiffness", "with stiffness = \"given\" the sand-rock stiffness is kn_rock");
+  c.law = read_law(t, c.law);
   return c;
 }
 
@@ -127,12 +142,19 @@ std::string shortest(double v) {  // the shortest text that reads back as the sa
   return fmt(v);
 }
 
+std::string law_key(const LawPolicy& law) {
+  std::string key = ",";
+  key.append(to_string(law.normal)).append(",").append(to_string(law.friction));
+  return key.append(",").append(to_string(law.frame));
+}
+
 std::string contact_key(const ContactModel& c) {
   return c.stiffness + "," + fmt(c.estar) + "," + fmt(c.kappa) + "," + fmt(c.kn_sand) + "," +
          fmt(c.kn_wall) + "," + fmt(c.kn_rock) + "," + fmt(c.friction) + "," + c.damping + "," +
          fmt(c.local_damping) + "," + fmt(c.viscous_ratio) +
          // (the ball rule adds nothing: keys made before these options stay valid)
-         (c.rock_stiffness == "ball" ? "" : "," + c.rock_stiffness + "," + fmt(c.rock_estar));
+         (c.rock_stiffness == "ball" ? "" : "," + c.rock_stiffness + "," + fmt(c.rock_estar)) +
+         (c.law == kSpecLaw ? std::string() : law_key(c.law));
 }
 
 ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
@@ -213,6 +235,16 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
 }
 
 }  // namespace
+
+const char* to_string(NormalForce v) {
+  return v == NormalForce::compressive ? "compressive" : "tensile";
+}
+const char* to_string(FrictionCap v) {
+  return v == FrictionCap::elastic_spring ? "elastic-spring" : "damped-total";
+}
+const char* to_string(SpringFrame v) {
+  return v == SpringFrame::every_step ? "every-step" : "above-round-off";
+}
 
 double critical_time_step_estimate(const ImpactCase& c) {
   // the engine's estimate for the lightest grain, before any grain exists

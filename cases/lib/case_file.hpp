@@ -27,7 +27,15 @@ struct ContactModel {
   // own modulus rock_estar). With stiffness = "given", kn_rock.
   std::string rock_stiffness = "ball";
   double rock_estar = 0.0;  // Pa (rock_stiffness = "estar")
+  // The law's edge cases (kernels/contact_law.hpp): the spec's, or LAMMPS's ("law" sets all
+  // three; normal_force, friction_cap and spring_frame each one).
+  LawPolicy law{};
 };
+
+// The names of a policy's choices, as case files and summaries spell them.
+const char* to_string(NormalForce v);
+const char* to_string(FrictionCap v);
+const char* to_string(SpringFrame v);
 
 struct BedCase {
   std::string file;  // where it was read from

@@ -80,6 +80,7 @@ ContactTable contact_table(const ContactModel& m) {
   t.set(kWall, kRock, law(m.kn_wall));
   t.set(kRock, kRock, law(m.kn_rock));
   t.set(kWall, kWall, law(m.kn_wall));
+  t.set_law(m.law);
   return t;
 }
 

@@ -547,6 +547,9 @@ std::string summary_json(const CaseResult& r) {
     if (m.damping == "viscous") t.insert("viscous_ratio", m.viscous_ratio);
     t.insert("rock_stiffness", m.rock_stiffness);
     if (m.rock_stiffness == "estar") t.insert("rock_estar_Pa", m.rock_estar);
+    t.insert("normal_force", to_string(m.law.normal));
+    t.insert("friction_cap", to_string(m.law.friction));
+    t.insert("spring_frame", to_string(m.law.frame));
     return t;
   };
   root.insert("contact", contact(r.variants.front().contact));
