@@ -49,7 +49,7 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   const std::size_t n = entries.size();
   sand.resize(n), body.resize(n), touching.assign(n, 0), normal_magnitude.assign(n, 0.0);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
     a->assign(n, 0.0);
   std::size_t h = 0;  // (sand, body id) order is (sand, body index) order: one merge
   for (std::size_t e = 0; e < n; ++e) {
@@ -67,7 +67,7 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
   DeepestOverlap deepest;
-  with_law_policy(t.law, [&]<LawPolicy law>() {
+  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     for (std::size_t e = 0; e < size(); ++e) {
       const std::uint32_t p = sand[e];
       const LargeBody& lb = bodies[body[e]];
@@ -75,8 +75,9 @@ DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<La
       const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
       const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
       Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-      const PairOutput<double> out = sphere_sphere_contact<double, LawTerms{}, law>(
+      const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(
           a, b, q, shear, dt, lb.facet_stiffness ? BallBallRule::a_on_facet : BallBallRule::ball);
+      if constexpr (terms.energy_ledger) dissipated[e] = out.dissipated;
       shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
       force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
       const double arm_sand = s.radius[p] - out.half_overlap,
@@ -113,14 +114,15 @@ void BodyContacts::remove_body(std::uint32_t index) {
     if (body[e] == index) continue;
     sand[kept] = sand[e], body[kept] = body[e] > index ? body[e] - 1 : body[e];
     touching[kept] = touching[e], normal_magnitude[kept] = normal_magnitude[e];
-    for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x,
-                    &torque_y, &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+    for (auto* a :
+         {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
+          &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
       (*a)[kept] = (*a)[e];
     ++kept;
   }
   sand.resize(kept), body.resize(kept), touching.resize(kept), normal_magnitude.resize(kept);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z})
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
     a->resize(kept);
 }
 

@@ -75,6 +75,7 @@ class BodyContacts {
   std::vector<double> force_x, force_y, force_z;     // on the sand grain
   std::vector<double> torque_x, torque_y, torque_z;  // on the sand grain
   std::vector<double> body_torque_x, body_torque_y, body_torque_z;
+  std::vector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
   std::vector<char> touching;
   std::vector<double> normal_magnitude;  // |Fn| of the contact, last evaluation
 };

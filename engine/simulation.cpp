@@ -60,6 +60,11 @@ void Simulation::set_law(const LawPolicy& law) {
   invalidate_forces();
 }
 
+void Simulation::set_energy_ledger(bool on) {
+  energy_ledger_ = on;
+  dissipated_ = {};
+}
+
 void Simulation::set_contact_table(const ContactTable& t) {
   table_ = t;
   step_checked_ = false;

@@ -60,6 +60,15 @@ struct Energies {  // J
   double total() const { return kinetic_sand + kinetic_bodies + gravitational + elastic; }
 };
 
+// The energy ledger's account (J, since it was switched on): what the contacts dissipated (their
+// dashpots, the spring energy lost to the Coulomb cap and to openings, the elastic energy a clipped
+// normal force lets go: contact_dissipation in kernels/contact_law.hpp) and what local damping
+// took, sand and bodies. With Energies::total() it makes the energy balance.
+struct DissipatedEnergy {
+  double contacts = 0, local_damping = 0;
+  double total() const { return contacts + local_damping; }
+};
+
 struct OverlapDepths {  // the deepest contact of each kind, overlap g over the grain's radius
   double sand_sand = 0, sand_wall = 0, sand_body = 0;
   double deepest() const { return std::max({sand_sand, sand_wall, sand_body}); }
@@ -111,6 +120,11 @@ class Simulation {
     invalidate_forces();
   }
   void set_contact_table(const ContactTable& t);
+  // The energy ledger: off by default (the kernels then compute no energies); on, every step adds
+  // what it dissipated to dissipated_energy(), from zero. The forces and the trajectory are the
+  // same bitwise either way. Not in checkpoints.
+  void set_energy_ledger(bool on);
+  const DissipatedEnergy& dissipated_energy() const { return dissipated_; }
 
   // --- running
   void step(std::uint64_t n = 1);
@@ -279,6 +293,10 @@ class Simulation {
   DeepestOverlap deepest_body_;                     // ... of the sand-body contacts
   std::vector<double> block_kinetic_;  // per gather block: the sand's kinetic energy (watched)
   double gathered_kinetic_ = 0.0;
+  bool energy_ledger_ = false;
+  DissipatedEnergy dissipated_;
+  double bodies_dissipated_ = 0.0;  // the body-wall and body-body contacts', last evaluation
+  std::vector<double> block_contact_dissipated_, block_damping_dissipated_;
   std::vector<double> block_inner_drift2_;  // ... since the last inner-list selection
   AlignedVector<double> inner_ref_x_, inner_ref_y_, inner_ref_z_;
   double inner_drift_ = 0.0;

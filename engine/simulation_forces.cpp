@@ -29,7 +29,7 @@ SphereArrays Simulation::sphere_arrays() const {
 }
 
 ParamTable Simulation::param_table() const {
-  return {table_.materials(), table_.data(), table_.uniform(), table_.law()};
+  return {table_.materials(), table_.data(), table_.uniform(), table_.law(), energy_ledger_};
 }
 
 void Simulation::sand_sand(double dt) {
@@ -56,7 +56,8 @@ void Simulation::body_contacts(double dt) {
     b.wall_force = {}, b.body_force = {}, b.sand_normal_sum = 0.0, b.wall_contacts = 0;
   body_contacts_.add_reactions(bodies_);
   body_wall_reaction_.assign(planes_.size(), Vec3d{});
-  with_law_policy(table_.law(), [&]<LawPolicy law>() {
+  bodies_dissipated_ = 0.0;  // the body-wall and body-body contacts' (energy ledger)
+  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     // body-wall (a kinematic body and a wall both have their motion prescribed: no contact)
     for (auto& b : bodies_) {
       if (b.kinematic) {
@@ -67,13 +68,14 @@ void Simulation::body_contacts(double dt) {
       for (std::size_t w = 0; w < planes_.size(); ++w) {
         double gap;
         const Plane pl = planes_[w].seen_from(b.position, gap);
-        const PairOutput<double> out = sphere_plane_contact<double, LawTerms{}, law>(
+        const PairOutput<double> out = sphere_plane_contact<double, terms, law>(
             a, pl.point, pl.normal, params_of(table_(b.material, pl.material)), b.wall_shear[w], dt,
             pl.velocity);
         b.wall_force += out.force;
         b.wall_contacts += out.half_overlap > 0.0;
         b.contact_torque += (b.radius - out.half_overlap) * out.moment;
         body_wall_reaction_[w] -= out.force;
+        bodies_dissipated_ += out.dissipated;
       }
     }
     // body-body
@@ -86,13 +88,14 @@ void Simulation::body_contacts(double dt) {
           continue;
         }
         Vec3d& shear = body_pair_shear_[{a.id, b.id}];
-        const PairOutput<double> out = sphere_sphere_contact<double, LawTerms{}, law>(
+        const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(
             SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},
             SphereState<double>{b.position, b.velocity, b.spin, b.radius, b.inv_mass()},
             params_of(table_(a.material, b.material)), shear, dt);
         a.body_force += out.force, b.body_force -= out.force;
         a.contact_torque += (a.radius - out.half_overlap) * out.moment;
         b.contact_torque += (b.radius - out.half_overlap) * out.moment;
+        bodies_dissipated_ += out.dissipated;
       }
   });
   // The resultant, summed in the same order for every body: sand, then walls, then bodies.

@@ -23,6 +23,13 @@ Vec3d locally_damped(const Vec3d& f, const Vec3d& v, double alpha) {
   return {locally_damped(f.x, v.x, alpha), locally_damped(f.y, v.y, alpha),
           locally_damped(f.z, v.z, alpha)};
 }
+// The power local damping takes, over alpha: sum |F_c| |v_c| over the force and torque
+// components (the energy ledger's).
+double damping_power(const Vec3d& f, const Vec3d& t, const Vec3d& v, const Vec3d& w) {
+  return std::abs(f.x) * std::abs(v.x) + std::abs(f.y) * std::abs(v.y) +
+         std::abs(f.z) * std::abs(v.z) + std::abs(t.x) * std::abs(w.x) +
+         std::abs(t.y) * std::abs(w.y) + std::abs(t.z) * std::abs(w.z);
+}
 }  // namespace
 
 void Simulation::kick_drift() {
@@ -175,6 +182,8 @@ void Simulation::begin_gather() {
   block_max_overlap_.assign(blocks, {0.0, kNone});
   block_deepest_wall_.assign(blocks, DeepestOverlap{});
   block_kinetic_.assign(blocks, 0.0);
+  block_contact_dissipated_.assign(blocks, 0.0);
+  block_damping_dissipated_.assign(blocks, 0.0);
 }
 
 void Simulation::gather_block(std::size_t blk, bool kick, double dt, bool drift_next) {
@@ -215,6 +224,7 @@ void Simulation::reduce_block(std::size_t blk, std::size_t p0, std::size_t p1, d
       double* rec = P.sums.data() + kOutStride * particle[e];
       rec[0] += E.force_x[e], rec[1] += E.force_y[e], rec[2] += E.force_z[e];
       rec[4] += E.torque_x[e], rec[5] += E.torque_y[e], rec[6] += E.torque_z[e];
+      if (energy_ledger_) rec[7] += E.dissipated[e];
     }
   };
   add_entries(W, W.particle, we, we_end);
@@ -298,7 +308,8 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
   const Vec3d g = config_.gravity;
   const double* const records = pairs_.sums.data();
   const bool measure_kinetic = watcher_ != nullptr && kick;  // (for the watcher's next call)
-  double kinetic2 = 0.0;
+  const bool ledger = energy_ledger_ && kick;                // (a step was taken)
+  double kinetic2 = 0.0, contact_dissipated = 0.0, damping_dissipated = 0.0;
   BlockGuard guard(config_.domain, 2.0 * max_sand_radius_, config_.stop_outside_domain);
   static_assert(BlockGuard::kNoParticle == kNone);
   const std::size_t vec_end = p0 + (p1 - p0) / L * L;
@@ -310,6 +321,7 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
       return f - balpha * xsimd::abs(f) * sign;
     };
     Batch drift2_lanes(0.0), inner2_lanes(0.0), kinetic_lanes(0.0);
+    Batch contact_lanes(0.0), damping_lanes(0.0);  // the energy ledger's
     for (std::size_t i = p0; i < vec_end; i += L) {
       Batch c[8];
       simd::load_records_transposed(records + kOutStride * i, c);
@@ -323,6 +335,13 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
       Batch tx = c[4], ty = c[5], tz = c[6];
       const Batch vx = ld(s.vx), vy = ld(s.vy), vz = ld(s.vz);
       const Batch wx = ld(s.wx), wy = ld(s.wy), wz = ld(s.wz);
+      if (ledger) {  // local damping takes alpha |F| |v| dt from each component
+        contact_lanes += c[7];
+        if (alpha > 0.0)
+          damping_lanes += xsimd::abs(fx) * xsimd::abs(vx) + xsimd::abs(fy) * xsimd::abs(vy) +
+                           xsimd::abs(fz) * xsimd::abs(vz) + xsimd::abs(tx) * xsimd::abs(wx) +
+                           xsimd::abs(ty) * xsimd::abs(wy) + xsimd::abs(tz) * xsimd::abs(wz);
+      }
       if (alpha > 0.0) {
         fx = damped(fx, vx), fy = damped(fy, vy), fz = damped(fz, vz);
         tx = damped(tx, wx), ty = damped(ty, wy), tz = damped(tz, wz);
@@ -352,6 +371,12 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
     alignas(64) double kinetic[L];
     kinetic_lanes.store_aligned(kinetic);
     for (std::size_t l = 0; l < L; ++l) kinetic2 += kinetic[l];  // lane by lane, in order
+    if (ledger) {
+      alignas(64) double contact[L], damping[L];
+      contact_lanes.store_aligned(contact), damping_lanes.store_aligned(damping);
+      for (std::size_t l = 0; l < L; ++l)
+        contact_dissipated += contact[l], damping_dissipated += damping[l];
+    }
     guard.fold_lanes();
   }
   for (std::size_t p = vec_end; p < p1; ++p) {
@@ -360,6 +385,7 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
     Vec3d f{rec[0], rec[1], rec[2]}, t{rec[4], rec[5], rec[6]};
     f += (1.0 / s.inv_mass[p]) * g;
     const Vec3d v = s.velocity(p), w = s.angular_velocity(p);
+    if (ledger) contact_dissipated += rec[7], damping_dissipated += damping_power(f, t, v, w);
     if (alpha > 0.0) f = locally_damped(f, v, alpha), t = locally_damped(t, w, alpha);
     s.fx[p] = f.x, s.fy[p] = f.y, s.fz[p] = f.z;
     s.tx[p] = t.x, s.ty[p] = t.y, s.tz[p] = t.z;
@@ -379,6 +405,8 @@ std::size_t Simulation::integrate_block(std::size_t blk, std::size_t p0, std::si
   block_first_out_[blk] = guard.first_out;
   block_max_overlap_[blk] = guard.deepest;
   block_kinetic_[blk] = 0.5 * kinetic2;
+  block_contact_dissipated_[blk] = contact_dissipated;
+  block_damping_dissipated_[blk] = alpha * damping_dissipated * config_.time_step;
   return vec_end;
 }
 
@@ -386,6 +414,9 @@ void Simulation::end_gather() {
   const std::size_t walls = planes_.size(), blocks = block_first_bad_.size();
   gathered_kinetic_ = 0.0;  // block by block, in block order
   for (std::size_t b = 0; b < blocks; ++b) gathered_kinetic_ += block_kinetic_[b];
+  for (std::size_t b = 0; b < blocks; ++b)  // the energy ledger's (zeros when it is off)
+    dissipated_.contacts += block_contact_dissipated_[b],
+        dissipated_.local_damping += block_damping_dissipated_[b];
   // Force on each wall: the sand's, block by block in block order, then the large bodies'.
   wall_reaction_.assign(walls, Vec3d{});
   for (std::size_t b = 0; b < blocks; ++b)
@@ -430,12 +461,16 @@ void Simulation::gather_kick(bool kick, double dt, bool drift_next) {
 
 void Simulation::integrate_bodies_second_half(bool kick) {
   const double half = kick ? 0.5 * config_.time_step : 0.0;
+  if (energy_ledger_ && kick) dissipated_.contacts += bodies_dissipated_;
   for (auto& b : bodies_) {
     if (b.kinematic) {
       b.force = b.contact_force, b.torque = b.contact_torque;
       continue;
     }
     Vec3d f = b.contact_force + b.mass * config_.gravity, t = b.contact_torque;
+    if (energy_ledger_ && kick)
+      dissipated_.local_damping +=
+          b.local_damping * damping_power(f, t, b.velocity, b.spin) * config_.time_step;
     if (b.local_damping > 0.0)
       f = locally_damped(f, b.velocity, b.local_damping),
       t = locally_damped(t, b.spin, b.local_damping);

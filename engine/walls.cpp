@@ -89,7 +89,7 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
   for (auto& l : local) total += l.size();
   particle.resize(total), wall.resize(total);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z})
+                  &torque_z, &dissipated})
     a->assign(total, 0.0);
   std::size_t e = 0;
   for (auto& l : local)
@@ -238,6 +238,7 @@ DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Pl
       put(shear.x, shear_x), put(shear.y, shear_y), put(shear.z, shear_z);
       put(out.force.x, force_x), put(out.force.y, force_y), put(out.force.z, force_z);
       put(torque.x, torque_x), put(torque.y, torque_y), put(torque.z, torque_z);
+      if constexpr (terms.energy_ledger) put(out.dissipated, dissipated);
       const Batch ratio = (Batch(2.0) * out.half_overlap) / a.radius;  // g / r
       if (xsimd::any(ratio > Batch(deepest.ratio))) {  // rare: the lanes in entry order
         alignas(64) double lane[W];
@@ -246,10 +247,7 @@ DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Pl
       }
     }
   };
-  if (!t.uniform)
-    with_law_policy(t.law, [&]<LawPolicy law>() { run.template operator()<LawTerms{}, law>(); });
-  else
-    with_law(t.pairs[0], t.law, run);
+  with_law(t, run);  // (a table that is not uniform gets every term)
   return deepest;
 }
 
@@ -257,7 +255,7 @@ DeepestOverlap WallContacts::compute_scalar(const SphereArrays& s, const std::ve
                                             const ParamTable& t, double dt, std::size_t begin,
                                             std::size_t end) {
   DeepestOverlap deepest;
-  with_law_policy(t.law, [&]<LawPolicy law>() {
+  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     for (std::size_t e = begin; e < end; ++e) {
       const std::uint32_t p = particle[e];
       const Plane& w = planes[wall[e]];
@@ -266,8 +264,9 @@ DeepestOverlap WallContacts::compute_scalar(const SphereArrays& s, const std::ve
       Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
       double gap;
       const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
-      const PairOutput<double> out = sphere_plane_contact<double, LawTerms{}, law>(
+      const PairOutput<double> out = sphere_plane_contact<double, terms, law>(
           a, seen.point, seen.normal, q, shear, dt, w.velocity);
+      if constexpr (terms.energy_ledger) dissipated[e] = out.dissipated;
       shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
       force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
       const double arm = s.radius[p] - out.half_overlap;

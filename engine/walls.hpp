@@ -79,6 +79,7 @@ class WallContacts {
   AlignedVector<std::uint16_t> wall;
   AlignedVector<double> shear_x, shear_y, shear_z, force_x, force_y, force_z, torque_x, torque_y,
       torque_z;
+  AlignedVector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
 
  private:
   using Entry = std::pair<std::uint32_t, std::uint16_t>;  // particle, wall

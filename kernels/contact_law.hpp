@@ -33,6 +33,7 @@ struct ContactForce {
   Vec3<T> force;   // total force on self, N
   Vec3<T> shear;   // its tangential part (acts at the contact point: produces the torques), N
   Vec3<T> moment;  // n x shear: a body's torque is its lever arm (r - g/2) times this, N
+  T dissipated = T(0.0);  // the energy the contact dissipated over the step (the ledger's), J
 };
 
 // Stiffness from the pair's parameters. Deformability rule (PFC): kn = pi rbar^2 E* / L; given
@@ -140,11 +141,32 @@ template <class T>
   return {simd::select(m, a.x, b.x), simd::select(m, a.y, b.y), simd::select(m, a.z, b.z)};
 }
 
+// The energy a contact dissipates over a step of dt (J), for the energy ledger: the normal
+// dashpot's work, or the elastic energy a clipped normal force lets go, (kn g - Fn) vn dt; the
+// shear dashpot's, (Fd . vt) dt; and what the spring took from the relative motion, (Fs0 + Fs)/2
+// . vt dt, less what it stores of it, (|Fs|^2 - |Fs0|^2) / 2 ks: zero while it sticks, the
+// Coulomb cap's share while it slips (Fs0 the stored spring, turned; Fs the new one). An opening
+// contact loses its stored |Fs0|^2 / 2 ks.
+template <class T>
+[[gnu::always_inline]] inline T contact_dissipation(const T& keep, const T& elastic_normal,
+                                                    const T& normal, const T& vn,
+                                                    const Vec3<T>& damping, const Vec3<T>& vt,
+                                                    const Vec3<T>& stored, const Vec3<T>& kept,
+                                                    const T& ks, const T& dt) {
+  const T inv_2ks = simd::select(ks > T(0.0), T(0.5) / simd::max(ks, T(1e-300)), T(0.0));
+  const T stored2 = norm2(stored);
+  const T spring = simd::select(
+      keep > T(0.0), T(0.5) * dot(stored + kept, vt) * dt - (norm2(kept) - stored2) * inv_2ks,
+      stored2 * inv_2ks);
+  return (keep * (elastic_normal - normal) * vn + dot(damping, vt)) * dt + spring;
+}
+
 // One contact, one step. Reads the contact point, the coefficients and the stored shear spring;
 // updates the shear spring (zeroed when the contact is open); returns the force on self. The
 // caller gives the normal relative velocity vn = relative_velocity . normal and the spring's
-// turn from what it has first (the ball-ball geometry has both before n).
-template <LawPolicy law = kSpecLaw, class T>
+// turn from what it has first (the ball-ball geometry has both before n). With `ledger`, also
+// the energy it dissipates (contact_dissipation).
+template <LawPolicy law = kSpecLaw, bool ledger = false, class T>
 [[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c, const T& vn,
                                                              const SpringTurn<T>& turn,
                                                              const ContactCoefficients<T>& k,
@@ -186,9 +208,14 @@ template <LawPolicy law = kSpecLaw, class T>
                   damping_moment = cross(c.normal, damping);
     const T factor =
         select(slipping, limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0)) * keep;
+    ContactForce<T> out{factor * spring + rest_of_force, factor * spring + damping,
+                        factor * spring_moment + damping_moment};
+    if constexpr (ledger)
+      out.dissipated = contact_dissipation(keep, elastic_normal, normal, vn, damping, vt,
+                                           frame.scale * (shear_spring - frame.along * c.normal),
+                                           factor * spring, k.shear_stiffness, dt);
     shear_spring = factor * spring;
-    return {factor * spring + rest_of_force, factor * spring + damping,
-            factor * spring_moment + damping_moment};
+    return out;
   } else {
     // LAMMPS: Ft = Fs + cs vt capped at mu |Fn| as a whole; a slipping spring is set back to
     // what the capped force leaves after the dashpot (Fs = Ft - cs vt).
@@ -199,18 +226,24 @@ template <LawPolicy law = kSpecLaw, class T>
     const T factor =
         select(slipping, limit / simd::sqrt(simd::max(total2, T(1e-300))), T(1.0)) * keep;
     const Vec3<T> shear = factor * total;
-    shear_spring = keep * select3(slipping, shear - damping, spring);
-    return {shear - fn * c.normal, shear, cross(c.normal, shear)};
+    const Vec3<T> kept = keep * select3(slipping, shear - damping, spring);
+    ContactForce<T> out{shear - fn * c.normal, shear, cross(c.normal, shear)};
+    if constexpr (ledger)
+      out.dissipated = contact_dissipation(keep, elastic_normal, normal, vn, damping, vt,
+                                           frame.scale * (shear_spring - frame.along * c.normal),
+                                           kept, k.shear_stiffness, dt);
+    shear_spring = kept;
+    return out;
   }
 }
 // The same where the caller has only the contact point (a wall, a test).
-template <LawPolicy law = kSpecLaw, class T>
+template <LawPolicy law = kSpecLaw, bool ledger = false, class T>
 [[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,
                                                              const ContactCoefficients<T>& k,
                                                              Vec3<T>& shear_spring, const T& dt) {
-  return linear_contact<law>(c, dot(c.relative_velocity, c.normal),
-                             spring_turn(shear_spring, c.normal, T(1.0), T(1.0)), k, shear_spring,
-                             dt);
+  return linear_contact<law, ledger>(c, dot(c.relative_velocity, c.normal),
+                                     spring_turn(shear_spring, c.normal, T(1.0), T(1.0)), k,
+                                     shear_spring, dt);
 }
 
 }  // namespace dem

@@ -28,7 +28,8 @@ inline SphereState<double> sphere_at(const SphereArrays& s, std::uint32_t p) {
 #if XSIMD_WITH_AVX512F
 // Eight particles' states from their packed rows (packed + kPackedStride * idx[l], three
 // 4-double chunks [x y z r | v 1/m | w 0]), transposed in registers: no gathers.
-inline SphereState<simd::Batch> load_packed_sphere(const double* packed, const std::uint32_t* idx) {
+[[gnu::always_inline]] inline SphereState<simd::Batch> load_packed_sphere(
+    const double* packed, const std::uint32_t* idx) {
   using simd::Batch;
   Batch a[4], b[4], c[4];
   auto row = [&](int l) { return packed + kPackedStride * idx[l]; };
@@ -78,37 +79,42 @@ struct PairOutput {
   Vec3<T> force;
   Vec3<T> moment;
   T half_overlap;
+  T dissipated = T(0.0);  // J over the step, with the energy ledger (LawTerms); else 0
 };
 
 // The law's optional terms a kernel evaluates. One specialised for a table that does not use a
 // term gives the same numbers bitwise: an unused term adds exactly zero (kn0 + 0; 0 + m_c gamma).
+// The energy ledger is an output only: the forces are the same with it or without.
 struct LawTerms {
   bool deformability = true;     // kn = kn0 + pi rbar^2 E*/L, ks likewise (else kn0, ks0)
   bool critical_damping = true;  // c = 2 beta sqrt(m_c k) + m_c gamma (else m_c gamma)
+  bool energy_ledger = false;    // also each contact's dissipated energy (PairOutput::dissipated)
 };
 inline LawTerms terms_used(const PairParams& p) {
   return {p.stiffness.estar != 0.0, p.normal_beta != 0.0 || p.shear_beta != 0.0};
 }
-// Calls f.template operator()<terms>() with the terms a uniform table of parameters p needs:
-// the peers' model (given stiffness, no critical damping) specialised, any other with all.
-template <class F>
-void with_law_terms(const PairParams& p, F&& f) {
-  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
-  if (const LawTerms used = terms_used(p); !used.deformability && !used.critical_damping)
-    f.template operator()<kGivenStiffnessNoCriticalDamping>();
-  else
-    f.template operator()<kAll>();
-}
 
-// Calls f.template operator()<terms, law>() for a uniform table of parameters p under the law
-// policy `policy`: the spec's law with the terms p needs (with_law_terms), any other policy with
-// all terms (the fast path is the peers' model under the spec's law).
+// Calls f.template operator()<terms, law>() with what a table's kernels evaluate as compile-time
+// constants: its law policy (t.law), the energy ledger where t asks for it, and the terms its
+// parameters use: for a uniform table of the peers' model under the spec's law (given stiffness,
+// no critical damping) a specialised path, for any other all the terms. The specialised terms
+// are only ever chosen for a uniform table.
 template <class F>
-void with_law(const PairParams& p, const LawPolicy& policy, F&& f) {
-  if (policy == kSpecLaw)
-    with_law_terms(p, [&]<LawTerms terms>() { f.template operator()<terms, kSpecLaw>(); });
+void with_law(const ParamTable& t, F&& f) {
+  const auto ledger = [&]<LawTerms terms, LawPolicy law>() {
+    if (t.energy_ledger)
+      f.template operator()<LawTerms{terms.deformability, terms.critical_damping, true}, law>();
+    else
+      f.template operator()<terms, law>();
+  };
+  constexpr LawTerms kAll{}, kGivenStiffnessNoCriticalDamping{false, false};
+  if (t.law != kSpecLaw)
+    with_law_policy(t.law, [&]<LawPolicy law>() { ledger.template operator()<kAll, law>(); });
+  else if (const LawTerms used = terms_used(t.pairs[0]);
+           t.uniform && !used.deformability && !used.critical_damping)
+    ledger.template operator()<kGivenStiffnessNoCriticalDamping, kSpecLaw>();
   else
-    with_law_policy(policy, [&]<LawPolicy law>() { f.template operator()<LawTerms{}, law>(); });
+    ledger.template operator()<kAll, kSpecLaw>();
 }
 
 // The law's coefficients for a contact of rbar, length L (the deformability rule's) and contact
@@ -161,9 +167,9 @@ template <class T, LawTerms terms = LawTerms{}, LawPolicy law = kSpecLaw>
   const ContactCoefficients<T> k =
       contact_coefficients<T, terms>(p, facet ? a.radius : simd::min(a.radius, b.radius),
                                      facet ? a.radius : a.radius + b.radius, contact_mass);
-  const ContactForce<T> f =
-      linear_contact<law>(ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
-  return {f.force, f.moment, half};
+  const ContactForce<T> f = linear_contact<law, terms.energy_ledger>(
+      ContactPoint<T>{n, overlap, relative}, vn, turn, k, shear_spring, dt);
+  return {f.force, f.moment, half, f.dissipated};
 }
 
 // Ball-plane. The plane (point, unit normal into the domain) is fixed; rbar = r, L = r.
@@ -180,9 +186,9 @@ template <class T, LawTerms terms = LawTerms{}, LawPolicy law = kSpecLaw>
   const T contact_mass = T(1.0) / a.inv_mass;  // m_c = m against a wall
   const ContactCoefficients<T> k =
       contact_coefficients<T, terms>(p, a.radius, a.radius, contact_mass);
-  const ContactForce<T> f =
-      linear_contact<law>(ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
-  return {f.force, f.moment, half};
+  const ContactForce<T> f = linear_contact<law, terms.energy_ledger>(
+      ContactPoint<T>{n, overlap, plane_velocity - va}, k, shear_spring, dt);
+  return {f.force, f.moment, half, f.dissipated};
 }
 
 }  // namespace dem

@@ -44,7 +44,7 @@ inline Batch load(const double* a, const IndexBatch& i) {
 }
 
 template <class T, class I>
-inline SphereState<T> load_sphere(const SphereArrays& s, const I& i) {
+[[gnu::always_inline]] inline SphereState<T> load_sphere(const SphereArrays& s, const I& i) {
   return {{load(s.x, i), load(s.y, i), load(s.z, i)},
           {load(s.vx, i), load(s.vy, i), load(s.vz, i)},
           {load(s.wx, i), load(s.wy, i), load(s.wz, i)},
@@ -86,13 +86,15 @@ inline void deliver_j(const PairArrays& p, std::uint32_t route, std::uint32_t j,
 
 // The first `lanes` lanes of a batch of pairs delivered in pair order: each pair's record for
 // i into i's sum, then its record for j (f for i, -f for j; t_i, t_j their torques).
-inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uint32_t* jj,
-                    const std::uint32_t* route, std::size_t lanes, const Vec3<Batch>& f,
-                    const Batch& h, const Vec3<Batch>& ti, const Vec3<Batch>& tj) {
+[[gnu::always_inline]] inline void deliver(const PairArrays& p, const std::uint32_t* ii,
+                                           const std::uint32_t* jj, const std::uint32_t* route,
+                                           std::size_t lanes, const Vec3<Batch>& f, const Batch& h,
+                                           const Vec3<Batch>& ti, const Vec3<Batch>& tj,
+                                           const Batch& half_dissipated) {
 #if XSIMD_WITH_AVX512F
   // Lane l's record is the low (or high) 256 bits of a force chunk and of its torque chunk.
   auto records = [&](const simd::Chunks& lo, const Vec3<Batch>& torque, __m512d rec[8]) {
-    const simd::Chunks hi = simd::to_chunks(torque.x, torque.y, torque.z, Batch(0.0));
+    const simd::Chunks hi = simd::to_chunks(torque.x, torque.y, torque.z, half_dissipated);
     constexpr int kLow = _MM_SHUFFLE(1, 0, 1, 0), kHigh = _MM_SHUFFLE(3, 2, 3, 2);
     rec[0] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kLow);
     rec[2] = _mm512_shuffle_f64x2(lo.c02, hi.c02, kHigh);
@@ -119,14 +121,16 @@ inline void deliver(const PairArrays& p, const std::uint32_t* ii, const std::uin
       _mm512_store_pd(p.out + kOutStride * route[l], for_j[l]);
   }
 #else
-  alignas(64) double v[10][Batch::size];
+  alignas(64) double v[11][Batch::size];
   f.x.store_aligned(v[0]), f.y.store_aligned(v[1]), f.z.store_aligned(v[2]);
   h.store_aligned(v[3]), ti.x.store_aligned(v[4]), ti.y.store_aligned(v[5]);
   ti.z.store_aligned(v[6]), tj.x.store_aligned(v[7]), tj.y.store_aligned(v[8]);
-  tj.z.store_aligned(v[9]);
+  tj.z.store_aligned(v[9]), half_dissipated.store_aligned(v[10]);
   for (std::size_t l = 0; l < lanes; ++l) {
-    const double for_i[8] = {v[0][l], v[1][l], v[2][l], v[3][l], v[4][l], v[5][l], v[6][l], 0.0};
-    const double for_j[8] = {-v[0][l], -v[1][l], -v[2][l], v[3][l], v[7][l], v[8][l], v[9][l], 0.0};
+    const double for_i[8] = {v[0][l], v[1][l], v[2][l], v[3][l],
+                             v[4][l], v[5][l], v[6][l], v[10][l]};
+    const double for_j[8] = {-v[0][l], -v[1][l], -v[2][l], v[3][l],
+                             v[7][l],  v[8][l],  v[9][l],  v[10][l]};
     add_record(p.sums + kOutStride * ii[l], for_i);
     deliver_j(p, route[l], jj[l], for_j);
   }
@@ -144,21 +148,21 @@ inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<
 
 void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
-  with_law_policy(t.law, [&]<LawPolicy law>() {
+  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     for (std::size_t k = begin; k < end; ++k) {
       const std::uint32_t i = p.i[k], j = p.j[k];
       const SphereState<double> a = load_sphere<double>(s, i), b = load_sphere<double>(s, j);
       const ParamsOf<double> q = params_of(t.pairs[s.material[i] * t.materials + s.material[j]]);
       Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
-      const PairOutput<double> out =
-          sphere_sphere_contact<double, LawTerms{}, law>(a, b, q, shear, dt);
+      const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(a, b, q, shear, dt);
       p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
       Vec3d ti, tj;
       pair_torques(out, a.radius, b.radius, ti, tj);
       const Vec3d f = out.force;
       const double h = out.half_overlap;
-      const double for_i[8] = {f.x, f.y, f.z, h, ti.x, ti.y, ti.z, 0.0};
-      const double for_j[8] = {-f.x, -f.y, -f.z, h, tj.x, tj.y, tj.z, 0.0};
+      const double d = 0.5 * out.dissipated;  // (0 without the ledger)
+      const double for_i[8] = {f.x, f.y, f.z, h, ti.x, ti.y, ti.z, d};
+      const double for_j[8] = {-f.x, -f.y, -f.z, h, tj.x, tj.y, tj.z, d};
       add_record(p.sums + kOutStride * i, for_i);
       deliver_j(p, p.route[k], j, for_j);
     }
@@ -211,8 +215,9 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   auto run = [&]<LawTerms terms, LawPolicy law>(auto&& params) {
     over_batches(
         p, begin, end,
+        // (always inlined: with one instantiation per law, GCC's growth limits had it called)
         [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
-            const std::uint32_t* route, std::size_t lanes) {
+            const std::uint32_t* route, std::size_t lanes) __attribute__((always_inline)) {
           const SphereState<Batch> a = load(ii), b = load(jj);
           const ParamsOf<Batch>& q = params(ii, jj);
           Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
@@ -222,24 +227,24 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
           shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
           Vec3<Batch> ti, tj;
           pair_torques(out, a.radius, b.radius, ti, tj);
-          deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj);
+          deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj,
+                  terms.energy_ledger ? Batch(0.5) * out.dissipated : Batch(0.0));
         },
         prefetch);
   };
   const auto broadcast = [&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
     return uniform;
   };
-  if (!t.uniform)
-    with_law_policy(t.law, [&]<LawPolicy law>() {
-      run.template operator()<LawTerms{}, law>(
-          [&](const std::uint32_t* ii, const std::uint32_t* jj) {
-            return gather_params(t, s.material, ii, jj);
-          });
-    });
-  else
-    with_law(t.pairs[0], t.law, [&]<LawTerms terms, LawPolicy law>() {
+  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
+    if constexpr (!terms.deformability)  // (only ever for a uniform table)
       run.template operator()<terms, law>(broadcast);
-    });
+    else if (t.uniform)
+      run.template operator()<terms, law>(broadcast);
+    else
+      run.template operator()<terms, law>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
+        return gather_params(t, s.material, ii, jj);
+      });
+  });
 }
 
 }  // namespace
@@ -248,7 +253,8 @@ void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTab
                       std::size_t begin, std::size_t end) {
   evaluate_batches(
       s, p, t, dt, begin, end,
-      [&](const std::uint32_t* idx) { return load_sphere<Batch>(s, load_indices(idx)); },
+      [&](const std::uint32_t* idx)
+          __attribute__((always_inline)) { return load_sphere<Batch>(s, load_indices(idx)); },
       [](std::size_t) {});
 }
 
@@ -259,8 +265,9 @@ void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamT
   // ahead; the first particles' rows run in order and the hardware streams them.
   evaluate_batches(
       s, p, t, dt, begin, end,
-      [&](const std::uint32_t* idx) { return load_packed_sphere(s.packed, idx); },
-      [&](std::size_t k) {
+      [&](const std::uint32_t* idx)
+          __attribute__((always_inline)) { return load_packed_sphere(s.packed, idx); },
+      [&](std::size_t k) __attribute__((always_inline)) {
         for (std::size_t l = 0; l < Batch::size; ++l) {
           const double* row = s.packed + kPackedStride * p.j[k + l];
           __builtin_prefetch(row);

@@ -1,6 +1,8 @@
 #pragma once
 // A three-component vector templated on the number type, so the same expression works on
-// `double` (reference kernels) and on `xsimd::batch<double>` (one lane per contact).
+// `double` (reference kernels) and on `xsimd::batch<double>` (one lane per contact). Always
+// inlined: the kernels are chains of these (GCC's growth limits, with a kernel instantiated per
+// law, left them as calls).
 
 namespace dem {
 
@@ -13,19 +15,19 @@ struct Vec3 {
   template <class U>
   explicit Vec3(const Vec3<U>& o) : x(T(o.x)), y(T(o.y)), z(T(o.z)) {}
 
-  Vec3& operator+=(const Vec3& o) {
+  [[gnu::always_inline]] Vec3& operator+=(const Vec3& o) {
     x += o.x;
     y += o.y;
     z += o.z;
     return *this;
   }
-  Vec3& operator-=(const Vec3& o) {
+  [[gnu::always_inline]] Vec3& operator-=(const Vec3& o) {
     x -= o.x;
     y -= o.y;
     z -= o.z;
     return *this;
   }
-  Vec3& operator*=(const T& s) {
+  [[gnu::always_inline]] Vec3& operator*=(const T& s) {
     x *= s;
     y *= s;
     z *= s;
@@ -34,35 +36,35 @@ struct Vec3 {
 };
 
 template <class T>
-Vec3<T> operator+(const Vec3<T>& a, const Vec3<T>& b) {
+[[gnu::always_inline]] inline Vec3<T> operator+(const Vec3<T>& a, const Vec3<T>& b) {
   return {a.x + b.x, a.y + b.y, a.z + b.z};
 }
 template <class T>
-Vec3<T> operator-(const Vec3<T>& a, const Vec3<T>& b) {
+[[gnu::always_inline]] inline Vec3<T> operator-(const Vec3<T>& a, const Vec3<T>& b) {
   return {a.x - b.x, a.y - b.y, a.z - b.z};
 }
 template <class T>
-Vec3<T> operator-(const Vec3<T>& a) {
+[[gnu::always_inline]] inline Vec3<T> operator-(const Vec3<T>& a) {
   return {-a.x, -a.y, -a.z};
 }
 template <class T>
-Vec3<T> operator*(const T& s, const Vec3<T>& a) {
+[[gnu::always_inline]] inline Vec3<T> operator*(const T& s, const Vec3<T>& a) {
   return {s * a.x, s * a.y, s * a.z};
 }
 template <class T>
-Vec3<T> operator*(const Vec3<T>& a, const T& s) {
+[[gnu::always_inline]] inline Vec3<T> operator*(const Vec3<T>& a, const T& s) {
   return {s * a.x, s * a.y, s * a.z};
 }
 template <class T>
-T dot(const Vec3<T>& a, const Vec3<T>& b) {
+[[gnu::always_inline]] inline T dot(const Vec3<T>& a, const Vec3<T>& b) {
   return a.x * b.x + a.y * b.y + a.z * b.z;
 }
 template <class T>
-T norm2(const Vec3<T>& a) {
+[[gnu::always_inline]] inline T norm2(const Vec3<T>& a) {
   return dot(a, a);
 }
 template <class T>
-Vec3<T> cross(const Vec3<T>& a, const Vec3<T>& b) {
+[[gnu::always_inline]] inline Vec3<T> cross(const Vec3<T>& a, const Vec3<T>& b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }
 

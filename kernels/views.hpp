@@ -23,7 +23,8 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   const std::uint32_t *i, *j;
   double *shear_x, *shear_y, *shear_z;  // shear spring on i (history), N
   // What a pair does to each of its particles is one 8-double record [force on it (N) x y z,
-  // g/2 (m) | torque on it (N m) x y z, 0]. The kernel adds i's record into sums (one record
+  // g/2 (m) | torque on it (N m) x y z, half the energy the contact dissipated (J; 0 without the
+  // energy ledger)]. The kernel adds i's record into sums (one record
   // per particle: forces and torques summed, g/2 the largest), and j's there too where
   // route[k] is kLocal (j in i's particle block, which one task owns); otherwise it writes j's
   // record to out + kOutStride * route[k], for the gather to add after every block is done.
@@ -42,9 +43,10 @@ inline void add_record(double* sum, const double* rec) {
 
 struct ParamTable {
   int materials;
-  const PairParams* pairs;  // materials x materials
-  bool uniform;             // every entry equal: broadcast instead of gather
-  LawPolicy law{};          // how the law treats its edge cases (contact_law.hpp), every pair
+  const PairParams* pairs;     // materials x materials
+  bool uniform;                // every entry equal: broadcast instead of gather
+  LawPolicy law{};             // how the law treats its edge cases (contact_law.hpp), every pair
+  bool energy_ledger = false;  // also each contact's dissipated energy (record slot 7, J)
 };
 
 // scalar: reference loop; simd: xsimd batches gathering from the SoA arrays; packed: xsimd

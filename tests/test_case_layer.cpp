@@ -433,8 +433,13 @@ TEST(CaseLayer, SigintStopsCleanlyAndTheRunContinues) {
   int status = 0;
   ::waitpid(pid, &status, 0);
   ASSERT_TRUE(WIFEXITED(status));
-  const int rc = WEXITSTATUS(status);
-  EXPECT_TRUE(rc == 130 || rc == 0) << rc;  // 0: it had already finished
+  int finished = 0;
+  for (const auto& e : fs::recursive_directory_iterator(out / "impacts"))
+    finished += e.path().filename() == "state.ckpt";
+  // The signal lands 20 ms at most after the first of three impacts (each takes longer): the
+  // run was stopped, and says so with 130 (docs/CASES.md).
+  ASSERT_LT(finished, 3) << "the run ended before the signal";
+  EXPECT_EQ(WEXITSTATUS(status), 130);
   expect_no_temporaries(out);
   ASSERT_EQ(run(tiny_run(out, "--no-figures")), 0);
   EXPECT_EQ(results_of(out), results_of(ref));

@@ -83,49 +83,60 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
   // model (given stiffness, mass-proportional dashpots only: the kernels' specialised fast path,
   // with_law_terms); two materials (each lane its own parameters).
   // Each under the spec's law and LAMMPS's (LawPolicy: other compiled kernels).
+  // Each under the spec's law, LAMMPS's, and with the energy ledger (record slot 7).
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
-    for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
-      for (int table : {0, 1, 2}) {
-        SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
-                     (law == kSpecLaw ? " spec law" : " LAMMPS law"));
-        const bool uniform = table < 2;
-        RandomPairs a(1500, 42), b(1500, 42);
-        ASSERT_GT(a.pi.size(), 500u);
-        PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
-        PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
-        const PairParams peers = PairParams::given(2e6, 2e5, 0.5).with_mass_damping(190, 95);
-        if (table == 1) {
-          const LawTerms used = terms_used(peers);
-          ASSERT_FALSE(used.deformability || used.critical_damping) << "not the fast path";
-        }
-        const PairParams table2[4] = {p0, p1, p1, p0};
-        const PairParams table1[1] = {table == 1 ? peers : p0};
-        ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
-        t.law = law;
-        if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
-        pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
-        pair_forces(kind, b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
-        double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0;
-        for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
-          for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
-            const double* u = u_all->data() + k;
-            const double* v = v_all->data() + k;
-            for (int c = 0; c < 3; ++c) {
-              fscale = std::max(fscale, std::abs(u[c])),
-              mscale = std::max(mscale, std::abs(u[4 + c]));
-              fworst = std::max(fworst, std::abs(u[c] - v[c])),
-              mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
-            }
-            hworst = std::max(hworst, std::abs(u[3] - v[3]));
+    for (const bool ledger : {false, true})
+      for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
+        for (int table : {0, 1, 2}) {
+          SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
+                       (law == kSpecLaw ? " spec law" : " LAMMPS law") + (ledger ? " ledger" : ""));
+          const bool uniform = table < 2;
+          RandomPairs a(1500, 42), b(1500, 42);
+          ASSERT_GT(a.pi.size(), 500u);
+          PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
+          PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+          const PairParams peers = PairParams::given(2e6, 2e5, 0.5).with_mass_damping(190, 95);
+          if (table == 1) {
+            const LawTerms used = terms_used(peers);
+            ASSERT_FALSE(used.deformability || used.critical_damping) << "not the fast path";
           }
-        ASSERT_GT(fscale, 1.0);
-        EXPECT_LE(fworst, 1e-12 * fscale) << "force";
-        EXPECT_LE(mworst, 1e-12 * mscale) << "torque";
-        EXPECT_LE(hworst, 1e-15) << "half overlap";
-        for (auto [u, v, name] :
-             {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
-          expect_close(*u, *v, fscale, name);
-      }
+          const PairParams table2[4] = {p0, p1, p1, p0};
+          const PairParams table1[1] = {table == 1 ? peers : p0};
+          ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
+          t.law = law;
+          t.energy_ledger = ledger;
+          if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
+          pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
+          pair_forces(kind, b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
+          double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0, dscale = 0, dworst = 0;
+          for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
+            for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
+              const double* u = u_all->data() + k;
+              const double* v = v_all->data() + k;
+              for (int c = 0; c < 3; ++c) {
+                fscale = std::max(fscale, std::abs(u[c])),
+                mscale = std::max(mscale, std::abs(u[4 + c]));
+                fworst = std::max(fworst, std::abs(u[c] - v[c])),
+                mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
+              }
+              hworst = std::max(hworst, std::abs(u[3] - v[3]));
+              dscale = std::max(dscale, std::abs(u[7]));
+              dworst = std::max(dworst, std::abs(u[7] - v[7]));
+            }
+          ASSERT_GT(fscale, 1.0);
+          EXPECT_LE(fworst, 1e-12 * fscale) << "force";
+          EXPECT_LE(mworst, 1e-12 * mscale) << "torque";
+          EXPECT_LE(hworst, 1e-15) << "half overlap";
+          if (ledger) {
+            EXPECT_GT(dscale, 0.0) << "the ledger counts";
+            EXPECT_LE(dworst, 1e-12 * dscale) << "dissipated";
+          } else {
+            EXPECT_EQ(dscale, 0.0) << "no ledger, no energies";
+          }
+          for (auto [u, v, name] :
+               {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
+            expect_close(*u, *v, fscale, name);
+        }
 }
 
 // The sand-wall contacts: the vector law (planes only, W entries at a time, the ragged tail as a
@@ -133,7 +144,8 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
 TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
     for (const bool uniform : {true, false}) {
-      SCOPED_TRACE(std::string(uniform ? "one material" : "two materials") +
+      const bool ledger = uniform;  // (the energy ledger with one material)
+      SCOPED_TRACE(std::string(uniform ? "one material, ledger" : "two materials") +
                    (law == kSpecLaw ? ", spec law" : ", LAMMPS law"));
       RandomPairs s(301, 7);  // the spheres only; 301: a ragged tail
       if (uniform) s.mat.assign(s.mat.size(), 0);
@@ -145,6 +157,7 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
       const PairParams table1[1] = {p1};
       ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
       t.law = law;
+      t.energy_ledger = ledger;
       std::mt19937_64 rng(3);
       std::uniform_real_distribution<double> u(-1, 1);
       WallContacts a;
@@ -159,7 +172,8 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
         v->resize(a.size());
         for (auto& x : *v) x = 20 * u(rng);
       }
-      for (auto* v : {&a.force_x, &a.force_y, &a.force_z, &a.torque_x, &a.torque_y, &a.torque_z})
+      for (auto* v : {&a.force_x, &a.force_y, &a.force_z, &a.torque_x, &a.torque_y, &a.torque_z,
+                      &a.dissipated})
         v->assign(a.size(), 0.0);
       WallContacts b = a;
       const SphereArrays arrays = s.spheres();
@@ -176,8 +190,15 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
                                 {&a.torque_z, &b.torque_z, "tz"},
                                 {&a.shear_x, &b.shear_x, "sx"},
                                 {&a.shear_y, &b.shear_y, "sy"},
-                                {&a.shear_z, &b.shear_z, "sz"}})
+                                {&a.shear_z, &b.shear_z, "sz"},
+                                {&a.dissipated, &b.dissipated, "dissipated"}})
         expect_close(*x, *y, scale, name);
+      const double most = *std::max_element(a.dissipated.begin(), a.dissipated.end());
+      if (ledger) {
+        EXPECT_GT(most, 0.0);
+      } else {
+        EXPECT_EQ(most, 0.0);
+      }
       EXPECT_EQ(da.particle, db.particle);
       EXPECT_NEAR(da.ratio, db.ratio, 1e-14);
     }

@@ -1,7 +1,10 @@
 // Shear history belongs to the pair of particles: it survives re-ordering and rebuilds.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <memory>
 
 #include "engine/simulation.hpp"
 #include "support.hpp"
@@ -48,35 +51,85 @@ TEST(ShearHistory, ReorderingMidContactIsBitwiseInvisible) {
   }
 }
 
-TEST(ShearHistory, SurvivesRebuildsInAShearedBed) {
-  // A bed sheared by a moving wall-less flow: forced reversed re-sorts every 50 steps change
-  // only the order of summation, so forces agree to round-off with the untouched run.
-  auto run = [](bool resort) {
+// A settled bed put into simple shear (vx = rate x (z - mid-height) for every grain, a velocity
+// gradient, not a translation): the contacts slide past each other, their springs load, and the
+// grains drift past the skin (the lists are rebuilt, fully and partly).
+struct ShearedBed {
+  std::unique_ptr<Simulation> sim;
+  static ShearedBed settled() {
     SimulationConfig c;
     c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
     c.time_step = 5e-5;
     c.skin = 0.004;
-    Simulation sim(c);
-    sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.1, 0.1));
-    sim.add_box_walls(c.domain, true);
-    for (auto s : test::lattice_spheres(300, c.domain, 0.01, 0.02, 7)) sim.add_sphere(s);
-    sim.set_local_damping(0.3);
-    sim.step(3000);
-    for (std::size_t i = 0; i < sim.particle_count(); ++i)
-      sim.set_velocity(ParticleId(i), {0.05, 0, 0});
-    for (int k = 0; k < 6; ++k) {
-      if (resort) test::rebuild_reversed(sim);
-      sim.step(50);
+    auto sim = std::make_unique<Simulation>(c);
+    sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.1, 0.1));
+    sim->add_box_walls(c.domain, true);
+    for (auto s : test::lattice_spheres(300, c.domain, 0.01, 0.02, 7)) sim->add_sphere(s);
+    sim->set_local_damping(0.3);
+    sim->step(3000);
+    double top = 0;
+    for (std::size_t i = 0; i < sim->particle_count(); ++i)
+      top = std::max(top, sim->position(ParticleId(i)).z);
+    for (std::size_t i = 0; i < sim->particle_count(); ++i) {
+      const auto p = ParticleId(i);
+      sim->set_velocity(p, {20.0 * (sim->position(p).z - 0.5 * top), 0, 0});  // rate 20 1/s
     }
-    return test::state_by_id(sim);
-  };
-  const auto a = run(false), b = run(true);
-  double worst = 0, scale = 0;
-  for (std::size_t k = 0; k < a.size(); ++k) {
-    worst = std::max(worst, std::abs(a[k] - b[k]));
-    scale = std::max(scale, std::abs(a[k]));
+    return {std::move(sim)};
   }
-  EXPECT_LT(worst, 1e-9 * scale);
+};
+
+// The largest shear spring of the sand pairs, N.
+double largest_spring(const Simulation& sim) {
+  const SandPairs& p = sim.pairs();
+  double spring = 0;
+  for (std::size_t k = 0; k < p.size(); ++k)
+    spring = std::max(spring, std::sqrt(p.shear_x[k] * p.shear_x[k] + p.shear_y[k] * p.shear_y[k] +
+                                        p.shear_z[k] * p.shear_z[k]));
+  return spring;
+}
+
+// How far two states are apart, over the largest magnitude.
+double relative_difference(const std::vector<double>& a, const std::vector<double>& b) {
+  double worst = 0, scale = 0;
+  for (std::size_t k = 0; k < a.size(); ++k)
+    worst = std::max(worst, std::abs(a[k] - b[k])), scale = std::max(scale, std::abs(a[k]));
+  return worst / scale;
+}
+
+TEST(ShearHistory, SurvivesRebuildsInAShearedBed) {
+  // Six stretches of 50 steps; between them nothing (the reference), a re-sort with the
+  // particles' order reversed (every pair then lists its particles the other way round), or
+  // (the negative control) a restore of the state without its contact histories.
+  enum class Between { nothing, reversed_resort, histories_dropped };
+  auto run = [](Between between, double* springs = nullptr, std::uint64_t* rebuilds = nullptr) {
+    ShearedBed bed = ShearedBed::settled();
+    const std::uint64_t before = bed.sim->rebuilds() + bed.sim->partial_rebuilds();
+    for (int k = 0; k < 6; ++k) {
+      if (between == Between::reversed_resort) test::rebuild_reversed(*bed.sim);
+      if (between == Between::histories_dropped) {
+        SimulationState st = bed.sim->capture_state();
+        st.pair_history.clear();
+        bed.sim = std::make_unique<Simulation>(st);
+      }
+      bed.sim->step(50);
+    }
+    if (springs) *springs = largest_spring(*bed.sim);
+    if (rebuilds) *rebuilds = bed.sim->rebuilds() + bed.sim->partial_rebuilds() - before;
+    return test::state_by_id(*bed.sim);
+  };
+  double springs = 0;
+  std::uint64_t rebuilds = 0;
+  const auto reference = run(Between::nothing, &springs, &rebuilds);
+  EXPECT_GT(springs, 1e-2) << "the shear must load the springs (N)";
+  EXPECT_GT(rebuilds, 0u) << "the grains must drift past the skin";
+  const double resorted = relative_difference(reference, run(Between::reversed_resort));
+  const double dropped = relative_difference(reference, run(Between::histories_dropped));
+  std::printf(
+      "sheared bed: largest spring %.3g N, %llu rebuilds; reversed re-sorts %.2g, "
+      "histories dropped %.2g (relative)\n",
+      springs, static_cast<unsigned long long>(rebuilds), resorted, dropped);
+  EXPECT_LT(resorted, 1e-9);                            // the order of summation only
+  EXPECT_GT(dropped, 1e3 * std::max(resorted, 1e-12));  // the test sees a lost history
 }
 
 }  // namespace
