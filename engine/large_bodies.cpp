@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <numeric>
 
-#include "kernels/kinematics.hpp"
+#include "kernels/body_kernels.hpp"
 
 namespace dem {
 
@@ -66,35 +66,30 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
-  DeepestOverlap deepest;
-  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
-    for (std::size_t e = 0; e < size(); ++e) {
-      const std::uint32_t p = sand[e];
-      const LargeBody& lb = bodies[body[e]];
-      const SphereState<double> a = sphere_at(s, p);
-      const SphereState<double> b{lb.position, lb.velocity, lb.spin, lb.radius, lb.inv_mass()};
-      const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + lb.material]);
-      Vec3d shear{shear_x[e], shear_y[e], shear_z[e]};
-      const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(
-          a, b, q, shear, dt, lb.facet_stiffness ? BallBallRule::a_on_facet : BallBallRule::ball);
-      if constexpr (terms.energy_ledger) dissipated[e] = out.dissipated;
-      shear_x[e] = shear.x, shear_y[e] = shear.y, shear_z[e] = shear.z;
-      force_x[e] = out.force.x, force_y[e] = out.force.y, force_z[e] = out.force.z;
-      const double arm_sand = s.radius[p] - out.half_overlap,
-                   arm_body = lb.radius - out.half_overlap;
-      torque_x[e] = arm_sand * out.moment.x, torque_y[e] = arm_sand * out.moment.y;
-      torque_z[e] = arm_sand * out.moment.z;
-      body_torque_x[e] = arm_body * out.moment.x, body_torque_y[e] = arm_body * out.moment.y;
-      body_torque_z[e] = arm_body * out.moment.z;
-      touching[e] = out.half_overlap > 0.0;
-      // |Fn|: the force on the grain along the centre line (the normal pushes it off the body)
-      const Vec3d branch = lb.position - Vec3d{s.x[p], s.y[p], s.z[p]};
-      normal_magnitude[e] =
-          touching[e] ? std::max(0.0, -dot(out.force, branch) / std::sqrt(norm2(branch))) : 0.0;
-      deepest.take((2.0 * out.half_overlap) / s.radius[p], p, lb.id);
-    }
-  });
-  return deepest;
+  std::vector<BodyKinematics> kinematics;
+  kinematics.reserve(bodies.size());
+  for (const LargeBody& b : bodies)
+    kinematics.push_back({b.position, b.velocity, b.spin, b.radius, b.inv_mass(), b.material,
+                          b.facet_stiffness, b.id});
+  const BodyEntries e{size(),
+                      sand.data(),
+                      body.data(),
+                      shear_x.data(),
+                      shear_y.data(),
+                      shear_z.data(),
+                      force_x.data(),
+                      force_y.data(),
+                      force_z.data(),
+                      torque_x.data(),
+                      torque_y.data(),
+                      torque_z.data(),
+                      body_torque_x.data(),
+                      body_torque_y.data(),
+                      body_torque_z.data(),
+                      touching.data(),
+                      normal_magnitude.data(),
+                      dissipated.data()};
+  return body_forces(s, e, kinematics.data(), t, dt);
 }
 
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {

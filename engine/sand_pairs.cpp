@@ -7,6 +7,7 @@
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
 #include "errors.hpp"
+#include "kernels/pair_search.hpp"
 #include "kernels/transpose.hpp"  // simd::add_record
 #include "parallel.hpp"
 
@@ -144,35 +145,10 @@ std::size_t SandPairs::search_by_cell(const CellGrid& grid, const ParticleStore&
         const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p];
         const std::size_t row_start = lj.size();
         lj.resize(row_start + nc);
-        std::size_t count = row_start, k = 0;
-#if XSIMD_WITH_AVX512F
-        {  // eight candidates at a time; the hits are compressed to the front
-          const __m512d px = _mm512_set1_pd(xi), py = _mm512_set1_pd(yi), pz = _mm512_set1_pd(zi);
-          const __m512d pr = _mm512_set1_pd(ri);
-          const __m256i pidx = _mm256_set1_epi32(int(p));
-          for (; k + 8 <= nc; k += 8) {
-            const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(&cx_[k]), px);
-            const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(&cy_[k]), py);
-            const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(&cz_[k]), pz);
-            const __m512d reach = _mm512_add_pd(pr, _mm512_loadu_pd(&cr_[k]));
-            const __m512d d2 = _mm512_add_pd(
-                _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
-            const __m256i q = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(&cq[k]));
-            const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ) &
-                                 _mm256_cmpgt_epu32_mask(q, pidx);
-            // compress in a register, then store all 8 lanes (room: k + 8 <= nc); the
-            // compress-to-memory form is slower (measured: docs/PERFORMANCE.md)
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(&lj[count]),
-                                _mm256_maskz_compress_epi32(hit, q));
-            count += std::size_t(__builtin_popcount(hit));
-          }
-        }
-#endif
-        for (; k < nc; ++k) {  // branch-free append
-          const double ddx = cx_[k] - xi, ddy = cy_[k] - yi, ddz = cz_[k] - zi, reach = ri + cr_[k];
-          lj[count] = cq[k];
-          count += (cq[k] > p) & (ddx * ddx + ddy * ddy + ddz * ddz < reach * reach);
-        }
+        const std::size_t count =
+            row_start +
+            append_within_reach({cq.data(), cx_.data(), cy_.data(), cz_.data(), cr_.data(), nc}, p,
+                                {xi, yi, zi}, ri, lj.data() + row_start);
         lj.resize(count);
         for (std::size_t a = row_start + 1; a < count; ++a)  // row sorted by j (insertion sort)
           for (std::size_t b2 = a; b2 > row_start && lj[b2 - 1] > lj[b2]; --b2)

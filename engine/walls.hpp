@@ -7,39 +7,13 @@
 
 #include "aligned.hpp"
 #include "box.hpp"
-#include "deepest_overlap.hpp"
+#include "kernels/deepest_overlap.hpp"
+#include "kernels/plane.hpp"
 #include "kernels/views.hpp"
+#include "kernels/wall_kernels.hpp"
 #include "particle_store.hpp"
 
 namespace dem {
-
-struct Plane {
-  Vec3d point;   // any point of the plane (a disc: its centre), m
-  Vec3d normal;  // unit normal pointing into the domain (a disc: towards the grains it pushes)
-  int material = 0;
-  double radius = 0.0;  // 0: the whole plane; > 0: a rigid disc of this radius (a loading plate)
-  Vec3d velocity{};     // prescribed velocity (kinematic), m/s
-  // The plane a sphere centred at c meets: the plane itself, or for a disc the tangent plane at
-  // the disc's point nearest to c (its face, or its rim), with the normal towards c. `gap` is
-  // the distance from c to that plane (to the disc as a set of points).
-  Plane seen_from(const Vec3d& c, double& gap) const {
-    if (radius == 0.0) {
-      gap = dot(c - point, normal);
-      return *this;
-    }
-    const Vec3d rel = c - point;
-    const Vec3d in_plane = rel - dot(rel, normal) * normal;
-    const double radial = std::sqrt(norm2(in_plane));
-    const Vec3d nearest =
-        radial <= radius ? point + in_plane : point + (radius / radial) * in_plane;
-    const Vec3d d = c - nearest;
-    gap = std::sqrt(norm2(d));
-    Plane p = *this;
-    p.point = nearest;
-    p.normal = gap > 0.0 ? (1.0 / gap) * d : normal;
-    return p;
-  }
-};
 
 // The five faces of a box open at the top (or all six).
 std::vector<Plane> box_walls(const Box& box, bool open_top, int material);
@@ -68,6 +42,7 @@ class WallContacts {
   // Returns the deepest of these contacts (for the guard).
   DeepestOverlap compute(const SphereArrays& s, const std::vector<Plane>& planes,
                          const ParamTable& t, double dt, std::size_t begin, std::size_t end);
+  // (both: kernels/wall_kernels.hpp on entries())
   DeepestOverlap compute_scalar(const SphereArrays& s, const std::vector<Plane>& planes,
                                 const ParamTable& t, double dt, std::size_t begin, std::size_t end);
   // Force of the sand of entries [begin, end) on each wall, subtracted from per_wall in entry
@@ -80,6 +55,7 @@ class WallContacts {
   AlignedVector<double> shear_x, shear_y, shear_z, force_x, force_y, force_z, torque_x, torque_y,
       torque_z;
   AlignedVector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
+  WallEntries entries();             // the arrays as the kernels see them
 
  private:
   using Entry = std::pair<std::uint32_t, std::uint16_t>;  // particle, wall

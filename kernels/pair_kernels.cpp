@@ -235,15 +235,20 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   const auto broadcast = [&](const std::uint32_t*, const std::uint32_t*) -> const ParamsOf<Batch>& {
     return uniform;
   };
+  const auto gathered = [&](const std::uint32_t* ii, const std::uint32_t* jj) {
+    return gather_params(t, s.material, ii, jj);
+  };
+  // The spec's law broadcasts a uniform table; another law gathers the lanes' parameters from
+  // any table (the same numbers: one instantiation per policy instead of two).
   with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     if constexpr (!terms.deformability)  // (only ever for a uniform table)
       run.template operator()<terms, law>(broadcast);
+    else if constexpr (law != kSpecLaw)
+      run.template operator()<terms, law>(gathered);
     else if (t.uniform)
       run.template operator()<terms, law>(broadcast);
     else
-      run.template operator()<terms, law>([&](const std::uint32_t* ii, const std::uint32_t* jj) {
-        return gather_params(t, s.material, ii, jj);
-      });
+      run.template operator()<terms, law>(gathered);
   });
 }
 
@@ -261,6 +266,7 @@ void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTab
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
 #if XSIMD_WITH_AVX512F
+  if (t.law != kSpecLaw) return pair_forces_simd(s, p, t, dt, begin, end);  // (the same numbers)
   // The partners' packed rows (96 bytes, two cache lines) are scattered: fetched five batches
   // ahead; the first particles' rows run in order and the hardware streams them.
   evaluate_batches(

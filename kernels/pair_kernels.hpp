@@ -12,7 +12,9 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
 void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end);
 
-// Same, loading particle data from s.packed by transposing 4-double chunks (no gathers).
+// Same, loading particle data from s.packed by transposing 4-double chunks (no gathers); under
+// the spec's law only (another law policy runs pair_forces_simd: the same numbers, fewer
+// instantiations to compile).
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end);
 
