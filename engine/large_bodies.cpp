@@ -66,11 +66,10 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
-  std::vector<BodyKinematics> kinematics;
-  kinematics.reserve(bodies.size());
+  kinematics_.clear();  // (kept: no allocation per step)
   for (const LargeBody& b : bodies)
-    kinematics.push_back({b.position, b.velocity, b.spin, b.radius, b.inv_mass(), b.material,
-                          b.facet_stiffness, b.id});
+    kinematics_.push_back({b.position, b.velocity, b.spin, b.radius, b.inv_mass(), b.material,
+                           b.facet_stiffness, b.id});
   const BodyEntries e{size(),
                       sand.data(),
                       body.data(),
@@ -89,7 +88,7 @@ DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<La
                       touching.data(),
                       normal_magnitude.data(),
                       dissipated.data()};
-  return body_forces(s, e, kinematics.data(), t, dt);
+  return body_forces(s, e, kinematics_.data(), t, dt);
 }
 
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {

@@ -10,6 +10,7 @@
 
 #include "aligned.hpp"
 #include "cell_grid.hpp"
+#include "kernels/body_kernels.hpp"
 #include "kernels/views.hpp"
 #include "particle_store.hpp"
 #include "walls.hpp"
@@ -78,6 +79,9 @@ class BodyContacts {
   std::vector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
   std::vector<char> touching;
   std::vector<double> normal_magnitude;  // |Fn| of the contact, last evaluation
+
+ private:
+  std::vector<BodyKinematics> kinematics_;  // compute()'s view of the bodies, reused
 };
 
 // Body-body shear history, keyed by the ids of the two bodies.

@@ -81,7 +81,7 @@ void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b
 TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
   // Three tables: uniform with every law term (critical dashpots); uniform with the peers'
   // model (given stiffness, mass-proportional dashpots only: the kernels' specialised fast path,
-  // with_law_terms); two materials (each lane its own parameters).
+  // with_law); two materials (each lane its own parameters).
   // Each under the spec's law and LAMMPS's (LawPolicy: other compiled kernels).
   // Each under the spec's law, LAMMPS's, and with the energy ledger (record slot 7).
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
