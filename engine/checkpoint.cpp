@@ -178,6 +178,19 @@ std::uint64_t fnv1a64(std::string_view bytes) {
   return h;
 }
 
+// Records of format versions before 7 (no rolling resistance): the pair parameters without
+// mu_r, the sand-sand histories without the rolling spring.
+struct PairParamsV6 {
+  StiffnessRule<double> stiffness;
+  double friction, normal_beta, shear_beta, normal_gamma, shear_gamma;
+};
+struct CarriedShearV6 {
+  std::uint32_t a, b;
+  double sx, sy, sz;
+};
+static_assert(sizeof(PairParamsV6) == 72 && sizeof(CarriedShearV6) == 32);
+static_assert(sizeof(PairParams) == 80 && sizeof(CarriedShear) == 56);
+
 std::string encode_checkpoint(const SimulationState& st, std::string_view metadata) {
   Writer w;
   w.put_string(metadata);
@@ -205,9 +218,11 @@ std::string encode_checkpoint(const SimulationState& st, std::string_view metada
     w.put(ids.first), w.put(ids.second), put_vec3(w, s);
   w.put_array(st.pair_history);
   w.put<std::uint64_t>(st.wall_history.size());
-  for (const WallShear& s : st.wall_history) w.put(s.particle), w.put(s.wall), put_vec3(w, s.shear);
+  for (const WallShear& s : st.wall_history)
+    w.put(s.particle), w.put(s.wall), put_vec3(w, s.shear), put_vec3(w, s.rolling);
   w.put<std::uint64_t>(st.body_history.size());
-  for (const BodyShear& s : st.body_history) w.put(s.sand), w.put(s.body), put_vec3(w, s.shear);
+  for (const BodyShear& s : st.body_history)
+    w.put(s.sand), w.put(s.body), put_vec3(w, s.shear), put_vec3(w, s.rolling);
   w.put(st.time);
   for (std::uint64_t v : {st.steps, st.rebuilds, st.body_list_rebuilds, st.prunes}) w.put(v);
   w.put<std::uint8_t>(st.pruning_active);
@@ -260,7 +275,15 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   st.table = ContactTable(nm);
   for (int a = 0; a < nm; ++a)
     for (int b = 0; b < nm; ++b) {
-      const auto p = r.get<PairParams>();
+      PairParams p;
+      if (version >= 7) {
+        p = r.get<PairParams>();
+      } else {
+        const auto old = r.get<PairParamsV6>();
+        p = {old.stiffness,    old.friction,    old.normal_beta, old.shear_beta,
+             old.normal_gamma, old.shear_gamma, 0.0};
+      }
+      if (!(p.rolling_friction >= 0.0)) r.fail("a rolling friction is negative or not a number");
       if (b >= a) {
         try {
           st.table.set(a, b, p);
@@ -302,13 +325,26 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
   for (auto& [ids, s] : st.body_pair_shear)
     ids.first = r.get<BodyId>(), ids.second = r.get<BodyId>(), s = get_vec3(r);
   r.section("the contact histories");
-  r.get_array(st.pair_history);
-  st.wall_history.resize(r.count(4 + 2 + 24));
-  for (WallShear& s : st.wall_history)
+  if (version >= 7) {
+    r.get_array(st.pair_history);
+  } else {
+    std::vector<CarriedShearV6> old;
+    r.get_array(old);
+    st.pair_history.resize(old.size());
+    for (std::size_t k = 0; k < old.size(); ++k)
+      st.pair_history[k] = {old[k].a, old[k].b, old[k].sx, old[k].sy, old[k].sz};
+  }
+  const bool rolling = version >= 7;  // (before: no rolling springs)
+  st.wall_history.resize(r.count(4 + 2 + (rolling ? 48 : 24)));
+  for (WallShear& s : st.wall_history) {
     s.particle = r.get<std::uint32_t>(), s.wall = r.get<std::uint16_t>(), s.shear = get_vec3(r);
-  st.body_history.resize(r.count(4 + 4 + 24));
-  for (BodyShear& s : st.body_history)
+    if (rolling) s.rolling = get_vec3(r);
+  }
+  st.body_history.resize(r.count(4 + 4 + (rolling ? 48 : 24)));
+  for (BodyShear& s : st.body_history) {
     s.sand = r.get<std::uint32_t>(), s.body = r.get<std::uint32_t>(), s.shear = get_vec3(r);
+    if (rolling) s.rolling = get_vec3(r);
+  }
   if (version < 5)  // the body's index then
     for (BodyShear& s : st.body_history) {
       if (s.body >= st.bodies.size()) r.fail("a sand-body history entry names no body");

@@ -16,7 +16,7 @@ namespace dem {
 // stop_outside_domain setting), 4 (a body's sand, wall and body forces apart), 5 (sand-body
 // springs keyed by the body's id; before: by its index, converted on reading), 6 (the law's
 // policy, after the contact table; before: the spec's).
-inline constexpr std::uint32_t kCheckpointVersion = 6;
+inline constexpr std::uint32_t kCheckpointVersion = 7;
 inline constexpr std::uint32_t kOldestCheckpointVersion = 1;
 
 struct Checkpoint {

@@ -19,7 +19,8 @@ void ContactTable::set(int a, int b, const PairParams& p) {
     throw Error("contact table: material pair (" + std::to_string(a) + ", " + std::to_string(b) +
                 ") outside the " + std::to_string(n_) + " materials");
   for (double v : {p.stiffness.kn0, p.stiffness.ks0, p.stiffness.estar, p.stiffness.inv_kappa,
-                   p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma})
+                   p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma,
+                   p.rolling_friction})
     if (!std::isfinite(v)) throw Error("contact table: a parameter is not a finite number");
   if (p.stiffness.kn0 < 0 || p.stiffness.ks0 < 0 || p.stiffness.estar < 0 ||
       p.stiffness.inv_kappa < 0)
@@ -31,8 +32,23 @@ void ContactTable::set(int a, int b, const PairParams& p) {
     throw Error("contact table: damping ratios must be in [0, 1)");
   if (p.normal_gamma < 0 || p.shear_gamma < 0)
     throw Error("contact table: damping rates must not be negative");
+  if (p.rolling_friction < 0)
+    throw Error("contact table: rolling friction must not be negative");
+  if (p.rolling_friction > 0 && law_ != kSpecLaw)
+    throw Error("contact table: rolling resistance is implemented under the spec's law only");
   table_[std::size_t(a) * std::size_t(n_) + std::size_t(b)] = p;
   table_[std::size_t(b) * std::size_t(n_) + std::size_t(a)] = p;
+}
+
+bool ContactTable::rolls() const {
+  return std::any_of(table_.begin(), table_.end(),
+                     [](const PairParams& p) { return p.rolling_friction != 0.0; });
+}
+
+void ContactTable::set_law(const LawPolicy& law) {
+  if (law != kSpecLaw && rolls())
+    throw Error("contact table: rolling resistance is implemented under the spec's law only");
+  law_ = law;
 }
 
 bool ContactTable::uniform() const {

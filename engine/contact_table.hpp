@@ -23,9 +23,10 @@ class ContactTable {
   }
   const PairParams* data() const { return table_.data(); }
   bool uniform() const;  // every pair has the same parameters: kernels may broadcast
+  bool rolls() const;    // some pair resists rolling (rolling_friction > 0)
   // How the law treats its edge cases, for every pair (kernels/contact_law.hpp): the spec's.
   const LawPolicy& law() const { return law_; }
-  void set_law(const LawPolicy& law) { law_ = law; }
+  void set_law(const LawPolicy& law);  // (refused with rolling resistance but for the spec's)
 
  private:
   int n_;

@@ -11,10 +11,12 @@ std::vector<BodyShear> BodyContacts::carry_history(const std::vector<std::uint32
                                                    const std::vector<LargeBody>& bodies) const {
   std::vector<BodyShear> out;
   for (std::size_t e = 0; e < size(); ++e)
-    if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0)
+    if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0 || roll_x[e] != 0.0 ||
+        roll_y[e] != 0.0 || roll_z[e] != 0.0)
       out.push_back({new_of_old.empty() ? sand[e] : new_of_old[sand[e]],
                      bodies[body[e]].id,
-                     {shear_x[e], shear_y[e], shear_z[e]}});
+                     {shear_x[e], shear_y[e], shear_z[e]},
+                     {roll_x[e], roll_y[e], roll_z[e]}});
   std::sort(out.begin(), out.end(), [](const BodyShear& a, const BodyShear& b) {
     return a.sand != b.sand ? a.sand < b.sand : a.body < b.body;
   });
@@ -49,7 +51,8 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   const std::size_t n = entries.size();
   sand.resize(n), body.resize(n), touching.assign(n, 0), normal_magnitude.assign(n, 0.0);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
+                  &roll_y, &roll_z})
     a->assign(n, 0.0);
   std::size_t h = 0;  // (sand, body id) order is (sand, body index) order: one merge
   for (std::size_t e = 0; e < n; ++e) {
@@ -58,9 +61,12 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
     while (h < history.size() &&
            (history[h].sand < sand[e] || (history[h].sand == sand[e] && history[h].body < id)))
       ++h;
-    if (h < history.size() && history[h].sand == sand[e] && history[h].body == id)
+    if (h < history.size() && history[h].sand == sand[e] && history[h].body == id) {
       shear_x[e] = history[h].shear.x, shear_y[e] = history[h].shear.y,
       shear_z[e] = history[h].shear.z;
+      roll_x[e] = history[h].rolling.x, roll_y[e] = history[h].rolling.y,
+      roll_z[e] = history[h].rolling.z;
+    }
   }
 }
 
@@ -87,7 +93,10 @@ DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<La
                       body_torque_z.data(),
                       touching.data(),
                       normal_magnitude.data(),
-                      dissipated.data()};
+                      dissipated.data(),
+                      roll_x.data(),
+                      roll_y.data(),
+                      roll_z.data()};
   return body_forces(s, e, kinematics_.data(), t, dt);
 }
 
@@ -110,13 +119,15 @@ void BodyContacts::remove_body(std::uint32_t index) {
     touching[kept] = touching[e], normal_magnitude[kept] = normal_magnitude[e];
     for (auto* a :
          {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-          &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
+          &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
+                  &roll_y, &roll_z})
       (*a)[kept] = (*a)[e];
     ++kept;
   }
   sand.resize(kept), body.resize(kept), touching.resize(kept), normal_magnitude.resize(kept);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated})
+                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
+                  &roll_y, &roll_z})
     a->resize(kept);
 }
 

@@ -47,6 +47,7 @@ struct BodyShear {  // a sand-body spring: the grain's index, the body's id (not
   std::uint32_t sand;
   BodyId body;
   Vec3d shear;
+  Vec3d rolling{};  // the rolling spring (N m; zero without rolling resistance)
 };
 
 // Sand-body candidate entries, sorted by (sand index, body index). The bodies are kept in id
@@ -77,6 +78,7 @@ class BodyContacts {
   std::vector<double> torque_x, torque_y, torque_z;  // on the sand grain
   std::vector<double> body_torque_x, body_torque_y, body_torque_z;
   std::vector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
+  std::vector<double> roll_x, roll_y, roll_z;  // rolling springs (zero without the term)
   std::vector<char> touching;
   std::vector<double> normal_magnitude;  // |Fn| of the contact, last evaluation
 

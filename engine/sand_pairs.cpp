@@ -36,7 +36,8 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
   constexpr std::size_t kBlock = 16384;
   const std::size_t np = size(), nb = block_count(np, kBlock);
   auto open = [&](std::size_t k) {
-    return shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0;
+    return shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0 &&
+           (!rolling_ || (roll_x[k] == 0.0 && roll_y[k] == 0.0 && roll_z[k] == 0.0));
   };
   std::vector<std::size_t> offset(nb + 1, 0);
   for_blocks(np, kBlock, [&](std::size_t b, std::size_t k0, std::size_t k1) {
@@ -52,12 +53,36 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
       if (open(k)) continue;
       const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
       const std::uint32_t c = new_of_old.empty() ? j[k] : new_of_old[j[k]];
-      if (a < c)
-        carried[at++] = {a, c, shear_x[k], shear_y[k], shear_z[k]};
-      else  // the pair turned round: the spring on the new first particle is the opposite one
-        carried[at++] = {c, a, -shear_x[k], -shear_y[k], -shear_z[k]};
+      // the pair turned round: the springs on the new first particle are the opposite ones
+      const double sign = a < c ? 1.0 : -1.0;
+      CarriedShear& h = carried[at++];
+      h = {std::min(a, c), std::max(a, c), sign * shear_x[k], sign * shear_y[k],
+           sign * shear_z[k]};
+      if (rolling_) h.rx = sign * roll_x[k], h.ry = sign * roll_y[k], h.rz = sign * roll_z[k];
     }
   });
+}
+
+AlignedVector<double>* SandPairs::column(std::size_t c) {
+  AlignedVector<double>* const columns[] = {&shear_x, &shear_y, &shear_z,
+                                            &roll_x,  &roll_y,  &roll_z};
+  return columns[c];
+}
+AlignedVector<double>* SandPairs::spare_column(std::size_t c) {
+  AlignedVector<double>* const columns[] = {&spare_x_,  &spare_y_,  &spare_z_,
+                                            &spare_rx_, &spare_ry_, &spare_rz_};
+  return columns[c];
+}
+
+void SandPairs::set_rolling(bool on) {
+  if (on == rolling_) return;
+  rolling_ = on;
+  for (auto* a : {&roll_x, &roll_y, &roll_z, &spare_rx_, &spare_ry_, &spare_rz_}) {
+    a->clear();
+    a->shrink_to_fit();
+  }
+  if (on)
+    for (auto* a : {&roll_x, &roll_y, &roll_z}) a->assign(size(), 0.0);
 }
 
 void SandPairs::resize(std::size_t n) {
@@ -65,10 +90,11 @@ void SandPairs::resize(std::size_t n) {
   // swap these arrays with the spare ones they write into
   const std::size_t room = n + n / 8;
   for (auto* a : {&i, &j, &route_, &spare_i_, &spare_j_}) prefault(*a, room);
-  for (auto* a : {&shear_x, &shear_y, &shear_z, &spare_x_, &spare_y_, &spare_z_})
-    prefault(*a, room);
+  for (std::size_t c = 0; c < history_columns(); ++c)
+    prefault(*column(c), room), prefault(*spare_column(c), room);
   for (auto* a : {&i, &j, &route_}) a->resize(n);
-  for (auto* a : {&shear_x, &shear_y, &shear_z}) a->resize(n);  // zeroed in select's row pass
+  for (std::size_t c = 0; c < history_columns(); ++c)
+    column(c)->resize(n);  // zeroed in select's row pass
 }
 
 // Unsorted particles: each particle visits its 27 cells and tests their members.
@@ -379,9 +405,9 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
   const std::size_t np = new_row[n];
   if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
   for (auto* a : {&spare_i_, &spare_j_, &route_}) prefault(*a, np + np / 8);
-  for (auto* a : {&spare_x_, &spare_y_, &spare_z_}) prefault(*a, np + np / 8);
+  for (std::size_t c = 0; c < history_columns(); ++c) prefault(*spare_column(c), np + np / 8);
   spare_i_.resize(np), spare_j_.resize(np), route_.resize(np);
-  spare_x_.resize(np), spare_y_.resize(np), spare_z_.resize(np);
+  for (std::size_t c = 0; c < history_columns(); ++c) spare_column(c)->resize(np);
   const bool same_blocks = block_ == block;  // the old crossing pairs are this block's too
   block_ = block;
   if (block_cross_.size() < nb) block_cross_.resize(nb);
@@ -402,6 +428,11 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
       std::copy(shear_x.begin() + o0, shear_x.begin() + o1, spare_x_.begin() + k0);
       std::copy(shear_y.begin() + o0, shear_y.begin() + o1, spare_y_.begin() + k0);
       std::copy(shear_z.begin() + o0, shear_z.begin() + o1, spare_z_.begin() + k0);
+      if (rolling_) {
+        std::copy(roll_x.begin() + o0, roll_x.begin() + o1, spare_rx_.begin() + k0);
+        std::copy(roll_y.begin() + o0, roll_y.begin() + o1, spare_ry_.begin() + k0);
+        std::copy(roll_z.begin() + o0, roll_z.begin() + o1, spare_rz_.begin() + k0);
+      }
       std::fill(route_.begin() + k0, route_.begin() + k0 + (o1 - o0), kLocal);
       if (same_blocks) {  // their crossing pairs, moved along with them
         while (seen < cross_before.size() && cross_before[seen] < o0) ++seen;
@@ -423,6 +454,11 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
         spare_x_[k] = kept ? shear_x[old] : 0.0;
         spare_y_[k] = kept ? shear_y[old] : 0.0;
         spare_z_[k] = kept ? shear_z[old] : 0.0;
+        if (rolling_) {
+          spare_rx_[k] = kept ? roll_x[old] : 0.0;
+          spare_ry_[k] = kept ? roll_y[old] : 0.0;
+          spare_rz_[k] = kept ? roll_z[old] : 0.0;
+        }
         route_[k] = kLocal;
         if (q >= p1) cross.push_back(std::uint32_t(k));
       }
@@ -431,7 +467,7 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
         p0, p1, [&](std::size_t p) { return row_kept_[p] != 0; }, take_over, make);
   });
   i.swap(spare_i_), j.swap(spare_j_);
-  shear_x.swap(spare_x_), shear_y.swap(spare_y_), shear_z.swap(spare_z_);
+  for (std::size_t c = 0; c < history_columns(); ++c) column(c)->swap(*spare_column(c));
   row_.swap(new_row);
   assign_slots(n, nb);
 }
@@ -463,6 +499,7 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
       for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) {
         i[k] = std::uint32_t(p);
         shear_x[k] = shear_y[k] = shear_z[k] = 0.0;  // the carried springs are restored below
+        if (rolling_) roll_x[k] = roll_y[k] = roll_z[k] = 0.0;
         route_[k] = kLocal;
         if (j[k] >= p1) cross.push_back(std::uint32_t(k));
       }
@@ -479,6 +516,7 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
       if (it == last || *it != c.b) continue;  // moved apart beyond the skin: contact is open
       const std::size_t k = std::size_t(it - j.begin());
       shear_x[k] = c.sx, shear_y[k] = c.sy, shear_z[k] = c.sz;
+      if (rolling_) roll_x[k] = c.rx, roll_y[k] = c.ry, roll_z[k] = c.rz;
     }
   });
 }
@@ -526,8 +564,10 @@ std::size_t SandPairs::contacts(const ParticleStore& s) const {
 }
 
 PairArrays SandPairs::arrays() {
-  return {size(),         i.data(),    j.data(),   shear_x.data(), shear_y.data(),
-          shear_z.data(), sums.data(), out.data(), route_.data()};
+  PairArrays a{size(),         i.data(),    j.data(),   shear_x.data(), shear_y.data(),
+               shear_z.data(), sums.data(), out.data(), route_.data()};
+  if (rolling_) a.roll_x = roll_x.data(), a.roll_y = roll_y.data(), a.roll_z = roll_z.data();
+  return a;
 }
 
 }  // namespace dem

@@ -28,8 +28,9 @@
 namespace dem {
 
 struct CarriedShear {  // a contact's history across a rebuild, in the NEW indices
-  std::uint32_t a, b;  // a < b
-  double sx, sy, sz;   // shear spring on a
+  std::uint32_t a, b;               // a < b
+  double sx, sy, sz;                // shear spring on a
+  double rx = 0, ry = 0, rz = 0;    // rolling spring on a (with rolling resistance)
 };
 
 // What the inner list is selected by: the outer pairs with |a - b| < ra + rb + inner_skin between
@@ -50,6 +51,10 @@ struct InnerSelection {
 class SandPairs {
  public:
   std::size_t size() const { return i.size(); }
+  // Whether the pairs carry rolling springs (roll_*): on where a pair resists rolling. Turned
+  // on, every pair's is zero; off, they are dropped.
+  void set_rolling(bool on);
+  bool rolling() const { return rolling_; }
 
   // History of every closed-or-open pair with a non-zero spring, mapped to new indices
   // through new_of_old (the inverse of the re-ordering; empty: the order is unchanged).
@@ -105,6 +110,7 @@ class SandPairs {
 
   AlignedVector<std::uint32_t> i, j;
   AlignedVector<double> shear_x, shear_y, shear_z;
+  AlignedVector<double> roll_x, roll_y, roll_z;  // rolling springs on i, N m (empty: off)
   AlignedVector<double> sums;  // one record of kOutStride doubles per particle (views.hpp)
   AlignedVector<double> out;   // the slots: one record per pair whose j is in another block
 
@@ -143,7 +149,12 @@ class SandPairs {
   std::vector<std::uint32_t> added_row_, added_j_, fresh_row_, inner_row_;
   std::vector<ScratchVector<std::uint32_t>> block_outer_;  // a block's new outer rows
   AlignedVector<std::uint32_t> fresh_j_, spare_i_, spare_j_;
-  AlignedVector<double> spare_x_, spare_y_, spare_z_;
+  AlignedVector<double> spare_x_, spare_y_, spare_z_, spare_rx_, spare_ry_, spare_rz_;
+  bool rolling_ = false;
+  // The history columns and their spares: the shear springs', and the rolling springs' if on.
+  std::size_t history_columns() const { return rolling_ ? 6 : 3; }
+  AlignedVector<double>* column(std::size_t c);
+  AlignedVector<double>* spare_column(std::size_t c);
 };
 
 }  // namespace dem

@@ -51,6 +51,7 @@ void Simulation::advance_one_step() {
 
 void Simulation::set_contact(int a, int b, const PairParams& p) {
   table_.set(a, b, p);
+  pairs_.set_rolling(table_.rolls());
   step_checked_ = false;
   invalidate_forces();
 }
@@ -67,6 +68,7 @@ void Simulation::set_energy_ledger(bool on) {
 
 void Simulation::set_contact_table(const ContactTable& t) {
   table_ = t;
+  pairs_.set_rolling(table_.rolls());
   step_checked_ = false;
   invalidate_forces();
 }

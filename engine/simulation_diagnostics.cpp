@@ -28,9 +28,17 @@ Energies Simulation::energies() const {
     e.kinetic_bodies += 0.5 * b.mass * norm2(b.velocity) + 0.5 * b.inertia * norm2(b.spin);
     if (!b.kinematic) e.gravitational -= b.mass * dot(g, b.position);
   }
-  auto spring_energy = [](double kn, double ks, double overlap, const Vec3d& shear) {
+  // kn g^2 / 2 + |Fs|^2 / 2 ks + |Mr|^2 / 2 kr (the rolling spring, kr = ks rbar^2)
+  auto spring_energy = [](double kn, double ks, double overlap, const Vec3d& shear,
+                          double rolling_rbar = 0.0, const Vec3d& rolling = {}) {
     if (overlap <= 0.0) return 0.0;
-    return 0.5 * kn * overlap * overlap + (ks > 0.0 ? 0.5 * norm2(shear) / ks : 0.0);
+    const double kr = ks * rolling_rbar * rolling_rbar;
+    return 0.5 * kn * overlap * overlap + (ks > 0.0 ? 0.5 * norm2(shear) / ks : 0.0) +
+           (kr > 0.0 ? 0.5 * norm2(rolling) / kr : 0.0);
+  };
+  const bool rolls = pairs_.rolling();
+  const auto pair_rolling = [&](std::size_t k) {
+    return rolls ? Vec3d{pairs_.roll_x[k], pairs_.roll_y[k], pairs_.roll_z[k]} : Vec3d{};
   };
   for (std::size_t k = 0; k < pairs_.size(); ++k) {
     const std::size_t i = pairs_.i[k], j = pairs_.j[k];
@@ -39,8 +47,9 @@ Energies Simulation::energies() const {
     double kn, ks;
     pair_stiffness(table_(s.material[i], s.material[j]).stiffness, std::min(ri, rj), ri + rj, kn,
                    ks);
-    e.elastic +=
-        spring_energy(kn, ks, g_, {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]});
+    e.elastic += spring_energy(kn, ks, g_,
+                               {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]},
+                               ri * rj / (ri + rj), pair_rolling(k));
   }
   for (std::size_t w = 0; w < wall_contacts_.size(); ++w) {
     const std::size_t i = wall_contacts_.particle[w];
@@ -52,18 +61,22 @@ Energies Simulation::energies() const {
     pair_stiffness(table_(s.material[i], pl.material).stiffness, r, r, kn, ks);
     e.elastic += spring_energy(
         kn, ks, g_,
-        {wall_contacts_.shear_x[w], wall_contacts_.shear_y[w], wall_contacts_.shear_z[w]});
+        {wall_contacts_.shear_x[w], wall_contacts_.shear_y[w], wall_contacts_.shear_z[w]}, r,
+        {wall_contacts_.roll_x[w], wall_contacts_.roll_y[w], wall_contacts_.roll_z[w]});
   }
   for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
     const std::size_t i = body_contacts_.sand[q];
     const LargeBody& b = bodies_[body_contacts_.body[q]];
     const double r = s.radius[i], g_ = r + b.radius - std::sqrt(norm2(b.position - s.position(i)));
     double kn, ks;
-    pair_stiffness(table_(s.material[i], b.material).stiffness, std::min(r, b.radius), r + b.radius,
-                   kn, ks);
+    const bool facet = b.facet_stiffness;  // the grain as against a wall: rbar = L = r
+    pair_stiffness(table_(s.material[i], b.material).stiffness, facet ? r : std::min(r, b.radius),
+                   facet ? r : r + b.radius, kn, ks);
     e.elastic += spring_energy(
         kn, ks, g_,
-        {body_contacts_.shear_x[q], body_contacts_.shear_y[q], body_contacts_.shear_z[q]});
+        {body_contacts_.shear_x[q], body_contacts_.shear_y[q], body_contacts_.shear_z[q]},
+        facet ? r : r * b.radius / (r + b.radius),
+        {body_contacts_.roll_x[q], body_contacts_.roll_y[q], body_contacts_.roll_z[q]});
   }
   return e;
 }

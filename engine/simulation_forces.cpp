@@ -29,7 +29,8 @@ SphereArrays Simulation::sphere_arrays() const {
 }
 
 ParamTable Simulation::param_table() const {
-  return {table_.materials(), table_.data(), table_.uniform(), table_.law(), energy_ledger_};
+  return {table_.materials(), table_.data(), table_.uniform(), table_.law(), energy_ledger_,
+          table_.rolls()};
 }
 
 void Simulation::sand_sand(double dt) {
@@ -57,7 +58,11 @@ void Simulation::body_contacts(double dt) {
   body_contacts_.add_reactions(bodies_);
   body_wall_reaction_.assign(planes_.size(), Vec3d{});
   bodies_dissipated_ = 0.0;  // the body-wall and body-body contacts' (energy ledger)
-  with_law(t, [&]<LawTerms terms, LawPolicy law>() {
+  with_law(t, [&]<LawTerms all_terms, LawPolicy law>() {
+    // (no rolling resistance between a body and a wall or another body: a few contacts of the
+    // rock, kept without a rolling history)
+    constexpr LawTerms terms{all_terms.deformability, all_terms.critical_damping,
+                             all_terms.energy_ledger, false};
     // body-wall (a kinematic body and a wall both have their motion prescribed: no contact)
     for (auto& b : bodies_) {
       if (b.kinematic) {

@@ -20,8 +20,8 @@ void map_histories(const Simulation::Histories& h, const std::vector<std::uint32
   pairs.clear();
   for (const CarriedShear& c : h.pairs) {
     const std::uint32_t a = new_of_old[c.a], b = new_of_old[c.b];
-    pairs.push_back(a < b ? CarriedShear{a, b, c.sx, c.sy, c.sz}
-                          : CarriedShear{b, a, -c.sx, -c.sy, -c.sz});
+    pairs.push_back(a < b ? CarriedShear{a, b, c.sx, c.sy, c.sz, c.rx, c.ry, c.rz}
+                          : CarriedShear{b, a, -c.sx, -c.sy, -c.sz, -c.rx, -c.ry, -c.rz});
   }
   walls = h.walls;
   for (WallShear& w : walls) w.particle = new_of_old[w.particle];

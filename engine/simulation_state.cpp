@@ -88,6 +88,7 @@ Simulation::Simulation(const SimulationState& st, int threads)
       }()) {
   validate_restored_state(st);
   table_ = st.table;
+  pairs_.set_rolling(table_.rolls());
   store_ = st.store;
   next_id_ = st.next_particle_id;
   next_body_id_ = st.next_body_id;

@@ -21,10 +21,12 @@ std::vector<WallShear> WallContacts::carry_history(
     const std::vector<std::uint32_t>& new_of_old) const {
   std::vector<WallShear> out;
   for (std::size_t e = 0; e < size(); ++e)
-    if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0)
+    if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0 || roll_x[e] != 0.0 ||
+        roll_y[e] != 0.0 || roll_z[e] != 0.0)
       out.push_back({new_of_old.empty() ? particle[e] : new_of_old[particle[e]],
                      wall[e],
-                     {shear_x[e], shear_y[e], shear_z[e]}});
+                     {shear_x[e], shear_y[e], shear_z[e]},
+                     {roll_x[e], roll_y[e], roll_z[e]}});
   std::sort(out.begin(), out.end(), [](const WallShear& a, const WallShear& b) {
     return a.particle != b.particle ? a.particle < b.particle : a.wall < b.wall;
   });
@@ -88,7 +90,7 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
   for (auto& l : local) total += l.size();
   particle.resize(total), wall.resize(total);
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &dissipated})
+                  &torque_z, &dissipated, &roll_x, &roll_y, &roll_z})
     a->assign(total, 0.0);
   std::size_t e = 0;
   for (auto& l : local)
@@ -103,6 +105,8 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
     if (h < history.size() && history[h].particle == particle[e] && history[h].wall == wall[e]) {
       shear_x[e] = history[h].shear.x, shear_y[e] = history[h].shear.y,
       shear_z[e] = history[h].shear.z;
+      roll_x[e] = history[h].rolling.x, roll_y[e] = history[h].rolling.y,
+      roll_z[e] = history[h].rolling.z;
     }
   }
 }
@@ -110,7 +114,8 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
 WallEntries WallContacts::entries() {
   return {size(),          particle.data(), wall.data(),      shear_x.data(), shear_y.data(),
           shear_z.data(),  force_x.data(),  force_y.data(),   force_z.data(), torque_x.data(),
-          torque_y.data(), torque_z.data(), dissipated.data()};
+          torque_y.data(), torque_z.data(), dissipated.data(), roll_x.data(),  roll_y.data(),
+          roll_z.data()};
 }
 
 DeepestOverlap WallContacts::compute(const SphereArrays& s, const std::vector<Plane>& planes,

@@ -22,6 +22,7 @@ struct WallShear {  // history of a sand-wall contact in NEW particle indices
   std::uint32_t particle;
   std::uint16_t wall;
   Vec3d shear;
+  Vec3d rolling{};  // the rolling spring (N m; zero without rolling resistance)
 };
 
 class WallContacts {
@@ -55,7 +56,8 @@ class WallContacts {
   AlignedVector<double> shear_x, shear_y, shear_z, force_x, force_y, force_z, torque_x, torque_y,
       torque_z;
   AlignedVector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
-  WallEntries entries();             // the arrays as the kernels see them
+  AlignedVector<double> roll_x, roll_y, roll_z;  // rolling springs (zero without the term)
+  WallEntries entries();                         // the arrays as the kernels see them
 
  private:
   using Entry = std::pair<std::uint32_t, std::uint16_t>;  // particle, wall

@@ -31,6 +31,7 @@ struct BodyEntries {
   char* touching;
   double* normal_magnitude;
   double* dissipated;
+  double *roll_x, *roll_y, *roll_z;  // rolling springs on the grain (N m; ParamTable::rolling)
 };
 
 // Every entry; returns the deepest contact (for the guard; partner: the body's id).

@@ -236,6 +236,45 @@ template <LawPolicy law = kSpecLaw, bool ledger = false, class T>
     return out;
   }
 }
+// PFC's rolling resistance (rrlinear), one contact, one step: a rolling spring on the relative
+// bend rotation, kept in the tangent plane as the shear spring is,
+//   Mr <- rot(Mr) + kr w_b dt,  w_b = w_rel - (w_rel . n) n,  kr = ks rbar^2,
+// capped at |Mr| <= mu_r rbar kn g (the elastic normal force, as the spec's Coulomb cap);
+// w_rel = w_partner - w_self. Returns the moment on self (the partner takes -Mr); zeroed with
+// the contact open (keep = 0). With `ledger`, `dissipated` gets what the cap took of the work,
+// and an opening contact's stored |Mr|^2 / 2 kr.
+template <class T>
+struct RollingContact {
+  T stiffness;  // kr = ks rbar^2, N m/rad
+  T limit;      // mu_r rbar kn g, N m
+  T keep;       // 1 in contact, 0 open
+};
+template <bool ledger = false, class T>
+[[gnu::always_inline]] inline Vec3<T> rolling_resistance(const Vec3<T>& normal,
+                                                         const Vec3<T>& relative_spin,
+                                                         const RollingContact<T>& c,
+                                                         Vec3<T>& rolling_spring, const T& dt,
+                                                         T* dissipated = nullptr) {
+  const Vec3<T> stored = rotate_into_tangent_plane(rolling_spring, normal);
+  const Vec3<T> bend = relative_spin - dot(relative_spin, normal) * normal;  // w_b
+  const Vec3<T> spring = stored + (c.stiffness * dt) * bend;
+  const T spring2 = norm2(spring);
+  const T factor = simd::select(spring2 > c.limit * c.limit,
+                                c.limit / simd::sqrt(simd::max(spring2, T(1e-300))), T(1.0)) *
+                   c.keep;
+  rolling_spring = factor * spring;
+  if constexpr (ledger) {
+    const T inv_2kr =
+        simd::select(c.stiffness > T(0.0), T(0.5) / simd::max(c.stiffness, T(1e-300)), T(0.0));
+    const T stored2 = norm2(stored);
+    *dissipated = simd::select(c.keep > T(0.0),
+                               T(0.5) * dot(stored + rolling_spring, bend) * dt -
+                                   (norm2(rolling_spring) - stored2) * inv_2kr,
+                               stored2 * inv_2kr);
+  }
+  return rolling_spring;
+}
+
 // The same where the caller has only the contact point (a wall, a test).
 template <LawPolicy law = kSpecLaw, bool ledger = false, class T>
 [[gnu::always_inline]] inline ContactForce<T> linear_contact(const ContactPoint<T>& c,

@@ -137,11 +137,13 @@ inline void deliver_j(const PairArrays& p, std::uint32_t route, std::uint32_t j,
 #endif
 }
 
-// The torques of a pair on i and j: each sphere's arm r - g/2 times M = n x Fs.
-template <class T>
-inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj, Vec3<T>& ti,
-                         Vec3<T>& tj) {
+// The torques of a pair on i and j: each sphere's arm r - g/2 times M = n x Fs, and the
+// rolling resistance moment, +Mr on i and -Mr on j (zero without it).
+template <bool rolling, class T>
+[[gnu::always_inline]] inline void pair_torques(const PairOutput<T>& r, const T& ri, const T& rj,
+                                                Vec3<T>& ti, Vec3<T>& tj) {
   ti = (ri - r.half_overlap) * r.moment, tj = (rj - r.half_overlap) * r.moment;
+  if constexpr (rolling) ti = ti + r.rolling, tj = tj - r.rolling;
 }
 
 }  // namespace
@@ -153,11 +155,14 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
       const std::uint32_t i = p.i[k], j = p.j[k];
       const SphereState<double> a = load_sphere<double>(s, i), b = load_sphere<double>(s, j);
       const ParamsOf<double> q = params_of(t.pairs[s.material[i] * t.materials + s.material[j]]);
-      Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]};
-      const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(a, b, q, shear, dt);
+      Vec3d shear{p.shear_x[k], p.shear_y[k], p.shear_z[k]}, roll{};
+      if constexpr (terms.rolling) roll = {p.roll_x[k], p.roll_y[k], p.roll_z[k]};
+      const PairOutput<double> out =
+          sphere_sphere_contact<double, terms, law>(a, b, q, shear, dt, BallBallRule::ball, &roll);
       p.shear_x[k] = shear.x, p.shear_y[k] = shear.y, p.shear_z[k] = shear.z;
+      if constexpr (terms.rolling) p.roll_x[k] = roll.x, p.roll_y[k] = roll.y, p.roll_z[k] = roll.z;
       Vec3d ti, tj;
-      pair_torques(out, a.radius, b.radius, ti, tj);
+      pair_torques<terms.rolling>(out, a.radius, b.radius, ti, tj);
       const Vec3d f = out.force;
       const double h = out.half_overlap;
       const double d = 0.5 * out.dissipated;  // (0 without the ledger)
@@ -173,34 +178,43 @@ namespace {
 
 constexpr std::size_t kPrefetchBatches = 5;
 
-// Runs body(i, j, shear_x, shear_y, shear_z, route, lanes) on each full batch of W pairs in
+// A batch's histories: the shear springs and, with rolling resistance, the rolling springs.
+struct BatchHistory {
+  double *sx, *sy, *sz, *rx, *ry, *rz;
+};
+
+// Runs body(i, j, history, route, lanes) on each full batch of W pairs in
 // [begin, end), then on the ragged tail as one padded batch (lanes past the end repeat the
 // tail's first pair; only the first `lanes` lanes are delivered and written back). Every pair
 // goes through the same vector code wherever it sits in the list, so a result never depends on
 // the list's length or blocking.
 // prefetch(k) is told, before the batch at k, of a batch kPrefetchBatches later (within range).
-template <class Body, class Prefetch>
+template <bool rolling, class Body, class Prefetch>
 void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&& body,
                   Prefetch&& prefetch) {
   constexpr std::size_t W = Batch::size;
   const std::size_t vec_end = begin + (end - begin) / W * W;
   for (std::size_t k = begin; k < vec_end; k += W) {
     if (k + (kPrefetchBatches + 1) * W <= vec_end) prefetch(k + kPrefetchBatches * W);
-    body(p.i + k, p.j + k, p.shear_x + k, p.shear_y + k, p.shear_z + k, p.route + k, W);
+    BatchHistory h{p.shear_x + k, p.shear_y + k, p.shear_z + k, nullptr, nullptr, nullptr};
+    if constexpr (rolling) h.rx = p.roll_x + k, h.ry = p.roll_y + k, h.rz = p.roll_z + k;
+    body(p.i + k, p.j + k, h, p.route + k, W);
   }
   if (vec_end == end) return;
   const std::size_t n = end - vec_end;
   alignas(64) std::uint32_t ii[W], jj[W], route[W];
-  alignas(64) double sx[W], sy[W], sz[W];
+  alignas(64) double sx[W], sy[W], sz[W], rx[W], ry[W], rz[W];
   for (std::size_t l = 0; l < W; ++l) {
     const std::size_t k = vec_end + (l < n ? l : 0);
     ii[l] = p.i[k], jj[l] = p.j[k], route[l] = p.route[k];
     sx[l] = p.shear_x[k], sy[l] = p.shear_y[k], sz[l] = p.shear_z[k];
+    if constexpr (rolling) rx[l] = p.roll_x[k], ry[l] = p.roll_y[k], rz[l] = p.roll_z[k];
   }
-  body(ii, jj, sx, sy, sz, route, n);
+  body(ii, jj, BatchHistory{sx, sy, sz, rx, ry, rz}, route, n);
   for (std::size_t l = 0; l < n; ++l) {
     const std::size_t k = vec_end + l;
     p.shear_x[k] = sx[l], p.shear_y[k] = sy[l], p.shear_z[k] = sz[l];
+    if constexpr (rolling) p.roll_x[k] = rx[l], p.roll_y[k] = ry[l], p.roll_z[k] = rz[l];
   }
 }
 
@@ -213,20 +227,28 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
   const Batch bdt(dt);
   auto run = [&]<LawTerms terms, LawPolicy law>(auto&& params) {
-    over_batches(
+    over_batches<terms.rolling>(
         p, begin, end,
         // (always inlined: with one instantiation per law, GCC's growth limits had it called)
-        [&](const std::uint32_t* ii, const std::uint32_t* jj, double* sx, double* sy, double* sz,
+        [&](const std::uint32_t* ii, const std::uint32_t* jj, const BatchHistory& h,
             const std::uint32_t* route, std::size_t lanes) __attribute__((always_inline)) {
           const SphereState<Batch> a = load(ii), b = load(jj);
           const ParamsOf<Batch>& q = params(ii, jj);
-          Vec3<Batch> shear{Batch::load_unaligned(sx), Batch::load_unaligned(sy),
-                            Batch::load_unaligned(sz)};
-          const PairOutput<Batch> out =
-              sphere_sphere_contact<Batch, terms, law>(a, b, q, shear, bdt);
-          shear.x.store_unaligned(sx), shear.y.store_unaligned(sy), shear.z.store_unaligned(sz);
+          Vec3<Batch> shear{Batch::load_unaligned(h.sx), Batch::load_unaligned(h.sy),
+                            Batch::load_unaligned(h.sz)};
+          Vec3<Batch> roll;
+          if constexpr (terms.rolling)
+            roll = {Batch::load_unaligned(h.rx), Batch::load_unaligned(h.ry),
+                    Batch::load_unaligned(h.rz)};
+          const PairOutput<Batch> out = sphere_sphere_contact<Batch, terms, law>(
+              a, b, q, shear, bdt, BallBallRule::ball, &roll);
+          shear.x.store_unaligned(h.sx), shear.y.store_unaligned(h.sy);
+          shear.z.store_unaligned(h.sz);
+          if constexpr (terms.rolling)
+            roll.x.store_unaligned(h.rx), roll.y.store_unaligned(h.ry),
+                roll.z.store_unaligned(h.rz);
           Vec3<Batch> ti, tj;
-          pair_torques(out, a.radius, b.radius, ti, tj);
+          pair_torques<terms.rolling>(out, a.radius, b.radius, ti, tj);
           deliver(p, ii, jj, route, lanes, out.force, out.half_overlap, ti, tj,
                   terms.energy_ledger ? Batch(0.5) * out.dissipated : Batch(0.0));
         },
@@ -243,7 +265,7 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     if constexpr (!terms.deformability)  // (only ever for a uniform table)
       run.template operator()<terms, law>(broadcast);
-    else if constexpr (law != kSpecLaw)
+    else if constexpr (law != kSpecLaw || terms.rolling)
       run.template operator()<terms, law>(gathered);
     else if (t.uniform)
       run.template operator()<terms, law>(broadcast);

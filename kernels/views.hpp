@@ -31,6 +31,9 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   double* sums;
   double* out;
   const std::uint32_t* route;
+  // The rolling springs on i (N m), where the table resists rolling (ParamTable::rolling); else
+  // null.
+  double *roll_x = nullptr, *roll_y = nullptr, *roll_z = nullptr;
 };
 inline constexpr std::uint32_t kLocal = 0xFFFFFFFFu;
 
@@ -47,6 +50,8 @@ struct ParamTable {
   bool uniform;                // every entry equal: broadcast instead of gather
   LawPolicy law{};             // how the law treats its edge cases (contact_law.hpp), every pair
   bool energy_ledger = false;  // also each contact's dissipated energy (record slot 7, J)
+  bool rolling = false;        // some pair resists rolling (table_rolls): the kernels carry the
+                               // rolling springs (PairArrays::roll_*, the entries' roll_*)
 };
 
 // scalar: reference loop; simd: xsimd batches gathering from the SoA arrays; packed: xsimd

@@ -118,15 +118,18 @@ DeepestOverlap wall_forces(const SphereArrays& s, const WallEntries& en, const P
         for (std::size_t l = 0; l < W; ++l) lane[l] = from[e0 + (l < n ? l : 0)];
         return Batch::load_aligned(lane);
       };
-      Vec3<Batch> shear{get(en.shear_x), get(en.shear_y), get(en.shear_z)};
+      Vec3<Batch> shear{get(en.shear_x), get(en.shear_y), get(en.shear_z)}, roll;
+      if constexpr (terms.rolling) roll = {get(en.roll_x), get(en.roll_y), get(en.roll_z)};
       const SphereState<Batch> a = load_spheres(s, p);
       ParamsOf<Batch> looked_up;  // (filled only for a table that is not uniform)
       if (!t.uniform) looked_up = wall_params(t, s, planes, p, en.wall, e0, n);
       const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
       const PairOutput<Batch> out =
           sphere_plane_contact<Batch, terms, law>(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]},
-                                                  q, shear, Batch(dt), {pl[6], pl[7], pl[8]});
-      const Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
+                                                  q, shear, Batch(dt), {pl[6], pl[7], pl[8]},
+                                                  &roll);
+      Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
+      if constexpr (terms.rolling) torque = torque + out.rolling;
       const auto put = [&](const Batch& x, double* to) {                      // the first n lanes
         if (n == W) return x.store_unaligned(to + e0);
         alignas(64) double lane[W];
@@ -134,6 +137,8 @@ DeepestOverlap wall_forces(const SphereArrays& s, const WallEntries& en, const P
         std::copy(lane, lane + n, to + e0);
       };
       put(shear.x, en.shear_x), put(shear.y, en.shear_y), put(shear.z, en.shear_z);
+      if constexpr (terms.rolling)
+        put(roll.x, en.roll_x), put(roll.y, en.roll_y), put(roll.z, en.roll_z);
       put(out.force.x, en.force_x), put(out.force.y, en.force_y), put(out.force.z, en.force_z);
       put(torque.x, en.torque_x), put(torque.y, en.torque_y), put(torque.z, en.torque_z);
       if constexpr (terms.energy_ledger) put(out.dissipated, en.dissipated);
@@ -159,17 +164,23 @@ DeepestOverlap wall_forces_scalar(const SphereArrays& s, const WallEntries& en,
       const Plane& w = planes[en.wall[e]];
       const SphereState<double> a = sphere_at(s, p);
       const ParamsOf<double> q = params_of(t.pairs[s.material[p] * t.materials + w.material]);
-      Vec3d shear{en.shear_x[e], en.shear_y[e], en.shear_z[e]};
+      Vec3d shear{en.shear_x[e], en.shear_y[e], en.shear_z[e]}, roll{};
+      if constexpr (terms.rolling) roll = {en.roll_x[e], en.roll_y[e], en.roll_z[e]};
       double gap;
       const Plane seen = w.seen_from(a.position, gap);  // a disc: its face or its rim
       const PairOutput<double> out = sphere_plane_contact<double, terms, law>(
-          a, seen.point, seen.normal, q, shear, dt, w.velocity);
+          a, seen.point, seen.normal, q, shear, dt, w.velocity, &roll);
+      if constexpr (terms.rolling)
+        en.roll_x[e] = roll.x, en.roll_y[e] = roll.y, en.roll_z[e] = roll.z;
       if constexpr (terms.energy_ledger) en.dissipated[e] = out.dissipated;
       en.shear_x[e] = shear.x, en.shear_y[e] = shear.y, en.shear_z[e] = shear.z;
       en.force_x[e] = out.force.x, en.force_y[e] = out.force.y, en.force_z[e] = out.force.z;
       const double arm = s.radius[p] - out.half_overlap;
       en.torque_x[e] = arm * out.moment.x, en.torque_y[e] = arm * out.moment.y,
       en.torque_z[e] = arm * out.moment.z;
+      if constexpr (terms.rolling)
+        en.torque_x[e] += out.rolling.x, en.torque_y[e] += out.rolling.y,
+            en.torque_z[e] += out.rolling.z;
       deepest.take((2.0 * out.half_overlap) / s.radius[p], p, en.wall[e]);
     }
   });

@@ -21,6 +21,7 @@ struct WallEntries {
   double *shear_x, *shear_y, *shear_z;
   double *force_x, *force_y, *force_z, *torque_x, *torque_y, *torque_z;
   double* dissipated;
+  double *roll_x, *roll_y, *roll_z;  // rolling springs on the grain (N m; ParamTable::rolling)
 };
 
 struct PlaneList {  // the walls, indexed by WallEntries::wall

@@ -194,9 +194,11 @@ TEST(Checkpoint, RefusesTruncatedCorruptAndForeignFiles) {
   flipped[good.size() / 3] ^= 0x10;
   expect_refused(flipped, "checksum");
   std::string version = good;
-  version[8] = 7;
-  expect_refused(version, "format version 7, this build reads versions 1 to " +
-                              std::to_string(kCheckpointVersion) + "");
+  const auto future = std::uint8_t(kCheckpointVersion + 1);
+  version[8] = char(future);
+  expect_refused(version, "format version " + std::to_string(future) +
+                              ", this build reads versions 1 to " +
+                              std::to_string(kCheckpointVersion));
   std::string magic = good;
   magic[0] = 'X';
   expect_refused(magic, "not a dem checkpoint");

@@ -59,13 +59,15 @@ struct Balance {
   std::vector<double> end_state;  // every particle's, by id
 };
 Balance energy_balance(double friction, double beta, double alpha, double dt, bool ledger = true,
-                       LawPolicy law = kSpecLaw) {
+                       LawPolicy law = kSpecLaw, double rolling_friction = 0.0) {
   SimulationConfig c;
   c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
   c.time_step = dt;
   c.skin = 0.004;
   Simulation sim(c);
-  sim.set_contact(0, 0, PairParams::given(2e4, 2e3, friction, beta, beta));
+  sim.set_contact(0, 0,
+                  PairParams::given(2e4, 2e3, friction, beta, beta)
+                      .with_rolling_friction(rolling_friction));
   sim.add_box_walls(c.domain, false);
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> uv(-1.0, 1.0);
@@ -100,11 +102,14 @@ TEST(Energy, BalanceWithFrictionDashpotsAndLocalDamping) {
     const char* name;
     double friction, beta, alpha;
     LawPolicy law = kSpecLaw;
+    double rolling_friction = 0.0;
   };
   for (const Case m : {Case{"friction", 0.5, 0.0, 0.0}, Case{"dashpots", 0.0, 0.3, 0.0},
                        Case{"local damping", 0.0, 0.0, 0.3}, Case{"all three", 0.5, 0.3, 0.3},
-                       Case{"LAMMPS's law", 0.5, 0.3, 0.3, kLammpsLaw}}) {
-    const Balance b = energy_balance(m.friction, m.beta, m.alpha, 2.5e-5, true, m.law);
+                       Case{"LAMMPS's law", 0.5, 0.3, 0.3, kLammpsLaw},
+                       Case{"rolling resist.", 0.5, 0.0, 0.0, kSpecLaw, 0.3}}) {
+    const Balance b =
+        energy_balance(m.friction, m.beta, m.alpha, 2.5e-5, true, m.law, m.rolling_friction);
     std::printf(
         "%-14s dissipated %.1f %% of the available energy (local damping %.1f %%), "
         "balance within %.3f %% of it\n",

@@ -40,6 +40,10 @@ struct RandomPairs {  // random spheres and a pair list with sheared history
       a->resize(np);
       for (auto& v : *a) v = 20 * u(rng);  // some over the Coulomb limit, some below
     }
+    for (auto* a : {&rx, &ry, &rz}) {  // rolling springs, N m: some over mu_r rbar kn g
+      a->resize(np);
+      for (auto& v : *a) v = 0.05 * u(rng);
+    }
     // every third pair's record for j goes to a slot (as if j were in another block), in
     // reverse pair order so that a slot mix-up shows; the others are added into j's sum
     std::uint32_t slots = 0;
@@ -61,14 +65,16 @@ struct RandomPairs {  // random spheres and a pair list with sheared history
     a.packed = packed.data();
     return a;
   }
-  PairArrays pairs() {
-    return {pi.size(), pi.data(),   pj.data(),  sx.data(),   sy.data(),
-            sz.data(), sums.data(), out.data(), route.data()};
+  PairArrays pairs(bool rolling = false) {
+    PairArrays p{pi.size(), pi.data(),   pj.data(),  sx.data(),   sy.data(),
+                 sz.data(), sums.data(), out.data(), route.data()};
+    if (rolling) p.roll_x = rx.data(), p.roll_y = ry.data(), p.roll_z = rz.data();
+    return p;
   }
   AlignedVector<double> x, y, z, vx, vy, vz, wx, wy, wz, r, im, packed;
   AlignedVector<std::uint16_t> mat;
   AlignedVector<std::uint32_t> pi, pj, route;
-  AlignedVector<double> sx, sy, sz, sums, out;
+  AlignedVector<double> sx, sy, sz, rx, ry, rz, sums, out;
 };
 
 void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b, double scale,
@@ -82,14 +88,17 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
   // Three tables: uniform with every law term (critical dashpots); uniform with the peers'
   // model (given stiffness, mass-proportional dashpots only: the kernels' specialised fast path,
   // with_law); two materials (each lane its own parameters).
-  // Each under the spec's law and LAMMPS's (LawPolicy: other compiled kernels).
-  // Each under the spec's law, LAMMPS's, and with the energy ledger (record slot 7).
+  // Each under the spec's law, LAMMPS's, and with the energy ledger (record slot 7); tables 0
+  // and 2 also with PFC's rolling resistance (the spec's law; the rolling springs compared too).
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
     for (const bool ledger : {false, true})
+      for (const bool rolling : {false, true})
       for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
         for (int table : {0, 1, 2}) {
+          if (rolling && (law != kSpecLaw || table == 1)) continue;
           SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
-                       (law == kSpecLaw ? " spec law" : " LAMMPS law") + (ledger ? " ledger" : ""));
+                       (law == kSpecLaw ? " spec law" : " LAMMPS law") + (ledger ? " ledger" : "") +
+                       (rolling ? " rolling" : ""));
           const bool uniform = table < 2;
           RandomPairs a(1500, 42), b(1500, 42);
           ASSERT_GT(a.pi.size(), 500u);
@@ -100,14 +109,18 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
             const LawTerms used = terms_used(peers);
             ASSERT_FALSE(used.deformability || used.critical_damping) << "not the fast path";
           }
+          if (rolling) p0 = p0.with_rolling_friction(0.3), p1 = p1.with_rolling_friction(0.1);
           const PairParams table2[4] = {p0, p1, p1, p0};
           const PairParams table1[1] = {table == 1 ? peers : p0};
           ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
           t.law = law;
           t.energy_ledger = ledger;
+          t.rolling = rolling;
+          ASSERT_EQ(table_rolls(t), rolling);
           if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
-          pair_forces_scalar(a.spheres(), a.pairs(), t, 2e-5, 0, a.pi.size());
-          pair_forces(kind, b.spheres(), b.pairs(), t, 2e-5, 0, b.pi.size());
+          const AlignedVector<double> rx0 = a.rx;
+          pair_forces_scalar(a.spheres(), a.pairs(rolling), t, 2e-5, 0, a.pi.size());
+          pair_forces(kind, b.spheres(), b.pairs(rolling), t, 2e-5, 0, b.pi.size());
           double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0, dscale = 0, dworst = 0;
           for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
             for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
@@ -136,6 +149,16 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
           for (auto [u, v, name] :
                {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
             expect_close(*u, *v, fscale, name);
+          for (auto [u, v, name] :
+               {std::tuple{&a.rx, &b.rx, "rx"}, {&a.ry, &b.ry, "ry"}, {&a.rz, &b.rz, "rz"}})
+            expect_close(*u, *v, 1.0, name);
+          // the rolling springs move only with the term (and then: some capped, all changed)
+          std::size_t changed = 0;
+          for (std::size_t k = 0; k < rx0.size(); ++k) changed += a.rx[k] != rx0[k];
+          if (rolling)
+            EXPECT_EQ(changed, rx0.size());
+          else
+            EXPECT_EQ(changed, 0u);
         }
 }
 
@@ -143,21 +166,29 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
 // padded batch) against the scalar one, one material and two (each entry its own parameters).
 TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
+    for (const bool rolling : {false, true})
     for (const bool uniform : {true, false}) {
+      if (rolling && law != kSpecLaw) continue;  // (rolling resistance: the spec's law only)
       const bool ledger = uniform;  // (the energy ledger with one material)
       SCOPED_TRACE(std::string(uniform ? "one material, ledger" : "two materials") +
-                   (law == kSpecLaw ? ", spec law" : ", LAMMPS law"));
+                   (law == kSpecLaw ? ", spec law" : ", LAMMPS law") +
+                   (rolling ? ", rolling" : ""));
       RandomPairs s(301, 7);  // the spheres only; 301: a ragged tail
       if (uniform) s.mat.assign(s.mat.size(), 0);
       const std::vector<Plane> planes =
           box_walls({{-0.33, -0.33, -0.33}, {0.33, 0.33, 0.33}}, false, uniform ? 0 : 1);
-      const PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
-      const PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+      const double mu_r = rolling ? 0.2 : 0.0;
+      const PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05)
+                                .with_mass_damping(190, 95)
+                                .with_rolling_friction(mu_r);
+      const PairParams p1 =
+          PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02).with_rolling_friction(mu_r);
       const PairParams table2[4] = {p0, p1, p1, p0};
       const PairParams table1[1] = {p1};
       ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
       t.law = law;
       t.energy_ledger = ledger;
+      t.rolling = rolling;
       std::mt19937_64 rng(3);
       std::uniform_real_distribution<double> u(-1, 1);
       WallContacts a;
@@ -172,9 +203,14 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
         v->resize(a.size());
         for (auto& x : *v) x = 20 * u(rng);
       }
+      for (auto* v : {&a.roll_x, &a.roll_y, &a.roll_z}) {
+        v->resize(a.size());
+        for (auto& x : *v) x = 0.05 * u(rng);
+      }
       for (auto* v : {&a.force_x, &a.force_y, &a.force_z, &a.torque_x, &a.torque_y, &a.torque_z,
                       &a.dissipated})
         v->assign(a.size(), 0.0);
+      const AlignedVector<double> roll0 = a.roll_x;
       WallContacts b = a;
       const SphereArrays arrays = s.spheres();
       const DeepestOverlap da = a.compute(arrays, planes, t, 2e-5, 0, a.size());
@@ -191,8 +227,12 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
                                 {&a.shear_x, &b.shear_x, "sx"},
                                 {&a.shear_y, &b.shear_y, "sy"},
                                 {&a.shear_z, &b.shear_z, "sz"},
+                                {&a.roll_x, &b.roll_x, "rx"},
+                                {&a.roll_y, &b.roll_y, "ry"},
+                                {&a.roll_z, &b.roll_z, "rz"},
                                 {&a.dissipated, &b.dissipated, "dissipated"}})
         expect_close(*x, *y, scale, name);
+      EXPECT_EQ(a.roll_x != roll0, rolling) << "the rolling springs move with the term only";
       const double most = *std::max_element(a.dissipated.begin(), a.dissipated.end());
       if (ledger) {
         EXPECT_GT(most, 0.0);

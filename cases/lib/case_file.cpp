@@ -63,6 +63,12 @@ ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
   if (c.stiffness == "given" && c.rock_stiffness != "ball")
     t.fail("rock_stiffness", "with stiffness = \"given\" the sand-rock stiffness is kn_rock");
   c.law = read_law(t, c.law);
+  c.rolling_friction = t.number("rolling_friction", c.rolling_friction, 0.0, 10.0, "");
+  c.rock_rolling_friction =
+      t.number("rock_rolling_friction", c.sand_rock_rolling(), 0.0, 10.0, "");
+  if ((c.rolling_friction > 0.0 || c.rock_rolling_friction > 0.0) && !(c.law == kSpecLaw))
+    t.fail(t.has("rolling_friction") ? "rolling_friction" : "rock_rolling_friction",
+           "rolling resistance is implemented under the spec's law only (law = \"spec\")");
   return c;
 }
 
@@ -154,7 +160,10 @@ std::string contact_key(const ContactModel& c) {
          fmt(c.local_damping) + "," + fmt(c.viscous_ratio) +
          // (the ball rule adds nothing: keys made before these options stay valid)
          (c.rock_stiffness == "ball" ? "" : "," + c.rock_stiffness + "," + fmt(c.rock_estar)) +
-         (c.law == kSpecLaw ? std::string() : law_key(c.law));
+         (c.law == kSpecLaw ? std::string() : law_key(c.law)) +
+         (c.rolling_friction == 0.0 && c.sand_rock_rolling() == 0.0
+              ? std::string()
+              : ",rolling," + fmt(c.rolling_friction) + "," + fmt(c.sand_rock_rolling()));
 }
 
 ImpactCase read_impact(const TomlDocument& doc, TableReader& root,

@@ -27,6 +27,13 @@ struct ContactModel {
   // own modulus rock_estar). With stiffness = "given", kn_rock.
   std::string rock_stiffness = "ball";
   double rock_estar = 0.0;  // Pa (rock_stiffness = "estar")
+  // PFC's rolling resistance (rrlinear, kernels/contact_law.hpp): mu_r of the sand-sand and
+  // sand-wall contacts, and of the sand-rock ones (< 0: the same); 0: off (the spec).
+  double rolling_friction = 0.0;
+  double rock_rolling_friction = -1.0;
+  double sand_rock_rolling() const {
+    return rock_rolling_friction < 0.0 ? rolling_friction : rock_rolling_friction;
+  }
   // The law's edge cases (kernels/contact_law.hpp): the spec's, or LAMMPS's ("law" sets all
   // three; normal_force, friction_cap and spring_frame each one).
   LawPolicy law{};

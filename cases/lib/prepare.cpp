@@ -72,9 +72,9 @@ ContactTable contact_table(const ContactModel& m) {
                ? PairParams::given(kn, kn / m.kappa, m.friction, beta, beta)
                : PairParams::deformability(m.estar, m.kappa, m.friction, beta, beta);
   };
-  t.set(kSand, kSand, law(m.kn_sand));
-  t.set(kSand, kWall, law(m.kn_wall));
-  PairParams sand_rock = law(m.kn_rock);
+  t.set(kSand, kSand, law(m.kn_sand).with_rolling_friction(m.rolling_friction));
+  t.set(kSand, kWall, law(m.kn_wall).with_rolling_friction(m.rolling_friction));
+  PairParams sand_rock = law(m.kn_rock).with_rolling_friction(m.sand_rock_rolling());
   if (m.rock_stiffness == "estar") sand_rock.stiffness.estar = m.rock_estar;
   t.set(kSand, kRock, sand_rock);  // "facet": the rock's own flag (LargeBody::facet_stiffness)
   t.set(kWall, kRock, law(m.kn_wall));

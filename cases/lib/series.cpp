@@ -550,6 +550,8 @@ std::string summary_json(const CaseResult& r) {
     t.insert("normal_force", to_string(m.law.normal));
     t.insert("friction_cap", to_string(m.law.friction));
     t.insert("spring_frame", to_string(m.law.frame));
+    t.insert("rolling_friction", m.rolling_friction);
+    t.insert("rock_rolling_friction", m.sand_rock_rolling());
     return t;
   };
   root.insert("contact", contact(r.variants.front().contact));
