@@ -104,6 +104,22 @@ ParticleId Simulation::add_sphere(const SphereSpec& s) {
   return id;
 }
 
+void Simulation::scale_sand_radii(double factor) {
+  if (!(factor > 0.0) || !std::isfinite(factor))
+    throw Error("scale_sand_radii: the factor must be a positive number");
+  const double f3 = factor * factor * factor;
+  for (std::size_t i = 0; i < store_.size(); ++i) {
+    store_.radius[i] *= factor;
+    store_.inv_mass[i] /= f3;
+    store_.inv_inertia[i] /= f3 * factor * factor;
+  }
+  max_sand_radius_ *= factor;
+  grid_.clear();  // configured again for the largest grain (ensure_ready)
+  lists_valid_ = false;
+  step_checked_ = false;
+  invalidate_forces();
+}
+
 BodyId Simulation::add_large_sphere(const LargeSphereSpec& s) {
   if (!(s.radius > 0.0)) throw Error("add_large_sphere: radius must be positive");
   if (!(s.mass > 0.0)) throw Error("add_large_sphere: mass must be positive");

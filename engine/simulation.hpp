@@ -94,6 +94,10 @@ class Simulation {
   void set_contact(int material_a, int material_b, const PairParams& p);
   void set_law(const LawPolicy& law);  // the law's edge cases, every pair (the spec's by default)
   ParticleId add_sphere(const SphereSpec& s);
+  // Every sand grain's radius times `factor` at its density (mass x factor^3, inertia x
+  // factor^5), where it is: PFC's radius expansion. The lists are rebuilt before the next step;
+  // the contacts keep their springs; a time step too large for the new sizes is refused then.
+  void scale_sand_radii(double factor);
   BodyId add_large_sphere(const LargeSphereSpec& s);
   void remove_large_body(BodyId id);
   std::size_t add_plane(const Plane& p);  // returns the wall index (a disc: Plane::radius > 0)

@@ -1,6 +1,7 @@
 #include "bed.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <random>
 
 #include "engine/errors.hpp"
@@ -25,6 +26,61 @@ std::vector<double> seeded_radii(const BedSpec& spec) {
     }
   }
   return r;
+}
+
+std::vector<SphereSpec> random_loose_bed(const BedSpec& spec, double height, double scale) {
+  const std::vector<double> radii = seeded_radii(spec);
+  const Vec3d lo = spec.box.lower;
+  const Vec3d hi{spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height};
+  const double cell = 2.0 * spec.rmax * scale;  // a grain's overlaps are in its 27 cells
+  const auto cells_along = [&](double extent) { return std::max(1, int(extent / cell)); };
+  const int nx = cells_along(hi.x - lo.x), ny = cells_along(hi.y - lo.y),
+            nz = cells_along(hi.z - lo.z);
+  const auto index = [&](const Vec3d& p, int& i, int& j, int& k) {
+    i = std::min(nx - 1, int((p.x - lo.x) / (hi.x - lo.x) * nx));
+    j = std::min(ny - 1, int((p.y - lo.y) / (hi.y - lo.y) * ny));
+    k = std::min(nz - 1, int((p.z - lo.z) / (hi.z - lo.z) * nz));
+  };
+  std::vector<std::vector<std::uint32_t>> members(std::size_t(nx) * ny * nz);
+  std::vector<SphereSpec> out;
+  out.reserve(radii.size());
+  std::mt19937_64 rng(spec.seed ^ 0x5eed5eedull);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  constexpr int kAttempts = 100000;
+  for (const double radius : radii) {
+    const double r = radius * scale;
+    int attempt = 0;
+    for (; attempt < kAttempts; ++attempt) {
+      const Vec3d p{lo.x + r + u(rng) * (hi.x - lo.x - 2 * r),
+                    lo.y + r + u(rng) * (hi.y - lo.y - 2 * r),
+                    lo.z + r + u(rng) * (hi.z - lo.z - 2 * r)};
+      int ci, cj, ck;
+      index(p, ci, cj, ck);
+      bool free = true;
+      for (int k = std::max(0, ck - 1); free && k <= std::min(nz - 1, ck + 1); ++k)
+        for (int j = std::max(0, cj - 1); free && j <= std::min(ny - 1, cj + 1); ++j)
+          for (int i = std::max(0, ci - 1); free && i <= std::min(nx - 1, ci + 1); ++i)
+            for (const std::uint32_t q : members[(std::size_t(k) * ny + j) * nx + i]) {
+              const double reach = r + out[q].radius;
+              if (norm2(out[q].position - p) < reach * reach) {
+                free = false;
+                break;
+              }
+            }
+      if (!free) continue;
+      members[(std::size_t(ck) * ny + cj) * nx + ci].push_back(std::uint32_t(out.size()));
+      SphereSpec s;
+      s.position = p, s.radius = r, s.density = spec.density;
+      out.push_back(s);
+      break;
+    }
+    if (attempt == kAttempts)
+      throw Error("bed: no room for grain " + std::to_string(out.size() + 1) + " of " +
+                  std::to_string(radii.size()) + " at " + std::to_string(scale) +
+                  " of its radius in a fill height of " + std::to_string(height) +
+                  " m (lower initial_scale)");
+  }
+  return out;
 }
 
 double mean_sphere_volume(const BedSpec& spec) {

@@ -31,6 +31,11 @@ std::vector<double> seeded_radii(const BedSpec& spec);
 // plan area layer by layer from the floor: no overlaps, ready to be settled under gravity.
 std::vector<SphereSpec> lattice_bed(const BedSpec& spec);
 
+// The grains at `scale` of their seeded radii (seeded_radii), placed one by one at uniformly
+// random points of the box's plan area x [floor, floor + height] with no overlap (with each
+// other or the walls): the start of PFC's radius expansion. Refused when a grain finds no room.
+std::vector<SphereSpec> random_loose_bed(const BedSpec& spec, double height, double scale);
+
 // Adds the type-1 spheres of a data file as sand (material `sand_material`); returns how many.
 std::size_t add_sand_from_data(Simulation& sim, const DataFile& data, int sand_material = 0);
 

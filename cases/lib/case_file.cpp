@@ -128,6 +128,21 @@ BedCase read_bed(const TomlDocument& doc, TableReader& root) {
   b.compaction_time = p.number("compaction_time", 3.0, 0.0, 1e4, "s");
   b.settle_time = p.number("settle_time", 1.0, 0.0, 1e4, "s");
   b.ke_per_particle = p.number("ke_per_particle", 1e-6, 0.0, 1e6, "J", true);
+  b.method = p.choice("method", "lattice", {"lattice", "expansion"});
+  if (b.method == "expansion" && b.source == "data")
+    p.fail("method", "a bed read from a data file is not prepared here (source = \"data\")");
+  if (b.method == "lattice") {
+    for (const char* k :
+         {"initial_scale", "expansion_stages", "expansion_time", "expansion_friction"})
+      if (p.has(k)) p.fail(k, "only with method = \"expansion\"");
+  } else {
+    b.initial_scale = p.number("initial_scale", 0.5, 0.05, 1.0, "");
+    b.expansion_stages = int(p.integer("expansion_stages", 10, 1, 1000));
+    b.expansion_time = p.number("expansion_time", 0.5, 0.0, 1e4, "s");
+    b.expansion_friction = p.number("expansion_friction", 0.0, 0.0, 10.0, "");
+    if (solid > volume * (1.0 - b.target_porosity) * 1.0001)
+      t.fail("box", "the grains at the target porosity do not fit in the box's height");
+  }
   return b;
 }
 
@@ -274,6 +289,9 @@ std::string BedCase::key() const {
     << fmt(spec.density) << "," << source << "," << data_file << "," << fmt(time_step) << ","
     << contact_key(contact) << "," << fmt(compaction_friction) << "," << fmt(settle_damping) << ","
     << fmt(compaction_time) << "," << fmt(settle_time) << "," << fmt(ke_per_particle);
+  if (method == "expansion")  // (the lattice adds nothing: keys made before stay valid)
+    m << ",expansion," << fmt(initial_scale) << "," << expansion_stages << ","
+      << fmt(expansion_time) << "," << fmt(expansion_friction);
   return m.str();
 }
 

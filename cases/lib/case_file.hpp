@@ -59,7 +59,19 @@ struct BedCase {
   double compaction_time = 3.0;   // s, at most
   double settle_time = 1.0;       // s, at most (with the real friction)
   double ke_per_particle = 1e-6;  // J: settled when the mean kinetic energy is below this
-  std::string key() const;        // identifies the prepared state (spec and preparation)
+  // How the packing is made: "lattice" (an FCC lattice falls into the box, is compacted without
+  // friction, then settles with it) or "expansion" (PFC's radius expansion: the grains placed at
+  // random, without overlaps, at initial_scale of their radii in the box closed at the height
+  // that gives the target porosity; gravity off, the radii grown to full size in
+  // expansion_stages equal steps cycled over expansion_time with expansion_friction; cycled to
+  // equilibrium (compaction_time at most); then the lid removed, gravity on and the real
+  // friction, settled (settle_time at most)).
+  std::string method = "lattice";
+  double initial_scale = 0.5;
+  int expansion_stages = 10;
+  double expansion_time = 0.5;
+  double expansion_friction = 0.0;
+  std::string key() const;  // identifies the prepared state (spec and preparation)
 };
 
 struct RockSpec {

@@ -167,6 +167,64 @@ void settle_until(Simulation& sim, double max_time, double ke_per_particle, doub
   }
 }
 
+// PFC's radius expansion (BedCase::method = "expansion"): the settled bed and its report.
+PreparedBed expanded_bed(const BedCase& bed, int threads, const ProgressFn& progress) {
+  const BedSpec& spec = bed.spec;
+  const double area = (spec.box.upper.x - spec.box.lower.x) * (spec.box.upper.y - spec.box.lower.y);
+  const double solid = double(spec.count) * mean_sphere_volume(spec);
+  const double height = solid / ((1.0 - bed.target_porosity) * area);  // the lid's
+  const std::vector<SphereSpec> grains = random_loose_bed(spec, height, bed.initial_scale);
+  SimulationConfig c;
+  c.domain = {spec.box.lower, {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height + 0.01}};
+  c.skin = 0.4 * spec.rmax;
+  c.body_skin = 2.0 * spec.rmax;
+  c.threads = threads;
+  c.materials = kMaterials;
+  c.time_step = 1.0;  // set below from the estimate, at every stage
+  c.gravity = {0.0, 0.0, 0.0};
+  Simulation sim(c);
+  ContactModel expansion = bed.contact;
+  expansion.friction = bed.expansion_friction;
+  sim.set_contact_table(contact_table(expansion));
+  sim.add_box_walls({spec.box.lower, {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height}},
+                    false, kWall);  // closed: the lid is the last wall
+  for (SphereSpec s : grains) {
+    s.material = kSand;
+    sim.add_sphere(s);
+  }
+  if (progress)
+    progress("preparing bed '" + bed.name + "' by radius expansion: " +
+             std::to_string(sim.particle_count()) + " grains at " +
+             std::to_string(bed.initial_scale) + " of their radii in a box closed at " +
+             std::to_string(height) + " m");
+  double scale = bed.initial_scale;
+  for (int k = 1; k <= bed.expansion_stages; ++k) {
+    const double next =
+        bed.initial_scale + (1.0 - bed.initial_scale) * double(k) / bed.expansion_stages;
+    sim.scale_sand_radii(next / scale);
+    scale = next;
+    sim.set_time_step(auto_time_step(sim, bed.time_step));
+    char stage[80];
+    std::snprintf(stage, sizeof stage, "expansion %d/%d (radii x %.3f)", k, bed.expansion_stages,
+                  scale);
+    settle_until(sim, bed.expansion_time / bed.expansion_stages, 0.0, bed.settle_damping, stage,
+                 progress);
+  }
+  settle_until(sim, bed.compaction_time, bed.ke_per_particle, bed.settle_damping,
+               "equilibrium in the closed box", progress);
+  sim.remove_last_wall();  // the lid
+  sim.set_gravity(SimulationConfig{}.gravity);
+  sim.set_contact_table(contact_table(bed.contact));
+  settle_until(sim, bed.settle_time, bed.ke_per_particle, bed.settle_damping,
+               "settling under gravity (friction)", progress);
+  sim.set_local_damping(0.0);
+  PreparedBed out;
+  out.report = measure_bed(sim, bed.spec.box, bed.spec.rmax);
+  out.report.simulated_s = sim.time();
+  out.state = sim.capture_state();
+  return out;
+}
+
 }  // namespace
 
 PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& checkpoint_path,
@@ -175,6 +233,8 @@ PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& chec
   PreparedBed out;
   if (bed.source == "data") {
     out = load_bed_file(bed.data_file, bed, threads);
+  } else if (bed.method == "expansion") {
+    out = expanded_bed(bed, threads, progress);
   } else {
     const std::vector<SphereSpec> lattice = lattice_bed(bed.spec);
     double top = bed.spec.box.upper.z;
