@@ -141,6 +141,11 @@ void put_body(Writer& w, const LargeBody& b) {
   w.put(b.sand_normal_sum);
   w.put<std::int32_t>(b.wall_contacts);
   w.put<std::uint8_t>(b.facet_stiffness);
+  w.put<std::uint64_t>(b.pebbles.size());  // v7: a clump
+  for (const Pebble& p : b.pebbles) put_vec3(w, p.offset), w.put(p.radius);
+  for (const Quaternion* q : {&b.orientation, &b.listed_orientation})
+    w.put(q->w), w.put(q->x), w.put(q->y), w.put(q->z);
+  put_vec3(w, b.principal_inertia);
 }
 
 LargeBody get_body(Reader& r, std::uint32_t version) {
@@ -163,6 +168,14 @@ LargeBody get_body(Reader& r, std::uint32_t version) {
     b.facet_stiffness = r.get<std::uint8_t>() != 0;
   } else {  // older files kept only the resultant
     b.sand_force = b.contact_force;
+  }
+  if (version >= 7) {
+    b.pebbles.resize(r.count(4 * sizeof(double)));
+    for (Pebble& p : b.pebbles) p.offset = get_vec3(r), p.radius = r.get<double>();
+    for (Quaternion* q : {&b.orientation, &b.listed_orientation})
+      q->w = r.get<double>(), q->x = r.get<double>(), q->y = r.get<double>(),
+      q->z = r.get<double>();
+    b.principal_inertia = get_vec3(r);
   }
   return b;
 }
@@ -222,7 +235,7 @@ std::string encode_checkpoint(const SimulationState& st, std::string_view metada
     w.put(s.particle), w.put(s.wall), put_vec3(w, s.shear), put_vec3(w, s.rolling);
   w.put<std::uint64_t>(st.body_history.size());
   for (const BodyShear& s : st.body_history)
-    w.put(s.sand), w.put(s.body), put_vec3(w, s.shear), put_vec3(w, s.rolling);
+    w.put(s.sand), w.put(s.body), w.put(s.pebble), put_vec3(w, s.shear), put_vec3(w, s.rolling);
   w.put(st.time);
   for (std::uint64_t v : {st.steps, st.rebuilds, st.body_list_rebuilds, st.prunes}) w.put(v);
   w.put<std::uint8_t>(st.pruning_active);
@@ -340,9 +353,11 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
     s.particle = r.get<std::uint32_t>(), s.wall = r.get<std::uint16_t>(), s.shear = get_vec3(r);
     if (rolling) s.rolling = get_vec3(r);
   }
-  st.body_history.resize(r.count(4 + 4 + (rolling ? 48 : 24)));
+  st.body_history.resize(r.count(4 + 4 + (rolling ? 4 + 48 : 24)));
   for (BodyShear& s : st.body_history) {
-    s.sand = r.get<std::uint32_t>(), s.body = r.get<std::uint32_t>(), s.shear = get_vec3(r);
+    s.sand = r.get<std::uint32_t>(), s.body = r.get<std::uint32_t>();
+    if (rolling) s.pebble = r.get<std::uint32_t>();
+    s.shear = get_vec3(r);
     if (rolling) s.rolling = get_vec3(r);
   }
   if (version < 5)  // the body's index then

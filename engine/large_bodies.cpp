@@ -7,6 +7,31 @@
 
 namespace dem {
 
+void LargeBody::resize_wall_shear(std::size_t planes) {
+  const std::size_t spheres = sphere_count();
+  const std::size_t before = spheres == 0 ? 0 : wall_shear.size() / spheres;
+  std::vector<Vec3d> springs(spheres * planes);
+  for (std::size_t k = 0; k < spheres; ++k)
+    for (std::size_t w = 0; w < std::min(before, planes); ++w)
+      springs[k * planes + w] = wall_shear[k * before + w];
+  wall_shear.swap(springs);
+}
+
+void BodyContacts::index_spheres(const std::vector<LargeBody>& bodies) {
+  kinematics_.clear();  // (kept: no allocation per step)
+  sphere_body_.clear(), sphere_pebble_.clear(), first_sphere_.assign(1, 0);
+  for (std::size_t b = 0; b < bodies.size(); ++b) {
+    const LargeBody& lb = bodies[b];
+    for (std::size_t k = 0; k < lb.sphere_count(); ++k) {
+      const BodySphere s = lb.sphere(k);
+      kinematics_.push_back({s.position, s.velocity, lb.spin, s.radius, lb.inv_mass(), lb.material,
+                             lb.facet_stiffness, lb.id});
+      sphere_body_.push_back(std::uint32_t(b)), sphere_pebble_.push_back(std::uint32_t(k));
+    }
+    first_sphere_.push_back(std::uint32_t(kinematics_.size()));
+  }
+}
+
 std::vector<BodyShear> BodyContacts::carry_history(const std::vector<std::uint32_t>& new_of_old,
                                                    const std::vector<LargeBody>& bodies) const {
   std::vector<BodyShear> out;
@@ -14,11 +39,13 @@ std::vector<BodyShear> BodyContacts::carry_history(const std::vector<std::uint32
     if (shear_x[e] != 0.0 || shear_y[e] != 0.0 || shear_z[e] != 0.0 || roll_x[e] != 0.0 ||
         roll_y[e] != 0.0 || roll_z[e] != 0.0)
       out.push_back({new_of_old.empty() ? sand[e] : new_of_old[sand[e]],
-                     bodies[body[e]].id,
+                     bodies[sphere_body_[body[e]]].id,
+                     sphere_pebble_[body[e]],
                      {shear_x[e], shear_y[e], shear_z[e]},
                      {roll_x[e], roll_y[e], roll_z[e]}});
   std::sort(out.begin(), out.end(), [](const BodyShear& a, const BodyShear& b) {
-    return a.sand != b.sand ? a.sand < b.sand : a.body < b.body;
+    return a.sand != b.sand ? a.sand < b.sand
+                            : (a.body != b.body ? a.body < b.body : a.pebble < b.pebble);
   });
   return out;
 }
@@ -28,8 +55,9 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
                          const std::vector<BodyShear>& history) {
   std::vector<std::pair<std::uint32_t, std::uint32_t>> entries;
   const auto& order = grid.order();
-  for (std::size_t b = 0; b < bodies.size(); ++b) {
-    const LargeBody& body_b = bodies[b];
+  index_spheres(bodies);
+  for (std::size_t b = 0; b < kinematics_.size(); ++b) {  // each contact sphere
+    const BodyKinematics& body_b = kinematics_[b];
     const double reach = body_b.radius + max_sand_radius + skin + binned_drift;
     const auto lo = grid.coords(body_b.position.x - reach, body_b.position.y - reach,
                                 body_b.position.z - reach);
@@ -54,14 +82,17 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
                   &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
                   &roll_y, &roll_z})
     a->assign(n, 0.0);
-  std::size_t h = 0;  // (sand, body id) order is (sand, body index) order: one merge
+  std::size_t h = 0;  // (sand, body id, pebble) order is (sand, sphere) order: one merge
+  const auto before = [](const BodyShear& a, std::uint32_t sand_e, BodyId id, std::uint32_t k) {
+    return a.sand != sand_e ? a.sand < sand_e : (a.body != id ? a.body < id : a.pebble < k);
+  };
   for (std::size_t e = 0; e < n; ++e) {
     sand[e] = entries[e].first, body[e] = entries[e].second;
-    const BodyId id = bodies[body[e]].id;
-    while (h < history.size() &&
-           (history[h].sand < sand[e] || (history[h].sand == sand[e] && history[h].body < id)))
-      ++h;
-    if (h < history.size() && history[h].sand == sand[e] && history[h].body == id) {
+    const BodyId id = bodies[sphere_body_[body[e]]].id;
+    const std::uint32_t k = sphere_pebble_[body[e]];
+    while (h < history.size() && before(history[h], sand[e], id, k)) ++h;
+    if (h < history.size() && history[h].sand == sand[e] && history[h].body == id &&
+        history[h].pebble == k) {
       shear_x[e] = history[h].shear.x, shear_y[e] = history[h].shear.y,
       shear_z[e] = history[h].shear.z;
       roll_x[e] = history[h].rolling.x, roll_y[e] = history[h].rolling.y,
@@ -72,10 +103,7 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
-  kinematics_.clear();  // (kept: no allocation per step)
-  for (const LargeBody& b : bodies)
-    kinematics_.push_back({b.position, b.velocity, b.spin, b.radius, b.inv_mass(), b.material,
-                           b.facet_stiffness, b.id});
+  index_spheres(bodies);
   const BodyEntries e{size(),
                       sand.data(),
                       body.data(),
@@ -102,20 +130,24 @@ DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<La
 
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {
   for (std::size_t e = 0; e < size(); ++e) {
-    LargeBody& lb = bodies[body[e]];
+    LargeBody& lb = bodies[sphere_body_[body[e]]];
     const Vec3d on_body = -Vec3d{force_x[e], force_y[e], force_z[e]};
     lb.sand_force += on_body;
     lb.sand_normal_sum += normal_magnitude[e];
     lb.contact_torque += Vec3d{body_torque_x[e], body_torque_y[e], body_torque_z[e]};
+    if (lb.is_clump())  // the pebble's force about the clump's centre of mass
+      lb.contact_torque += cross(kinematics_[body[e]].position - lb.position, on_body);
     lb.sand_contacts += touching[e];
   }
 }
 
 void BodyContacts::remove_body(std::uint32_t index) {
+  if (std::size_t(index) + 1 >= first_sphere_.size()) return;  // added since the last listing
+  const std::uint32_t first = first_sphere_[index], count = first_sphere_[index + 1] - first;
   std::size_t kept = 0;
   for (std::size_t e = 0; e < size(); ++e) {
-    if (body[e] == index) continue;
-    sand[kept] = sand[e], body[kept] = body[e] > index ? body[e] - 1 : body[e];
+    if (sphere_body_[body[e]] == index) continue;
+    sand[kept] = sand[e], body[kept] = body[e] >= first + count ? body[e] - count : body[e];
     touching[kept] = touching[e], normal_magnitude[kept] = normal_magnitude[e];
     for (auto* a :
          {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
@@ -125,6 +157,13 @@ void BodyContacts::remove_body(std::uint32_t index) {
     ++kept;
   }
   sand.resize(kept), body.resize(kept), touching.resize(kept), normal_magnitude.resize(kept);
+  const auto from = std::ptrdiff_t(first), to = std::ptrdiff_t(first + count);
+  kinematics_.erase(kinematics_.begin() + from, kinematics_.begin() + to);
+  sphere_body_.erase(sphere_body_.begin() + from, sphere_body_.begin() + to);
+  sphere_pebble_.erase(sphere_pebble_.begin() + from, sphere_pebble_.begin() + to);
+  for (auto& b : sphere_body_) b -= b > index ? 1 : 0;
+  first_sphere_.erase(first_sphere_.begin() + std::ptrdiff_t(index) + 1);
+  for (std::size_t b = index + 1; b < first_sphere_.size(); ++b) first_sphere_[b] -= count;
   for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
                   &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
                   &roll_y, &roll_z})

@@ -3,6 +3,8 @@
 // grid: each has its own candidate list of sand particles, found by querying the grid cells
 // under its bounding box, with its own (larger) skin, rebuilt when the body or the sand has
 // moved far enough. Body-wall and body-body contacts are few and evaluated directly.
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <utility>
@@ -13,12 +15,26 @@
 #include "kernels/body_kernels.hpp"
 #include "kernels/views.hpp"
 #include "particle_store.hpp"
+#include "rotation.hpp"
 #include "walls.hpp"
 
 namespace dem {
 
 using BodyId = std::uint32_t;
 
+struct Pebble {  // one sphere of a clump, in the body frame (the clump's principal axes)
+  Vec3d offset;  // from the centre of mass, m
+  double radius = 0.0;
+  bool operator==(const Pebble&) const = default;
+};
+
+struct BodySphere {  // one of a body's contact spheres, in space
+  Vec3d position, velocity;
+  double radius;
+};
+
+// A large body: one rigid sphere (the rock), or a rigid clump of pebbles (PFC's clump: a
+// non-spherical rock) whose contacts are its pebbles', each by its own radius.
 struct LargeBody {
   BodyId id = 0;
   Vec3d position, velocity, spin;
@@ -39,19 +55,54 @@ struct LargeBody {
   // skin bookkeeping
   Vec3d listed_at;
   double sand_drift_at_listing = 0.0;
+  // A clump (pebbles not empty): `radius` is then its bounding radius (the farthest pebble
+  // surface from the centre of mass), `inertia` its least principal moment; it turns with its
+  // orientation and principal moments (body frame). wall_shear holds one spring per pebble and
+  // wall (pebble-major).
+  std::vector<Pebble> pebbles;
+  Quaternion orientation;  // body frame -> space
+  Vec3d principal_inertia;
+  Quaternion listed_orientation;  // skin bookkeeping
 
   double inv_mass() const { return kinematic ? 0.0 : 1.0 / mass; }
+  bool is_clump() const { return !pebbles.empty(); }
+  std::size_t sphere_count() const { return is_clump() ? pebbles.size() : 1; }
+  BodySphere sphere(std::size_t k) const {  // contact sphere k (0 for a single sphere)
+    if (!is_clump()) return {position, velocity, radius};
+    const Vec3d arm = rotate(orientation, pebbles[k].offset);
+    return {position + arm, velocity + cross(spin, arm), pebbles[k].radius};
+  }
+  double lowest_point() const {  // z of the body's lowest surface point, m
+    double z = position.z - radius;
+    if (is_clump()) {
+      z = INFINITY;
+      for (std::size_t k = 0; k < pebbles.size(); ++k) {
+        const BodySphere s = sphere(k);
+        z = std::min(z, s.position.z - s.radius);
+      }
+    }
+    return z;
+  }
+  // Far enough that its lists are stale: the farthest a contact sphere moved since the listing.
+  double drift_since_listing() const {
+    double d = std::sqrt(norm2(position - listed_at));
+    if (is_clump()) d += angle_between(orientation, listed_orientation) * radius;
+    return d;
+  }
+  void resize_wall_shear(std::size_t planes);  // (the springs of the walls kept stay)
 };
 
 struct BodyShear {  // a sand-body spring: the grain's index, the body's id (not its index)
   std::uint32_t sand;
   BodyId body;
+  std::uint32_t pebble = 0;  // the clump's pebble (0 for a single sphere)
   Vec3d shear;
   Vec3d rolling{};  // the rolling spring (N m; zero without rolling resistance)
 };
 
-// Sand-body candidate entries, sorted by (sand index, body index). The bodies are kept in id
-// order, so the body index order is the id order.
+// Sand-body candidate entries, sorted by (sand index, contact sphere). A body has one contact
+// sphere, a clump one per pebble; the spheres are numbered body by body (the bodies are kept in
+// id order), so the sphere order is the (body id, pebble) order.
 class BodyContacts {
  public:
   std::size_t size() const { return sand.size(); }
@@ -71,8 +122,11 @@ class BodyContacts {
   // Adds the reactions on each body (entry order, deterministic).
   void add_reactions(std::vector<LargeBody>& bodies) const;
   std::size_t first_entry_of(std::uint32_t p) const;
+  // Entry e's body (its index) and the body's contact sphere (its pebble; 0 for a sphere).
+  std::uint32_t body_of(std::size_t e) const { return sphere_body_[body[e]]; }
+  std::uint32_t pebble_of(std::size_t e) const { return sphere_pebble_[body[e]]; }
 
-  std::vector<std::uint32_t> sand, body;
+  std::vector<std::uint32_t> sand, body;  // body: the entry's contact sphere
   std::vector<double> shear_x, shear_y, shear_z;
   std::vector<double> force_x, force_y, force_z;     // on the sand grain
   std::vector<double> torque_x, torque_y, torque_z;  // on the sand grain
@@ -83,7 +137,11 @@ class BodyContacts {
   std::vector<double> normal_magnitude;  // |Fn| of the contact, last evaluation
 
  private:
-  std::vector<BodyKinematics> kinematics_;  // compute()'s view of the bodies, reused
+  // The contact spheres: their kinematics (compute()'s view of the bodies, reused), body index
+  // and pebble, and each body's first sphere (CSR).
+  void index_spheres(const std::vector<LargeBody>& bodies);
+  std::vector<BodyKinematics> kinematics_;
+  std::vector<std::uint32_t> sphere_body_, sphere_pebble_, first_sphere_;
 };
 
 // Body-body shear history, keyed by the ids of the two bodies.

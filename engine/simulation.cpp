@@ -8,6 +8,8 @@
 #include <cmath>
 #include <exception>
 
+#include <Eigen/Dense>
+
 #include "parallel.hpp"
 #include "simulation_internal.hpp"
 
@@ -139,6 +141,57 @@ BodyId Simulation::add_large_sphere(const LargeSphereSpec& s) {
   return b.id;
 }
 
+BodyId Simulation::add_clump(const ClumpSpec& c) {
+  const std::size_t n = c.centres.size();
+  if (n == 0 || c.radii.size() != n)
+    throw Error("add_clump: give one radius per pebble, and at least one pebble");
+  if (!(c.mass > 0.0)) throw Error("add_clump: mass must be positive");
+  if (c.material < 0 || c.material >= table_.materials())
+    throw Error("add_clump: unknown material index");
+  double volume = 0.0;
+  for (const double r : c.radii) {
+    if (!(r > 0.0)) throw Error("add_clump: a pebble radius must be positive");
+    volume += r * r * r;
+  }
+  // centre of mass and inertia tensor about it (each pebble: 2/5 m r^2, parallel axes)
+  Vec3d com{};
+  for (std::size_t k = 0; k < n; ++k) com += (c.radii[k] * c.radii[k] * c.radii[k] / volume) * c.centres[k];
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    const double m = c.mass * c.radii[k] * c.radii[k] * c.radii[k] / volume;
+    const Vec3d d = c.centres[k] - com;
+    const Eigen::Vector3d e{d.x, d.y, d.z};
+    inertia += m * (0.4 * c.radii[k] * c.radii[k] + e.squaredNorm()) * Eigen::Matrix3d::Identity() -
+               m * e * e.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> principal(inertia);
+  Eigen::Matrix3d axes = principal.eigenvectors();  // columns: body axes in space
+  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);  // a rotation, not a reflection
+  const Eigen::Quaterniond q(axes);
+  LargeBody b;
+  b.id = next_body_id_++;
+  b.orientation = {q.w(), q.x(), q.y(), q.z()};
+  b.principal_inertia = {principal.eigenvalues()(0), principal.eigenvalues()(1),
+                         principal.eigenvalues()(2)};
+  if (!(b.principal_inertia.x > 0.0)) throw Error("add_clump: a degenerate inertia");
+  b.inertia = b.principal_inertia.x;
+  for (std::size_t k = 0; k < n; ++k) {
+    const Vec3d offset = rotate_back(b.orientation, c.centres[k] - com);
+    b.pebbles.push_back({offset, c.radii[k]});
+    b.radius = std::max(b.radius, std::sqrt(norm2(offset)) + c.radii[k]);
+  }
+  b.position = com, b.velocity = c.velocity, b.spin = c.spin, b.mass = c.mass;
+  b.material = c.material, b.kinematic = c.kinematic, b.local_damping = c.local_damping;
+  b.facet_stiffness = c.facet_stiffness;
+  b.listed_orientation = b.orientation;
+  b.resize_wall_shear(planes_.size());
+  bodies_.push_back(b);
+  lists_valid_ = false;
+  step_checked_ = false;
+  invalidate_forces();
+  return b.id;
+}
+
 void Simulation::remove_large_body(BodyId id) {
   const auto it =
       std::find_if(bodies_.begin(), bodies_.end(), [&](const LargeBody& b) { return b.id == id; });
@@ -161,7 +214,7 @@ std::size_t Simulation::add_plane(const Plane& p) {
   q.normal = (1.0 / len) * p.normal;
   planes_.push_back(q);
   wall_reaction_.assign(planes_.size(), Vec3d{});
-  for (auto& b : bodies_) b.wall_shear.resize(planes_.size());
+  for (auto& b : bodies_) b.resize_wall_shear(planes_.size());
   lists_valid_ = false;
   step_checked_ = false;
   invalidate_forces();
@@ -227,7 +280,7 @@ void Simulation::remove_last_wall() {
   if (planes_.empty()) throw Error("remove_last_wall: there are no walls");
   planes_.pop_back();
   wall_reaction_.pop_back();
-  for (auto& b : bodies_) b.wall_shear.resize(planes_.size());
+  for (auto& b : bodies_) b.resize_wall_shear(planes_.size());
   lists_valid_ = false;
   invalidate_forces();
 }

@@ -49,6 +49,21 @@ struct LargeSphereSpec {
   bool facet_stiffness = false;  // LargeBody::facet_stiffness
 };
 
+// A rigid clump of pebbles (PFC's clump). Its mass is given; its centre of mass and inertia are
+// the pebbles', each a solid sphere carrying its share of the mass by volume (where pebbles
+// overlap, the overlap counts in each: PFC's sum over the pebbles). The body turns about its
+// principal axes.
+struct ClumpSpec {
+  std::vector<Vec3d> centres;  // the pebbles' centres in space, m
+  std::vector<double> radii;   // m
+  Vec3d velocity{}, spin{};
+  double mass = 0.0;
+  int material = 0;
+  bool kinematic = false;
+  double local_damping = 0.0;
+  bool facet_stiffness = false;  // LargeBody::facet_stiffness
+};
+
 struct PhaseTimes {  // seconds of busy time per phase, summed over steps
   double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
   double rebuild = 0;          // the part of `neighbours` spent rebuilding the lists
@@ -99,6 +114,7 @@ class Simulation {
   // the contacts keep their springs; a time step too large for the new sizes is refused then.
   void scale_sand_radii(double factor);
   BodyId add_large_sphere(const LargeSphereSpec& s);
+  BodyId add_clump(const ClumpSpec& c);
   void remove_large_body(BodyId id);
   std::size_t add_plane(const Plane& p);  // returns the wall index (a disc: Plane::radius > 0)
   void set_wall_velocity(std::size_t wall, const Vec3d& v);  // a kinematic wall or plate
@@ -258,6 +274,7 @@ class Simulation {
   void integrate_bodies_second_half(bool kick);
   SphereArrays sphere_arrays() const;
   ParamTable param_table() const;
+  static void kick_spin(LargeBody& b, double half);  // a body's spin kicked by its torque
   void notify_observers();
   void check_finite() const;
   void pack_kinematics(std::size_t begin, std::size_t end);  // refresh packed_ for [begin, end)

@@ -66,11 +66,12 @@ Energies Simulation::energies() const {
   }
   for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
     const std::size_t i = body_contacts_.sand[q];
-    const LargeBody& b = bodies_[body_contacts_.body[q]];
+    const LargeBody& lb = bodies_[body_contacts_.body_of(q)];
+    const BodySphere b = lb.sphere(body_contacts_.pebble_of(q));
     const double r = s.radius[i], g_ = r + b.radius - std::sqrt(norm2(b.position - s.position(i)));
     double kn, ks;
-    const bool facet = b.facet_stiffness;  // the grain as against a wall: rbar = L = r
-    pair_stiffness(table_(s.material[i], b.material).stiffness, facet ? r : std::min(r, b.radius),
+    const bool facet = lb.facet_stiffness;  // the grain as against a wall: rbar = L = r
+    pair_stiffness(table_(s.material[i], lb.material).stiffness, facet ? r : std::min(r, b.radius),
                    facet ? r : r + b.radius, kn, ks);
     e.elastic += spring_energy(
         kn, ks, g_,
@@ -117,9 +118,10 @@ OverlapSet Simulation::overlaps() const {
   }
   for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
     const std::size_t i = body_contacts_.sand[q];
-    const LargeBody& b = bodies_[body_contacts_.body[q]];
+    const LargeBody& lb = bodies_[body_contacts_.body_of(q)];
+    const BodySphere b = lb.sphere(body_contacts_.pebble_of(q));
     const double reach = s.radius[i] + b.radius;
-    if (norm2(b.position - s.position(i)) < reach * reach) o.sand_body.emplace_back(s.id[i], b.id);
+    if (norm2(b.position - s.position(i)) < reach * reach) o.sand_body.emplace_back(s.id[i], lb.id);
   }
   std::sort(o.sand_sand.begin(), o.sand_sand.end());
   std::sort(o.sand_body.begin(), o.sand_body.end());

@@ -69,18 +69,23 @@ void Simulation::body_contacts(double dt) {
         std::fill(b.wall_shear.begin(), b.wall_shear.end(), Vec3d{});
         continue;
       }
-      const SphereState<double> a{b.position, b.velocity, b.spin, b.radius, b.inv_mass()};
-      for (std::size_t w = 0; w < planes_.size(); ++w) {
-        double gap;
-        const Plane pl = planes_[w].seen_from(b.position, gap);
-        const PairOutput<double> out = sphere_plane_contact<double, terms, law>(
-            a, pl.point, pl.normal, params_of(table_(b.material, pl.material)), b.wall_shear[w], dt,
-            pl.velocity);
-        b.wall_force += out.force;
-        b.wall_contacts += out.half_overlap > 0.0;
-        b.contact_torque += (b.radius - out.half_overlap) * out.moment;
-        body_wall_reaction_[w] -= out.force;
-        bodies_dissipated_ += out.dissipated;
+      for (std::size_t k = 0; k < b.sphere_count(); ++k) {  // a clump: each pebble
+        const BodySphere sphere = b.sphere(k);
+        const SphereState<double> a{sphere.position, sphere.velocity, b.spin, sphere.radius,
+                                    b.inv_mass()};
+        for (std::size_t w = 0; w < planes_.size(); ++w) {
+          double gap;
+          const Plane pl = planes_[w].seen_from(sphere.position, gap);
+          const PairOutput<double> out = sphere_plane_contact<double, terms, law>(
+              a, pl.point, pl.normal, params_of(table_(b.material, pl.material)),
+              b.wall_shear[k * planes_.size() + w], dt, pl.velocity);
+          b.wall_force += out.force;
+          b.wall_contacts += out.half_overlap > 0.0;
+          b.contact_torque += (sphere.radius - out.half_overlap) * out.moment;
+          if (b.is_clump()) b.contact_torque += cross(sphere.position - b.position, out.force);
+          body_wall_reaction_[w] -= out.force;
+          bodies_dissipated_ += out.dissipated;
+        }
       }
     }
     // body-body
@@ -92,6 +97,9 @@ void Simulation::body_contacts(double dt) {
           body_pair_shear_.erase({a.id, b.id});
           continue;
         }
+        if (a.is_clump() || b.is_clump())  // (their bounding spheres touch)
+          throw Error("large bodies " + std::to_string(a.id) + " and " + std::to_string(b.id) +
+                      " meet: contacts between a clump and another large body are not modelled");
         Vec3d& shear = body_pair_shear_[{a.id, b.id}];
         const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(
             SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},

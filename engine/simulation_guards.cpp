@@ -15,10 +15,20 @@ double Simulation::critical_time_step() const {
     best = std::min(
         best, dem::critical_time_step(
                   store_.mass(i), stiffest_contact(table_, store_.material[i], store_.radius[i])));
-  for (const auto& b : bodies_)
-    if (!b.kinematic)
+  for (const auto& b : bodies_) {
+    if (b.kinematic) continue;
+    if (!b.is_clump()) {
       best = std::min(
           best, dem::critical_time_step(b.mass, stiffest_contact(table_, b.material, b.radius)));
+      continue;
+    }
+    // a clump's pebble at arm d moves the mass 1 / (1/m + d^2/I) (its least moment I)
+    for (const Pebble& p : b.pebbles) {
+      const double mass = 1.0 / (1.0 / b.mass + norm2(p.offset) / b.inertia);
+      best = std::min(best,
+                      dem::critical_time_step(mass, stiffest_contact(table_, b.material, p.radius)));
+    }
+  }
   return best;
 }
 

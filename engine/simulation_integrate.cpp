@@ -163,10 +163,31 @@ void Simulation::advance_walls_and_bodies() {
   for (auto& b : bodies_) {
     if (!b.kinematic) {
       b.velocity += (half / b.mass) * b.force;
-      b.spin += (half / b.inertia) * b.torque;
+      kick_spin(b, half);
     }
     b.position += dt * b.velocity;
+    if (b.is_clump()) {  // turned keeping its angular momentum (a free body's w follows its
+                         // axes), by the spin at the half turn (second order)
+      const Vec3d L = angular_momentum(b.orientation, b.principal_inertia, b.spin);
+      const Vec3d w_half =
+          b.kinematic ? b.spin
+                      : dem::angular_velocity(rotated_by(b.orientation, b.spin, half),
+                                              b.principal_inertia, L);
+      b.orientation = rotated_by(b.orientation, w_half, dt);
+      if (!b.kinematic) b.spin = dem::angular_velocity(b.orientation, b.principal_inertia, L);
+    }
   }
+}
+
+// w += T dt/2 I for a sphere; for a clump through its angular momentum, L = R I R^T w (its
+// principal moments in the body frame): L += T dt/2, w = R I^-1 R^T L.
+void Simulation::kick_spin(LargeBody& b, double half) {
+  if (!b.is_clump()) {
+    b.spin += (half / b.inertia) * b.torque;
+    return;
+  }
+  const Vec3d L = angular_momentum(b.orientation, b.principal_inertia, b.spin) + half * b.torque;
+  b.spin = dem::angular_velocity(b.orientation, b.principal_inertia, L);
 }
 
 // The gather, in pieces: begin_gather() sizes the per-block results, gather_block() sums the
@@ -476,7 +497,7 @@ void Simulation::integrate_bodies_second_half(bool kick) {
       t = locally_damped(t, b.spin, b.local_damping);
     b.force = f, b.torque = t;
     b.velocity += (half / b.mass) * f;
-    b.spin += (half / b.inertia) * t;
+    kick_spin(b, half);
   }
 }
 

@@ -38,8 +38,7 @@ void map_histories(const Simulation::Histories& h, const std::vector<std::uint32
 
 bool Simulation::body_lists_stale() const {
   for (const auto& b : bodies_)
-    if (std::sqrt(norm2(b.position - b.listed_at)) + sand_drift_ + b.sand_drift_at_listing >=
-        config_.body_skin)
+    if (b.drift_since_listing() + sand_drift_ + b.sand_drift_at_listing >= config_.body_skin)
       return true;
   return false;
 }
@@ -298,7 +297,9 @@ void Simulation::rebuild_body_lists() {
 
 void Simulation::list_bodies() {
   const auto history = body_contacts_.carry_history({}, bodies_);  // same sand order
-  for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = sand_drift_;
+  for (auto& b : bodies_)
+    b.listed_at = b.position, b.listed_orientation = b.orientation,
+    b.sand_drift_at_listing = sand_drift_;
   // the grid is binned at the listed centres, which the grains are within sand_drift_ of
   body_contacts_.build(grid_, store_, max_sand_radius_, sand_drift_, bodies_, config_.body_skin,
                        history);

@@ -1,6 +1,7 @@
 // State capture and restore (checkpoints): Simulation::capture_state, the restoring
 // constructor and the consistency checks of a restored state.
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "simulation.hpp"
@@ -63,8 +64,14 @@ void Simulation::validate_restored_state(const SimulationState& st) const {
       bad("large body " + std::to_string(b.id) + " has a non-positive radius or mass");
     if (b.material < 0 || b.material >= st.config.materials)
       bad("large body " + std::to_string(b.id) + " has an unknown material");
-    if (b.wall_shear.size() != st.planes.size())
+    if (b.wall_shear.size() != b.sphere_count() * st.planes.size())
       bad("large body " + std::to_string(b.id) + " has a wall history of the wrong size");
+    if (b.is_clump() && !(b.principal_inertia.x > 0.0 && b.principal_inertia.y > 0.0 &&
+                          b.principal_inertia.z > 0.0))
+      bad("clump " + std::to_string(b.id) + " has a non-positive principal moment");
+    for (const Pebble& p : b.pebbles)
+      if (!(p.radius > 0.0) || !std::isfinite(norm2(p.offset)))
+        bad("clump " + std::to_string(b.id) + " has a pebble of non-positive radius");
   }
   for (const auto& c : st.pair_history)
     if (!(c.a < c.b && c.b < n)) bad("a sand-sand history entry names a particle out of range");

@@ -37,6 +37,7 @@ add_dependencies(test_case_files dem)
 dem_test(test_labiouse)
 dem_test(test_plate)
 dem_test(test_body_forces)
+dem_test(test_clump)
 dem_test(test_calibration)
 target_compile_definitions(test_calibration PRIVATE DEM_BINARY="$<TARGET_FILE:dem>"
                                                     DEM_TEST_CASES="${CMAKE_CURRENT_SOURCE_DIR}/cases"

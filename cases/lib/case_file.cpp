@@ -197,7 +197,23 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.bed = load_bed_case(bed_path, bed_overrides);
   c.contact = read_contact(root.table("contact"), ContactModel{});
   TableReader& r = root.table("rock");
-  c.rock.radius = r.required_number("radius", 0.0, 1e3, "m", true);
+  c.rock.shape = r.choice("shape", "sphere", {"sphere", "block"});
+  if (c.rock.shape == "sphere") {
+    c.rock.radius = r.required_number("radius", 0.0, 1e3, "m", true);
+    for (const char* k : {"block", "pebble_radius"})
+      if (r.has(k)) r.fail(k, "only with shape = \"block\"");
+  } else {
+    if (r.has("radius"))
+      r.fail("radius", "a block's radius is that of the sphere of its volume: give block");
+    const auto size = r.numbers("block", {}, 0.0, 1e3, "m", 3);
+    if (size.size() != 3 || !(size[0] > 0 && size[1] > 0 && size[2] > 0))
+      r.fail("block", "expected three positive extents [x, y, z] in m");
+    c.rock.block = {size[0], size[1], size[2]};
+    c.rock.pebble_radius = r.required_number("pebble_radius", 0.0, 1e3, "m", true);
+    if (2 * c.rock.pebble_radius > std::min({size[0], size[1], size[2]}))
+      r.fail("pebble_radius", "a pebble is wider than the block");
+    c.rock.radius = std::cbrt(3.0 * size[0] * size[1] * size[2] / (4.0 * M_PI));
+  }
   c.rock.density = r.number("density", 2187.0, 0.0, 1e6, "kg/m^3", true);
   c.rock.mass = r.number("mass", 0.0, 0.0, 1e12, "kg", true);
   if (r.has("mass") && r.has("density")) r.fail("mass", "give either mass or density, not both");
@@ -278,7 +294,25 @@ double critical_time_step_estimate(const ImpactCase& c) {
 }
 
 double RockSpec::rock_mass() const {
-  return mass > 0.0 ? mass : density * 4.0 / 3.0 * M_PI * radius * radius * radius;
+  if (mass > 0.0) return mass;
+  return density * (shape == "block" ? block.x * block.y * block.z
+                                     : 4.0 / 3.0 * M_PI * radius * radius * radius);
+}
+
+std::vector<Vec3d> RockSpec::pebble_offsets() const {
+  // along each axis, pebbles at most a diameter apart from face to face (touching or overlapping)
+  auto along = [&](double extent) {
+    const double span = extent - 2.0 * pebble_radius;
+    const int n = span <= 0.0 ? 1 : int(std::ceil(span / (2.0 * pebble_radius))) + 1;
+    std::vector<double> at(std::size_t(n), 0.0);
+    for (int k = 0; k < n && n > 1; ++k) at[std::size_t(k)] = -0.5 * span + span * k / (n - 1);
+    return at;
+  };
+  std::vector<Vec3d> out;
+  for (const double z : along(block.z))
+    for (const double y : along(block.y))
+      for (const double x : along(block.x)) out.push_back({x, y, z});
+  return out;
 }
 
 std::string BedCase::key() const {
@@ -298,7 +332,11 @@ std::string BedCase::key() const {
 std::string ImpactCase::settings_key() const {
   std::ostringstream m;
   m << bed.key() << "|" << contact_key(contact) << "|" << fmt(rock.radius) << ","
-    << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "," << fmt(rock.local_damping) << "|"
+    << fmt(rock.rock_mass()) << "," << fmt(rock.gap) << "," << fmt(rock.local_damping)
+    << (rock.shape == "sphere" ? std::string()
+                               : ",block," + fmt(rock.block.x) + "," + fmt(rock.block.y) + "," +
+                                     fmt(rock.block.z) + "," + fmt(rock.pebble_radius))
+    << "|"
     << fmt(run.time_step) << "," << fmt(run.max_time) << "," << fmt(run.rest_speed) << ","
     << fmt(run.rest_time) << "," << fmt(run.settle_time) << "," << fmt(run.settle_ke) << ","
     << fmt(run.settle_ratio) << "," << fmt(run.settle_damping)

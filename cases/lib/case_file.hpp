@@ -75,12 +75,19 @@ struct BedCase {
 };
 
 struct RockSpec {
-  double radius = 0.5;  // m
+  double radius = 0.5;  // m (a block: the radius of the sphere of its volume, for the formula)
   double mass = 0.0;    // kg (0: from density)
   double density = 2187.0;
   double gap = 0.005;          // m between the rock's lowest point and the first grain below it
   double local_damping = 0.0;  // alpha on the rock (PFC damps every ball unless told; spec: 0)
+  // "sphere" (one rigid ball, the spec's) or "block": a rigid clump of pebbles of pebble_radius
+  // on a regular grid filling the box block (x, y, z extents, m; face down, axis-aligned)
+  std::string shape = "sphere";
+  Vec3d block;
+  double pebble_radius = 0.0;
   double rock_mass() const;
+  std::vector<Vec3d> pebble_offsets() const;  // a block's pebbles from its centre
+  double half_height() const { return shape == "block" ? 0.5 * block.z : radius; }
 };
 
 struct RunSettings {

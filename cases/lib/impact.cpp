@@ -41,6 +41,42 @@ double rock_start_height(const Simulation& sim, double x, double y, double radiu
   return top + gap;
 }
 
+// A block's centre: its lowest face `gap` above the highest grain under its footprint.
+double block_start_height(const Simulation& sim, double x, double y, const Vec3d& block,
+                          double gap) {
+  const ParticleStore& s = sim.particles();
+  double top = -INFINITY;
+  for (std::size_t i = 0; i < s.size(); ++i)
+    if (std::abs(s.x[i] - x) < 0.5 * block.x + s.radius[i] &&
+        std::abs(s.y[i] - y) < 0.5 * block.y + s.radius[i])
+      top = std::max(top, s.z[i] + s.radius[i]);
+  if (!std::isfinite(top)) throw Error("impact: no sand under the impact point");
+  return top + gap + 0.5 * block.z;
+}
+
+// The rock of a case, its lowest point `gap` above the sand under (x, y), falling at v0.
+BodyId add_rock(Simulation& sim, const ImpactCase& c, double x, double y, double v0) {
+  const RockSpec& rock = c.rock;
+  const bool facet = c.contact.rock_stiffness == "facet";
+  if (rock.shape == "sphere")
+    return sim.add_large_sphere({{x, y, rock_start_height(sim, x, y, rock.radius, rock.gap)},
+                                 {0, 0, -v0},
+                                 {},
+                                 rock.radius,
+                                 rock.rock_mass(),
+                                 kRock,
+                                 false,
+                                 rock.local_damping,
+                                 facet});
+  const Vec3d centre{x, y, block_start_height(sim, x, y, rock.block, rock.gap)};
+  ClumpSpec clump;
+  for (const Vec3d& o : rock.pebble_offsets())
+    clump.centres.push_back(centre + o), clump.radii.push_back(rock.pebble_radius);
+  clump.velocity = {0, 0, -v0}, clump.mass = rock.rock_mass(), clump.material = kRock;
+  clump.local_damping = rock.local_damping, clump.facet_stiffness = facet;
+  return sim.add_clump(clump);
+}
+
 ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, double height,
                         double x, double y, std::vector<ImpactSample>& samples) {
   const ImpactCase& c = *ctx.c;
@@ -49,24 +85,15 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   ImpactResult r;
   r.index = index, r.x_m = x, r.y_m = y, r.height_m = height;
   r.v0 = std::sqrt(2.0 * kG * height);
-  const double R = c.rock.radius, M = c.rock.rock_mass();
-  const double z0 = rock_start_height(sim, x, y, R, c.rock.gap);
-  const BodyId rock = sim.add_large_sphere({{x, y, z0},
-                                            {0, 0, -r.v0},
-                                            {},
-                                            R,
-                                            M,
-                                            kRock,
-                                            false,
-                                            c.rock.local_damping,
-                                            c.contact.rock_stiffness == "facet"});
+  const double M = c.rock.rock_mass();
+  const BodyId rock = add_rock(sim, c, x, y, r.v0);
   samples.clear();
   const double dt = sim.config().time_step;
   double t_contact = -1, next_sample = 0, still_since = -1, last_progress = 0;
   double vz_before = -r.v0;
   bool fell_below_weight = false, interrupted = false, first_step = true;
   std::optional<ImpactSample> pending;  // a sample waiting for its step's bed energy
-  auto penetration = [&](const LargeBody& b) { return ctx.surface_z - (b.position.z - R); };
+  auto penetration = [&](const LargeBody& b) { return ctx.surface_z - b.lowest_point(); };
   // Every step the engine's watcher (Simulation::step) sees the rock at the step's end, before
   // the sand of that step is gathered; what the gather measures (the sand's kinetic energy, the
   // deepest sand-sand and sand-wall contacts) it reads at the next step's call, the last step's
@@ -91,7 +118,7 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
     const double t_abs = s.time();
     if (t_contact < 0) {
       if (b.sand_contacts == 0) {
-        if (b.position.z - R < s.config().domain.lower.z - 1.0)  // 1 m below the floor
+        if (b.lowest_point() < s.config().domain.lower.z - 1.0)  // 1 m below the floor
           throw Error("impact: the rock fell through the bed");
         return Watch::go_on;
       }

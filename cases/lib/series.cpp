@@ -556,9 +556,15 @@ std::string summary_json(const CaseResult& r) {
   };
   root.insert("contact", contact(r.variants.front().contact));
   const RockSpec& rock = r.variants.front().rock;
-  root.insert("rock", toml::table{{"radius_m", rock.radius},
-                                  {"mass_kg", rock.rock_mass()},
-                                  {"local_damping", rock.local_damping}});
+  toml::table rock_table{{"radius_m", rock.radius},
+                         {"mass_kg", rock.rock_mass()},
+                         {"local_damping", rock.local_damping},
+                         {"shape", rock.shape}};
+  if (rock.shape == "block")
+    rock_table.insert("block_m", toml::array{rock.block.x, rock.block.y, rock.block.z}),
+        rock_table.insert("pebble_radius_m", rock.pebble_radius),
+        rock_table.insert("pebbles", std::int64_t(rock.pebble_offsets().size()));
+  root.insert("rock", std::move(rock_table));
   const RunSettings& run = r.variants.front().run;
   toml::table settle{{"max_time_s", run.settle_time}};
   if (run.settle_ratio > 0) settle.insert("unbalanced_ratio", run.settle_ratio);

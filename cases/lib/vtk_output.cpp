@@ -22,8 +22,11 @@ std::vector<Point> selected(const Simulation& sim, const std::vector<double>& z0
     const double z0 = s.id[i] < z0_by_id.size() ? z0_by_id[s.id[i]] : s.z[i];
     pts.push_back({s.position(i), s.velocity(i), s.radius[i], s.z[i] - z0, long(s.id[i]), 1});
   }
-  for (const LargeBody& b : sim.bodies())
-    pts.push_back({b.position, b.velocity, b.radius, 0.0, long(b.id), 2});
+  for (const LargeBody& b : sim.bodies())  // a clump: its pebbles
+    for (std::size_t k = 0; k < b.sphere_count(); ++k) {
+      const BodySphere ball = b.sphere(k);
+      pts.push_back({ball.position, ball.velocity, ball.radius, 0.0, long(b.id), 2});
+    }
   return pts;
 }
 }  // namespace
