@@ -5,11 +5,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
 
 #include "cases/lib/case_file.hpp"
+#include "cases/lib/prepare.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
 #include "engine/files.hpp"
@@ -164,6 +166,78 @@ TEST(CaseFiles, TheLawsPolicyIsAPresetOrEachChoice) {
                  {"contact.friction_cap=total"});
   expect_refused(text, {"--set contact.spring_frame", "\"every-step\", \"above-round-off\""},
                  {"contact.spring_frame=never"});
+}
+
+TEST(CaseFiles, RollingResistanceBlockRockAndExpansionBed) {
+  const std::string text = base_case();
+  // rolling resistance: sand-sand and sand-wall, the rock's defaulting to it; another impact
+  const ImpactCase plain = load_impact_case(write("case.toml", text))[0];
+  EXPECT_EQ(plain.contact.rolling_friction, 0.0);
+  const ImpactCase rolls =
+      load_impact_case(write("case.toml", text), {"contact.rolling_friction=0.2"})[0];
+  EXPECT_DOUBLE_EQ(rolls.contact.sand_rock_rolling(), 0.2);
+  EXPECT_DOUBLE_EQ(load_impact_case(write("case.toml", text),
+                                    {"contact.rolling_friction=0.2",
+                                     "contact.rock_rolling_friction=0.05"})[0]
+                       .contact.sand_rock_rolling(),
+                   0.05);
+  EXPECT_NE(rolls.settings_key(), plain.settings_key());
+  EXPECT_EQ(plain.settings_key().find("rolling"), std::string::npos) << "old keys stay valid";
+  const ContactTable t = contact_table(rolls.contact);
+  EXPECT_DOUBLE_EQ(t(kSand, kSand).rolling_friction, 0.2);
+  EXPECT_DOUBLE_EQ(t(kSand, kWall).rolling_friction, 0.2);
+  EXPECT_DOUBLE_EQ(t(kSand, kRock).rolling_friction, 0.2);
+  EXPECT_EQ(t(kWall, kRock).rolling_friction, 0.0);
+  expect_refused(text, {"--set contact.rolling_friction", "[0, 10]"},
+                 {"contact.rolling_friction=-1"});
+  expect_refused(text, {"contact.rolling_friction", "the spec's law only"},
+                 {"contact.rolling_friction=0.1", "contact.law=lammps"});
+  // the rock as a block of pebbles: its volume's sphere radius, its mass from the density
+  const std::string block = replaced(
+      text, "radius = 0.06", "shape = \"block\"\nblock = [0.1, 0.08, 0.06]\npebble_radius = 0.02");
+  const ImpactCase b = load_impact_case(write("case.toml", block))[0];
+  EXPECT_EQ(b.rock.shape, "block");
+  EXPECT_NEAR(4.0 / 3.0 * M_PI * std::pow(b.rock.radius, 3), 0.1 * 0.08 * 0.06, 1e-15);
+  EXPECT_NEAR(b.rock.rock_mass(), 2187 * 0.1 * 0.08 * 0.06, 1e-9);
+  const auto pebbles = b.rock.pebble_offsets();
+  EXPECT_EQ(pebbles.size(), 3u * 2u * 2u);  // 0.06/0.04 -> 3, 0.04/0.04 -> 2, 0.02/0.04 -> 2
+  for (const Vec3d& o : pebbles) {  // inside the block
+    EXPECT_LE(std::abs(o.x) + 0.02, 0.05 + 1e-15);
+    EXPECT_LE(std::abs(o.y) + 0.02, 0.04 + 1e-15);
+    EXPECT_LE(std::abs(o.z) + 0.02, 0.03 + 1e-15);
+  }
+  EXPECT_NE(b.settings_key(), plain.settings_key());
+  expect_refused(replaced(block, "shape = \"block\"", "shape = \"block\"\nradius = 0.05"),
+                 {"'rock.radius'", "give block"});
+  expect_refused(replaced(block, "pebble_radius = 0.02", "pebble_radius = 0.04"),
+                 {"'rock.pebble_radius'", "wider than the block"});
+  expect_refused(replaced(block, "block = [0.1, 0.08, 0.06]", "block = [0.1, 0.08]"),
+                 {"'rock.block'"});
+  expect_refused(replaced(text, "radius = 0.06", "radius = 0.06\npebble_radius = 0.01"),
+                 {"'rock.pebble_radius'", "only with shape"});
+}
+
+TEST(CaseFiles, ExpansionPreparationKeys) {
+  const std::string bed = read_file(kCases + "/tiny_bed.toml");
+  const std::string expansion =
+      replaced(bed, "[preparation]",
+               "[preparation]\nmethod = \"expansion\"\ninitial_scale = 0.6\nexpansion_stages = 4");
+  write("tiny_bed.toml", expansion);
+  const BedCase e = load_impact_case(write("case.toml", base_case()))[0].bed;
+  EXPECT_EQ(e.method, "expansion");
+  EXPECT_DOUBLE_EQ(e.initial_scale, 0.6);
+  EXPECT_EQ(e.expansion_stages, 4);
+  write("tiny_bed.toml", bed);
+  const BedCase l = load_impact_case(write("case.toml", base_case()))[0].bed;
+  EXPECT_NE(e.key(), l.key());
+  EXPECT_EQ(l.key().find("expansion"), std::string::npos) << "old keys stay valid";
+  write("tiny_bed.toml",
+        replaced(bed, "[preparation]", "[preparation]\ninitial_scale = 0.6"));
+  expect_refused(base_case(), {"'preparation.initial_scale'", "only with method"});
+  write("tiny_bed.toml", replaced(bed, "[preparation]",
+                                  "[preparation]\nmethod = \"expansion\"\ninitial_scale = 2"));
+  expect_refused(base_case(), {"'preparation.initial_scale'"});
+  write("tiny_bed.toml", bed);
 }
 
 TEST(CaseFiles, BedFileErrorsNameTheBedFile) {

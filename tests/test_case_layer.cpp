@@ -135,6 +135,30 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
   }
 }
 
+// A block of pebbles (a clump) as the rock: the impact runs, measures the sand's force on all
+// pebbles and the penetration of the lowest pebble, and says what the rock was.
+TEST(CaseLayer, ABlockRockImpactsTheTinyBed) {
+  const fs::path out = scratch("block");
+  std::string log;
+  ASSERT_EQ(run("run " + kCases + "/tiny_block.toml --quiet --no-figures --cache " +
+                    cache().string() + " --out " + out.string(),
+                &log),
+            0)
+      << log;
+  const std::string toml = read_file((out / "centre-H2" / "impact_1.toml").string());
+  const double peak = number_in(toml, "peak_force_kN"), pen = number_in(toml, "max_penetration_m");
+  // the block's weight: 2187 x 0.1 x 0.1 x 0.08 kg; it falls at sqrt(2 g 2) = 6.3 m/s
+  const double weight_kN = 2187 * 0.1 * 0.1 * 0.08 * 9.8 / 1e3;
+  std::printf("block impact: peak %.3f kN (%.0f x its weight), max penetration %.4f m\n", peak,
+              peak / weight_kN, pen);
+  EXPECT_GT(peak, 10 * weight_kN);
+  EXPECT_GT(pen, 0.002);
+  EXPECT_LT(pen, 0.08) << "not through the 0.3 m bed";
+  const std::string summary = read_file((out / "summary.json").string());
+  EXPECT_NE(summary.find("\"shape\" : \"block\""), std::string::npos);
+  EXPECT_NE(summary.find("\"pebbles\" : 18"), std::string::npos);
+}
+
 TEST(CaseLayer, VtpOpensInVtk) {
   if (!python_has("vtk")) GTEST_SKIP() << "python3-vtk9 is not installed";
   const fs::path out = scratch("vtp");
