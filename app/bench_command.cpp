@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "cases/lib/bench_bed.hpp"
+#include "cases/lib/prepare.hpp"
 #include "commands.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
@@ -41,6 +42,10 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "at an inner-list re-selection, the grains that drifted more than this share of "
                  "the inner skin get new references (and their rows are selected again)")
       ->check(CLI::Range(0.0, 0.5));
+  cmd.add_option("--model", o.model,
+                 "contact model: peers (the peers' timing model), paper (the paper's literal "
+                 "model at its time step rule), lammps-validation (the LAMMPS cross-check's)")
+      ->check(CLI::IsMember({"peers", "paper", "lammps-validation"}));
   cmd.add_flag("--rock", o.rock, "push the 0.5 m rock into the bed (kinematic, 31.3 m/s down)");
   cmd.add_option("--rock-speed", o.rock_speed, "rock speed, m/s")->check(CLI::PositiveNumber);
   cmd.add_option("--rock-radius", o.rock_radius, "rock radius, m (mass scales as the peers' rock)")
@@ -91,7 +96,8 @@ int run_bench(const BenchOptions& o) {
   const std::optional<KernelKind> kernel = kernel_from_string(o.kernel.c_str());
   if (!kernel)
     throw Error("bench: unknown kernel '" + o.kernel + "' (expected 'scalar', 'simd' or 'packed')");
-  auto sim = cases::bed_simulation(bed, o.threads, *kernel, ordering, o.inner_skin);
+  const cases::BenchModel model = *cases::bench_model_from_string(o.model);
+  auto sim = cases::bed_simulation(bed, o.threads, *kernel, ordering, o.inner_skin, model);
   if (!o.write_data.empty()) {
     write_lammps_data(o.write_data, *sim,
                       "dem bed export (atom_style sphere: id type diameter density x y z)");
@@ -102,7 +108,9 @@ int run_bench(const BenchOptions& o) {
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
-  if (o.rock) cases::push_rock(*sim, o.rock_speed, o.rock_radius);
+  if (o.rock)
+    cases::push_rock(*sim, o.rock_speed, o.rock_radius,
+                     model == cases::BenchModel::peers ? 0 : cases::kRock);
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), partial0 = sim->partial_rebuilds(),
              relisted0 = sim->grains_relisted(), body0 = sim->body_list_rebuilds(),
@@ -126,6 +134,7 @@ int run_bench(const BenchOptions& o) {
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
         "\"partial_share\": %g, \"inner_renewal\": %g, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
+        "\"model\": \"%s\", \"dt_s\": %.6g, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
@@ -137,7 +146,8 @@ int run_bench(const BenchOptions& o) {
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
         (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
-        sim->candidate_count(), o.threads, o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
+        sim->candidate_count(), o.threads, o.model.c_str(), sim->config().time_step,
+        o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
         sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(), rss_mb,
         simd_width(), p.integrate, p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls,
         p.bodies, p.gather, (unsigned long long)digest);
@@ -149,6 +159,7 @@ int run_bench(const BenchOptions& o) {
       "per particle%s\n",
       sim->particle_count(), sim->candidate_count(), sim->pair_count(), cpp,
       o.rock ? ", rock pushed in" : "");
+  std::printf("model %s, dt %g s\n", o.model.c_str(), sim->config().time_step);
   std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m\n",
               o.steps, o.threads, o.kernel.c_str(),
               o.kernel != "scalar" ? simd_width() : std::size_t(1), o.ordering.c_str(),

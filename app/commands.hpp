@@ -28,6 +28,7 @@ struct BenchOptions {
   int tile = 1;
   double crop = 0.0;
   double inner_skin = 0.0;  // 0: the engine's default (skin/20)
+  std::string model = "peers";  // cases::BenchModel
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);
 int run_bench(const BenchOptions& o);

@@ -1,5 +1,6 @@
 // Google Benchmark: the contact kernel (scalar vs SIMD), the neighbour rebuild, and whole steps
-// of the 76,801-sphere bed (1 and 2 threads, with and without the 0.5 m rock pushed in).
+// of the 76,801-sphere bed (1 and 2 threads, with and without the 0.5 m rock pushed in; each
+// contact model of `dem bench --model`).
 #include <benchmark/benchmark.h>
 #include <malloc.h>
 #include <oneapi/tbb/task_arena.h>
@@ -7,6 +8,7 @@
 #include <random>
 
 #include "cases/lib/bench_bed.hpp"
+#include "cases/lib/prepare.hpp"
 #include "engine/parallel.hpp"
 #include "kernels/pair_kernels.hpp"
 
@@ -98,6 +100,31 @@ BENCHMARK(BM_Step)
     ->Args({2, 0, int(KernelKind::scalar), 0})
     ->Args({2, 0, int(KernelKind::packed), 1})
     ->Iterations(300)
+    ->Unit(benchmark::kMillisecond);
+
+// args: model (BenchModel), threads, rock (0/1): whole steps of each contact model (`dem bench
+// --model`), the packed kernel, Morton order.
+void BM_StepModel(benchmark::State& state) {
+  const auto model = BenchModel(state.range(0));
+  const int threads = int(state.range(1));
+  const bool rock = state.range(2) != 0;
+  auto sim = bed_simulation(large_bed(), threads, KernelKind::packed, Ordering::morton, 0.0, model);
+  if (rock) push_rock(*sim, 31.3, 0.5, model == BenchModel::peers ? 0 : kRock);
+  sim->step(20);
+  for (auto _ : state) /* NOLINT(clang-analyzer-deadcode.DeadStores) */
+    sim->step(1);
+  state.counters["particle_steps_per_s"] = benchmark::Counter(
+      double(sim->particle_count()), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["dt_s"] = sim->config().time_step;
+  state.SetLabel(std::string(to_string(model)) + (rock ? " +rock" : ""));
+}
+BENCHMARK(BM_StepModel)
+    ->ArgNames({"model", "threads", "rock"})
+    ->ArgsProduct({{int(BenchModel::peers), int(BenchModel::paper),
+                    int(BenchModel::lammps_validation)},
+                   {1, 2},
+                   {0, 1}})
+    ->Iterations(200)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -298,6 +298,23 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
   EXPECT_EQ(two.find_first_not_of("0123456789abcdef"), std::string::npos) << two;
   EXPECT_EQ(digest("--steps 300 --threads 1"), two);
   EXPECT_NE(digest("--steps 299 --threads 2"), two);
+  // Each contact model of `--model`: said in the JSON, its own time step and results, and
+  // independent of the thread count too.
+  std::map<std::string, std::string> by_model;
+  for (const std::string model : {"peers", "paper", "lammps-validation"}) {
+    std::string text;
+    ASSERT_EQ(run("bench --bed " + ckpt + " --steps 100 --warmup 0 --threads 2 --rock "
+                  "--rock-radius 0.05 --rock-speed 5 --json --model " + model,
+                  &text),
+              0)
+        << text;
+    EXPECT_NE(text.find("\"model\": \"" + model + "\""), std::string::npos) << text;
+    by_model[model] = digest("--steps 100 --threads 2 --model " + model);
+    EXPECT_EQ(digest("--steps 100 --threads 1 --model " + model), by_model[model]) << model;
+  }
+  EXPECT_NE(by_model["peers"], by_model["paper"]);
+  EXPECT_NE(by_model["paper"], by_model["lammps-validation"]);
+  EXPECT_NE(run("bench --bed " + ckpt + " --steps 1 --model pfc", &log), 0);
   EXPECT_NE(run("bench --bed " + (out / "missing.ckpt").string() + " --steps 1", &log), 0);
   EXPECT_NE(log.find("missing.ckpt"), std::string::npos) << log;
 }

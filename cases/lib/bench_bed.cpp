@@ -9,6 +9,7 @@
 
 #include "bed.hpp"
 #include "engine/checkpoint.hpp"
+#include "prepare.hpp"
 #include "engine/errors.hpp"
 
 namespace dem::cases {
@@ -79,8 +80,40 @@ const DataFile& large_bed() {
   return bed;
 }
 
+const char* to_string(BenchModel m) {
+  switch (m) {
+    case BenchModel::peers:
+      return "peers";
+    case BenchModel::paper:
+      return "paper";
+    case BenchModel::lammps_validation:
+      return "lammps-validation";
+  }
+  return "?";
+}
+
+std::optional<BenchModel> bench_model_from_string(const std::string& name) {
+  for (const BenchModel m : {BenchModel::peers, BenchModel::paper, BenchModel::lammps_validation})
+    if (name == to_string(m)) return m;
+  return std::nullopt;
+}
+
+namespace {
+// The contact models of the paper's literal cases and of the LAMMPS cross-check's case.
+ContactModel bench_contact(BenchModel m) {
+  ContactModel c;  // the defaults are the paper's literal model
+  if (m == BenchModel::lammps_validation) {
+    c.stiffness = "given";
+    c.kn_sand = 2.120575e6, c.kn_wall = 4.241150e6, c.kn_rock = 3.501867e5;
+    c.damping = "viscous", c.viscous_ratio = 0.01;
+  }
+  return c;
+}
+}  // namespace
+
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
-                                           Ordering ordering, double inner_skin) {
+                                           Ordering ordering, double inner_skin,
+                                           BenchModel model) {
   SimulationConfig c;
   c.domain = bed_domain(bed);
   c.time_step = 2e-5;
@@ -94,10 +127,25 @@ std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, Ker
   // grains under the rock are squeezed past half their radius within ~150 steps, as in the
   // peers' runs (which have no such guard). The guard stays on, at the full radius.
   c.max_overlap_fraction = 1.0;
+  if (model != BenchModel::peers) {
+    c.materials = kMaterials;
+    // the soft ball-ball sand-rock contact of both lets the rock engulf grains (2.5 r at 50 m in
+    // the LAMMPS comparison, docs/VALIDATION.md): the guard of those cases
+    c.max_overlap_fraction = 4.0;
+  }
   auto sim = std::make_unique<Simulation>(c);
-  sim->set_contact(0, 0, peer_timing_model());
-  sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true);
-  add_sand_from_data(*sim, bed);
+  if (model == BenchModel::peers) {
+    sim->set_contact(0, 0, peer_timing_model());
+    sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true);
+    add_sand_from_data(*sim, bed);
+    return sim;
+  }
+  const ContactModel m = bench_contact(model);
+  sim->set_contact_table(contact_table(m));
+  sim->add_box_walls({{bed.box.lower}, {bed.box.upper}}, true, kWall);
+  add_sand_from_data(*sim, bed, kSand);
+  sim->set_local_damping(m.damping == "local" ? m.local_damping : 0.0);
+  if (model == BenchModel::paper) sim->set_time_step(sim->default_time_step());
   return sim;
 }
 
@@ -126,7 +174,7 @@ DataFile read_bed(const std::string& path) {
   return looks_like_checkpoint(path) ? bed_from_checkpoint(path) : read_lammps_data(path);
 }
 
-BodyId push_rock(Simulation& sim, double speed, double radius) {
+BodyId push_rock(Simulation& sim, double speed, double radius, int material) {
   const Box& box = sim.config().domain;
   const double R = radius, xc = 0.5 * (box.lower.x + box.upper.x),
                yc = 0.5 * (box.lower.y + box.upper.y);
@@ -142,6 +190,7 @@ BodyId push_rock(Simulation& sim, double speed, double radius) {
   rock.radius = R;
   rock.mass = 1144.0 * std::pow(R / 0.5, 3);  // the peers' rock: 1144 kg at 0.5 m
   rock.kinematic = true;
+  rock.material = material;
   return sim.add_large_sphere(rock);
 }
 
