@@ -147,10 +147,10 @@ int run_bench(const BenchOptions& o) {
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
         (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
         sim->candidate_count(), o.threads, o.model.c_str(), sim->config().time_step,
-        o.kernel.c_str(), o.ordering.c_str(), o.sort_every,
-        sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(), rss_mb,
-        simd_width(), p.integrate, p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls,
-        p.bodies, p.gather, (unsigned long long)digest);
+        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
+        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), p.integrate,
+        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather,
+        (unsigned long long)digest);
     return 0;
   }
   std::printf(

@@ -27,7 +27,7 @@ struct BenchOptions {
   double inner_renewal = 0.1;  // SimulationConfig::inner_renewal
   int tile = 1;
   double crop = 0.0;
-  double inner_skin = 0.0;  // 0: the engine's default (skin/20)
+  double inner_skin = 0.0;      // 0: the engine's default (skin/20)
   std::string model = "peers";  // cases::BenchModel
 };
 void add_bench_options(CLI::App& cmd, BenchOptions& o);

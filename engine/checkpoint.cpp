@@ -293,8 +293,8 @@ Checkpoint decode_checkpoint(std::string_view bytes, const std::string& source,
         p = r.get<PairParams>();
       } else {
         const auto old = r.get<PairParamsV6>();
-        p = {old.stiffness,    old.friction,    old.normal_beta, old.shear_beta,
-             old.normal_gamma, old.shear_gamma, 0.0};
+        p = {old.stiffness,   old.friction, old.normal_beta, old.shear_beta, old.normal_gamma,
+             old.shear_gamma, 0.0};
       }
       if (!(p.rolling_friction >= 0.0)) r.fail("a rolling friction is negative or not a number");
       if (b >= a) {

@@ -18,9 +18,9 @@ void ContactTable::set(int a, int b, const PairParams& p) {
   if (a < 0 || b < 0 || a >= n_ || b >= n_)
     throw Error("contact table: material pair (" + std::to_string(a) + ", " + std::to_string(b) +
                 ") outside the " + std::to_string(n_) + " materials");
-  for (double v : {p.stiffness.kn0, p.stiffness.ks0, p.stiffness.estar, p.stiffness.inv_kappa,
-                   p.friction, p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma,
-                   p.rolling_friction})
+  for (double v :
+       {p.stiffness.kn0, p.stiffness.ks0, p.stiffness.estar, p.stiffness.inv_kappa, p.friction,
+        p.normal_beta, p.shear_beta, p.normal_gamma, p.shear_gamma, p.rolling_friction})
     if (!std::isfinite(v)) throw Error("contact table: a parameter is not a finite number");
   if (p.stiffness.kn0 < 0 || p.stiffness.ks0 < 0 || p.stiffness.estar < 0 ||
       p.stiffness.inv_kappa < 0)
@@ -32,8 +32,7 @@ void ContactTable::set(int a, int b, const PairParams& p) {
     throw Error("contact table: damping ratios must be in [0, 1)");
   if (p.normal_gamma < 0 || p.shear_gamma < 0)
     throw Error("contact table: damping rates must not be negative");
-  if (p.rolling_friction < 0)
-    throw Error("contact table: rolling friction must not be negative");
+  if (p.rolling_friction < 0) throw Error("contact table: rolling friction must not be negative");
   if (p.rolling_friction > 0 && law_ != kSpecLaw)
     throw Error("contact table: rolling resistance is implemented under the spec's law only");
   table_[std::size_t(a) * std::size_t(n_) + std::size_t(b)] = p;

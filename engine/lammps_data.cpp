@@ -120,6 +120,10 @@ void write_lammps_data(const std::string& path, const Simulation& sim, const std
     }
     std::size_t next = s.size() + 1;
     for (const auto& body : sim.bodies())
+      if (body.is_clump())
+        throw Error("write_lammps_data: large body " + std::to_string(body.id) +
+                    " is a clump of pebbles, which a LAMMPS data file of spheres cannot hold");
+    for (const auto& body : sim.bodies())
       std::fprintf(f, "%zu 2 %.17g %.17g %.17g %.17g %.17g\n", next++, 2 * body.radius,
                    body.mass / (4.0 / 3.0 * M_PI * std::pow(body.radius, 3)), body.position.x,
                    body.position.y, body.position.z);

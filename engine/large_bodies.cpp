@@ -78,9 +78,9 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
   std::sort(entries.begin(), entries.end());
   const std::size_t n = entries.size();
   sand.resize(n), body.resize(n), touching.assign(n, 0), normal_magnitude.assign(n, 0.0);
-  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
-                  &roll_y, &roll_z})
+  for (auto* a :
+       {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y, &torque_z,
+        &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x, &roll_y, &roll_z})
     a->assign(n, 0.0);
   std::size_t h = 0;  // (sand, body id, pebble) order is (sand, sphere) order: one merge
   const auto before = [](const BodyShear& a, std::uint32_t sand_e, BodyId id, std::uint32_t k) {
@@ -128,6 +128,10 @@ DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<La
   return body_forces(s, e, kinematics_.data(), t, dt);
 }
 
+void BodyContacts::drop_rolling() {
+  for (auto* a : {&roll_x, &roll_y, &roll_z}) std::fill(a->begin(), a->end(), 0.0);
+}
+
 void BodyContacts::add_reactions(std::vector<LargeBody>& bodies) const {
   for (std::size_t e = 0; e < size(); ++e) {
     LargeBody& lb = bodies[sphere_body_[body[e]]];
@@ -149,10 +153,9 @@ void BodyContacts::remove_body(std::uint32_t index) {
     if (sphere_body_[body[e]] == index) continue;
     sand[kept] = sand[e], body[kept] = body[e] >= first + count ? body[e] - count : body[e];
     touching[kept] = touching[e], normal_magnitude[kept] = normal_magnitude[e];
-    for (auto* a :
-         {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-          &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
-                  &roll_y, &roll_z})
+    for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x,
+                    &torque_y, &torque_z, &body_torque_x, &body_torque_y, &body_torque_z,
+                    &dissipated, &roll_x, &roll_y, &roll_z})
       (*a)[kept] = (*a)[e];
     ++kept;
   }
@@ -164,9 +167,9 @@ void BodyContacts::remove_body(std::uint32_t index) {
   for (auto& b : sphere_body_) b -= b > index ? 1 : 0;
   first_sphere_.erase(first_sphere_.begin() + std::ptrdiff_t(index) + 1);
   for (std::size_t b = index + 1; b < first_sphere_.size(); ++b) first_sphere_[b] -= count;
-  for (auto* a : {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y,
-                  &torque_z, &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x,
-                  &roll_y, &roll_z})
+  for (auto* a :
+       {&shear_x, &shear_y, &shear_z, &force_x, &force_y, &force_z, &torque_x, &torque_y, &torque_z,
+        &body_torque_x, &body_torque_y, &body_torque_z, &dissipated, &roll_x, &roll_y, &roll_z})
     a->resize(kept);
 }
 

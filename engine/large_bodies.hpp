@@ -119,6 +119,7 @@ class BodyContacts {
   // Returns the deepest contact (for the guard; partner: the body's id).
   DeepestOverlap compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                          const ParamTable& t, double dt);
+  void drop_rolling();  // every rolling spring zeroed (the table no longer resists rolling)
   // Adds the reactions on each body (entry order, deterministic).
   void add_reactions(std::vector<LargeBody>& bodies) const;
   std::size_t first_entry_of(std::uint32_t p) const;

@@ -56,8 +56,7 @@ void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
       // the pair turned round: the springs on the new first particle are the opposite ones
       const double sign = a < c ? 1.0 : -1.0;
       CarriedShear& h = carried[at++];
-      h = {std::min(a, c), std::max(a, c), sign * shear_x[k], sign * shear_y[k],
-           sign * shear_z[k]};
+      h = {std::min(a, c), std::max(a, c), sign * shear_x[k], sign * shear_y[k], sign * shear_z[k]};
       if (rolling_) h.rx = sign * roll_x[k], h.ry = sign * roll_y[k], h.rz = sign * roll_z[k];
     }
   });

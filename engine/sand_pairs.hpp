@@ -27,10 +27,10 @@
 
 namespace dem {
 
-struct CarriedShear {  // a contact's history across a rebuild, in the NEW indices
-  std::uint32_t a, b;               // a < b
-  double sx, sy, sz;                // shear spring on a
-  double rx = 0, ry = 0, rz = 0;    // rolling spring on a (with rolling resistance)
+struct CarriedShear {             // a contact's history across a rebuild, in the NEW indices
+  std::uint32_t a, b;             // a < b
+  double sx, sy, sz;              // shear spring on a
+  double rx = 0, ry = 0, rz = 0;  // rolling spring on a (with rolling resistance)
 };
 
 // What the inner list is selected by: the outer pairs with |a - b| < ra + rb + inner_skin between

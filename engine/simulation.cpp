@@ -4,11 +4,10 @@
 // simulation_guards.cpp, the state capture in simulation_state.cpp.
 #include "simulation.hpp"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <exception>
-
-#include <Eigen/Dense>
 
 #include "parallel.hpp"
 #include "simulation_internal.hpp"
@@ -53,9 +52,15 @@ void Simulation::advance_one_step() {
 
 void Simulation::set_contact(int a, int b, const PairParams& p) {
   table_.set(a, b, p);
-  pairs_.set_rolling(table_.rolls());
+  rolling_changed();
   step_checked_ = false;
   invalidate_forces();
+}
+
+void Simulation::rolling_changed() {
+  const bool on = table_.rolls();
+  pairs_.set_rolling(on);
+  if (!on) wall_contacts_.drop_rolling(), body_contacts_.drop_rolling();
 }
 
 void Simulation::set_law(const LawPolicy& law) {
@@ -70,7 +75,7 @@ void Simulation::set_energy_ledger(bool on) {
 
 void Simulation::set_contact_table(const ContactTable& t) {
   table_ = t;
-  pairs_.set_rolling(table_.rolls());
+  rolling_changed();
   step_checked_ = false;
   invalidate_forces();
 }
@@ -155,7 +160,8 @@ BodyId Simulation::add_clump(const ClumpSpec& c) {
   }
   // centre of mass and inertia tensor about it (each pebble: 2/5 m r^2, parallel axes)
   Vec3d com{};
-  for (std::size_t k = 0; k < n; ++k) com += (c.radii[k] * c.radii[k] * c.radii[k] / volume) * c.centres[k];
+  for (std::size_t k = 0; k < n; ++k)
+    com += (c.radii[k] * c.radii[k] * c.radii[k] / volume) * c.centres[k];
   Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
   for (std::size_t k = 0; k < n; ++k) {
     const double m = c.mass * c.radii[k] * c.radii[k] * c.radii[k] / volume;
@@ -165,7 +171,7 @@ BodyId Simulation::add_clump(const ClumpSpec& c) {
                m * e * e.transpose();
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> principal(inertia);
-  Eigen::Matrix3d axes = principal.eigenvectors();  // columns: body axes in space
+  Eigen::Matrix3d axes = principal.eigenvectors();         // columns: body axes in space
   if (axes.determinant() < 0) axes.col(2) = -axes.col(2);  // a rotation, not a reflection
   const Eigen::Quaterniond q(axes);
   LargeBody b;

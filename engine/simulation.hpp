@@ -275,6 +275,9 @@ class Simulation {
   SphereArrays sphere_arrays() const;
   ParamTable param_table() const;
   static void kick_spin(LargeBody& b, double half);  // a body's spin kicked by its torque
+  // The rolling springs follow the table: the pairs carry them where it resists rolling; where
+  // it stops, every contact's are dropped.
+  void rolling_changed();
   void notify_observers();
   void check_finite() const;
   void pack_kinematics(std::size_t begin, std::size_t end);  // refresh packed_ for [begin, end)

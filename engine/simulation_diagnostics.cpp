@@ -25,7 +25,11 @@ Energies Simulation::energies() const {
     e.gravitational -= m * dot(g, s.position(i));
   }
   for (const auto& b : bodies_) {
-    e.kinetic_bodies += 0.5 * b.mass * norm2(b.velocity) + 0.5 * b.inertia * norm2(b.spin);
+    const double turning =
+        b.is_clump()  // 1/2 w . L, L = R I R^T w
+            ? dot(b.spin, angular_momentum(b.orientation, b.principal_inertia, b.spin))
+            : b.inertia * norm2(b.spin);
+    e.kinetic_bodies += 0.5 * b.mass * norm2(b.velocity) + 0.5 * turning;
     if (!b.kinematic) e.gravitational -= b.mass * dot(g, b.position);
   }
   // kn g^2 / 2 + |Fs|^2 / 2 ks + |Mr|^2 / 2 kr (the rolling spring, kr = ks rbar^2)
@@ -47,9 +51,9 @@ Energies Simulation::energies() const {
     double kn, ks;
     pair_stiffness(table_(s.material[i], s.material[j]).stiffness, std::min(ri, rj), ri + rj, kn,
                    ks);
-    e.elastic += spring_energy(kn, ks, g_,
-                               {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]},
-                               ri * rj / (ri + rj), pair_rolling(k));
+    e.elastic +=
+        spring_energy(kn, ks, g_, {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]},
+                      ri * rj / (ri + rj), pair_rolling(k));
   }
   for (std::size_t w = 0; w < wall_contacts_.size(); ++w) {
     const std::size_t i = wall_contacts_.particle[w];

@@ -29,8 +29,8 @@ SphereArrays Simulation::sphere_arrays() const {
 }
 
 ParamTable Simulation::param_table() const {
-  return {table_.materials(), table_.data(), table_.uniform(), table_.law(), energy_ledger_,
-          table_.rolls()};
+  return {table_.materials(), table_.data(),  table_.uniform(),
+          table_.law(),       energy_ledger_, table_.rolls()};
 }
 
 void Simulation::sand_sand(double dt) {
@@ -97,9 +97,19 @@ void Simulation::body_contacts(double dt) {
           body_pair_shear_.erase({a.id, b.id});
           continue;
         }
-        if (a.is_clump() || b.is_clump())  // (their bounding spheres touch)
-          throw Error("large bodies " + std::to_string(a.id) + " and " + std::to_string(b.id) +
-                      " meet: contacts between a clump and another large body are not modelled");
+        if (a.is_clump() || b.is_clump()) {  // their bounding spheres touch: do their spheres?
+          for (std::size_t p = 0; p < a.sphere_count(); ++p)
+            for (std::size_t q = 0; q < b.sphere_count(); ++q) {
+              const BodySphere sa = a.sphere(p), sb = b.sphere(q);
+              const double touch = sa.radius + sb.radius;
+              if (norm2(sb.position - sa.position) < touch * touch)
+                throw Error("large bodies " + std::to_string(a.id) + " and " +
+                            std::to_string(b.id) +
+                            " meet: contacts between a clump and another large body are not "
+                            "modelled");
+            }
+          continue;
+        }
         Vec3d& shear = body_pair_shear_[{a.id, b.id}];
         const PairOutput<double> out = sphere_sphere_contact<double, terms, law>(
             SphereState<double>{a.position, a.velocity, a.spin, a.radius, a.inv_mass()},

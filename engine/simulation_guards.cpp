@@ -25,8 +25,8 @@ double Simulation::critical_time_step() const {
     // a clump's pebble at arm d moves the mass 1 / (1/m + d^2/I) (its least moment I)
     for (const Pebble& p : b.pebbles) {
       const double mass = 1.0 / (1.0 / b.mass + norm2(p.offset) / b.inertia);
-      best = std::min(best,
-                      dem::critical_time_step(mass, stiffest_contact(table_, b.material, p.radius)));
+      best = std::min(
+          best, dem::critical_time_step(mass, stiffest_contact(table_, b.material, p.radius)));
     }
   }
   return best;

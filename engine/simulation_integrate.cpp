@@ -169,10 +169,10 @@ void Simulation::advance_walls_and_bodies() {
     if (b.is_clump()) {  // turned keeping its angular momentum (a free body's w follows its
                          // axes), by the spin at the half turn (second order)
       const Vec3d L = angular_momentum(b.orientation, b.principal_inertia, b.spin);
-      const Vec3d w_half =
-          b.kinematic ? b.spin
-                      : dem::angular_velocity(rotated_by(b.orientation, b.spin, half),
-                                              b.principal_inertia, L);
+      const Vec3d w_half = b.kinematic
+                               ? b.spin
+                               : dem::angular_velocity(rotated_by(b.orientation, b.spin, half),
+                                                       b.principal_inertia, L);
       b.orientation = rotated_by(b.orientation, w_half, dt);
       if (!b.kinematic) b.spin = dem::angular_velocity(b.orientation, b.principal_inertia, L);
     }

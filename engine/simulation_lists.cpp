@@ -197,7 +197,8 @@ void Simulation::rebuild(Ordering ordering, const Histories* given,
     for_blocks(n, config_.particle_block,
                [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
     sand_drift_ = 0.0;
-    for (auto& b : bodies_) b.listed_at = b.position, b.sand_drift_at_listing = 0.0;
+    for (auto& b : bodies_)
+      b.listed_at = b.position, b.listed_orientation = b.orientation, b.sand_drift_at_listing = 0.0;
     body_contacts_.build(grid_, s, max_sand_radius_, 0.0, bodies_, config_.body_skin, body_history);
     flag_fast_particles();
     save_inner_reference();

@@ -69,9 +69,15 @@ void Simulation::validate_restored_state(const SimulationState& st) const {
     if (b.is_clump() && !(b.principal_inertia.x > 0.0 && b.principal_inertia.y > 0.0 &&
                           b.principal_inertia.z > 0.0))
       bad("clump " + std::to_string(b.id) + " has a non-positive principal moment");
-    for (const Pebble& p : b.pebbles)
+    for (const Pebble& p : b.pebbles) {
       if (!(p.radius > 0.0) || !std::isfinite(norm2(p.offset)))
         bad("clump " + std::to_string(b.id) + " has a pebble of non-positive radius");
+      if (std::sqrt(norm2(p.offset)) + p.radius > b.radius * (1 + 1e-12))
+        bad("clump " + std::to_string(b.id) + " has a pebble beyond its bounding radius");
+    }
+    const Quaternion& q = b.orientation;
+    if (b.is_clump() && !(std::abs(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z - 1.0) < 1e-9))
+      bad("clump " + std::to_string(b.id) + " has an orientation that is not a unit quaternion");
   }
   for (const auto& c : st.pair_history)
     if (!(c.a < c.b && c.b < n)) bad("a sand-sand history entry names a particle out of range");
@@ -81,8 +87,9 @@ void Simulation::validate_restored_state(const SimulationState& st) const {
   for (std::size_t k = 1; k < st.bodies.size(); ++k)
     if (!(st.bodies[k - 1].id < st.bodies[k].id)) bad("the large bodies are not in id order");
   for (const auto& b : st.body_history)
-    if (!(b.sand < n && std::any_of(st.bodies.begin(), st.bodies.end(),
-                                    [&](const LargeBody& l) { return l.id == b.body; })))
+    if (!(b.sand < n && std::any_of(st.bodies.begin(), st.bodies.end(), [&](const LargeBody& l) {
+            return l.id == b.body && b.pebble < l.sphere_count();
+          })))
       bad("a sand-body history entry is out of range");
   if (!(st.time >= 0.0)) bad("negative time");
 }
@@ -95,7 +102,7 @@ Simulation::Simulation(const SimulationState& st, int threads)
       }()) {
   validate_restored_state(st);
   table_ = st.table;
-  pairs_.set_rolling(table_.rolls());
+  pairs_.set_rolling(table_.rolls());  // (the walls' and bodies' come with their lists below)
   store_ = st.store;
   next_id_ = st.next_particle_id;
   next_body_id_ = st.next_body_id;

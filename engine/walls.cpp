@@ -111,9 +111,13 @@ void WallContacts::assign(const std::vector<std::vector<Entry>>& local,
   }
 }
 
+void WallContacts::drop_rolling() {
+  for (auto* a : {&roll_x, &roll_y, &roll_z}) std::fill(a->begin(), a->end(), 0.0);
+}
+
 WallEntries WallContacts::entries() {
-  return {size(),          particle.data(), wall.data(),      shear_x.data(), shear_y.data(),
-          shear_z.data(),  force_x.data(),  force_y.data(),   force_z.data(), torque_x.data(),
+  return {size(),          particle.data(), wall.data(),       shear_x.data(), shear_y.data(),
+          shear_z.data(),  force_x.data(),  force_y.data(),    force_z.data(), torque_x.data(),
           torque_y.data(), torque_z.data(), dissipated.data(), roll_x.data(),  roll_y.data(),
           roll_z.data()};
 }

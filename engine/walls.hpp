@@ -58,6 +58,7 @@ class WallContacts {
   AlignedVector<double> dissipated;  // J over the last step, with the energy ledger (else 0)
   AlignedVector<double> roll_x, roll_y, roll_z;  // rolling springs (zero without the term)
   WallEntries entries();                         // the arrays as the kernels see them
+  void drop_rolling();  // every rolling spring zeroed (the table no longer resists rolling)
 
  private:
   using Entry = std::pair<std::uint32_t, std::uint16_t>;  // particle, wall

@@ -47,8 +47,8 @@ struct ParamsOf {  // PairParams with every member broadcast/gathered to T
   T rolling_friction;  // mu_r (read only by the kernels with LawTerms::rolling)
 };
 inline ParamsOf<double> params_of(const PairParams& p) {
-  return {p.stiffness,    p.friction,     p.normal_beta,     p.shear_beta,
-          p.normal_gamma, p.shear_gamma,  p.rolling_friction};
+  return {p.stiffness,    p.friction,    p.normal_beta,     p.shear_beta,
+          p.normal_gamma, p.shear_gamma, p.rolling_friction};
 }
 // For a batch: one table entry in every lane, or each lane's own entry (lane[l]).
 inline ParamsOf<simd::Batch> broadcast_params(const PairParams& q) {
@@ -118,8 +118,8 @@ template <class F>
 void with_law(const ParamTable& t, F&& f) {
   const auto ledger = [&]<LawTerms terms, LawPolicy law>() {
     if (t.energy_ledger)
-      f.template operator()<
-          LawTerms{terms.deformability, terms.critical_damping, true, terms.rolling}, law>();
+      f.template
+      operator()<LawTerms{terms.deformability, terms.critical_damping, true, terms.rolling}, law>();
     else
       f.template operator()<terms, law>();
   };
@@ -165,12 +165,13 @@ template <LawTerms terms, class T>
                                                Vec3<T>& rolling_spring, const T& dt,
                                                PairOutput<T>& out) {
   const auto touching = overlap > T(0.0);
-  const RollingContact<T> c{k.shear_stiffness * rbar * rbar,
-                            p.rolling_friction * rbar * k.normal_stiffness * simd::max(overlap, T(0.0)),
-                            simd::select(touching, T(1.0), T(0.0))};
+  const RollingContact<T> c{
+      k.shear_stiffness * rbar * rbar,
+      p.rolling_friction * rbar * k.normal_stiffness * simd::max(overlap, T(0.0)),
+      simd::select(touching, T(1.0), T(0.0))};
   T dissipated(0.0);
-  out.rolling = rolling_resistance<terms.energy_ledger>(n, relative_spin, c, rolling_spring, dt,
-                                                        &dissipated);
+  out.rolling =
+      rolling_resistance<terms.energy_ledger>(n, relative_spin, c, rolling_spring, dt, &dissipated);
   if constexpr (terms.energy_ledger) out.dissipated = out.dissipated + dissipated;
 }
 

@@ -124,13 +124,12 @@ DeepestOverlap wall_forces(const SphereArrays& s, const WallEntries& en, const P
       ParamsOf<Batch> looked_up;  // (filled only for a table that is not uniform)
       if (!t.uniform) looked_up = wall_params(t, s, planes, p, en.wall, e0, n);
       const ParamsOf<Batch>& q = t.uniform ? uniform : looked_up;
-      const PairOutput<Batch> out =
-          sphere_plane_contact<Batch, terms, law>(a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]},
-                                                  q, shear, Batch(dt), {pl[6], pl[7], pl[8]},
-                                                  &roll);
+      const PairOutput<Batch> out = sphere_plane_contact<Batch, terms, law>(
+          a, {pl[0], pl[1], pl[2]}, {pl[3], pl[4], pl[5]}, q, shear, Batch(dt),
+          {pl[6], pl[7], pl[8]}, &roll);
       Vec3<Batch> torque = (a.radius - out.half_overlap) * out.moment;  // arm * n x Fs
       if constexpr (terms.rolling) torque = torque + out.rolling;
-      const auto put = [&](const Batch& x, double* to) {                      // the first n lanes
+      const auto put = [&](const Batch& x, double* to) {  // the first n lanes
         if (n == W) return x.store_unaligned(to + e0);
         alignas(64) double lane[W];
         x.store_aligned(lane);

@@ -176,11 +176,11 @@ TEST(CaseFiles, RollingResistanceBlockRockAndExpansionBed) {
   const ImpactCase rolls =
       load_impact_case(write("case.toml", text), {"contact.rolling_friction=0.2"})[0];
   EXPECT_DOUBLE_EQ(rolls.contact.sand_rock_rolling(), 0.2);
-  EXPECT_DOUBLE_EQ(load_impact_case(write("case.toml", text),
-                                    {"contact.rolling_friction=0.2",
-                                     "contact.rock_rolling_friction=0.05"})[0]
-                       .contact.sand_rock_rolling(),
-                   0.05);
+  EXPECT_DOUBLE_EQ(
+      load_impact_case(write("case.toml", text),
+                       {"contact.rolling_friction=0.2", "contact.rock_rolling_friction=0.05"})[0]
+          .contact.sand_rock_rolling(),
+      0.05);
   EXPECT_NE(rolls.settings_key(), plain.settings_key());
   EXPECT_EQ(plain.settings_key().find("rolling"), std::string::npos) << "old keys stay valid";
   const ContactTable t = contact_table(rolls.contact);
@@ -201,7 +201,7 @@ TEST(CaseFiles, RollingResistanceBlockRockAndExpansionBed) {
   EXPECT_NEAR(b.rock.rock_mass(), 2187 * 0.1 * 0.08 * 0.06, 1e-9);
   const auto pebbles = b.rock.pebble_offsets();
   EXPECT_EQ(pebbles.size(), 3u * 2u * 2u);  // 0.06/0.04 -> 3, 0.04/0.04 -> 2, 0.02/0.04 -> 2
-  for (const Vec3d& o : pebbles) {  // inside the block
+  for (const Vec3d& o : pebbles) {          // inside the block
     EXPECT_LE(std::abs(o.x) + 0.02, 0.05 + 1e-15);
     EXPECT_LE(std::abs(o.y) + 0.02, 0.04 + 1e-15);
     EXPECT_LE(std::abs(o.z) + 0.02, 0.03 + 1e-15);
@@ -231,11 +231,10 @@ TEST(CaseFiles, ExpansionPreparationKeys) {
   const BedCase l = load_impact_case(write("case.toml", base_case()))[0].bed;
   EXPECT_NE(e.key(), l.key());
   EXPECT_EQ(l.key().find("expansion"), std::string::npos) << "old keys stay valid";
-  write("tiny_bed.toml",
-        replaced(bed, "[preparation]", "[preparation]\ninitial_scale = 0.6"));
+  write("tiny_bed.toml", replaced(bed, "[preparation]", "[preparation]\ninitial_scale = 0.6"));
   expect_refused(base_case(), {"'preparation.initial_scale'", "only with method"});
-  write("tiny_bed.toml", replaced(bed, "[preparation]",
-                                  "[preparation]\nmethod = \"expansion\"\ninitial_scale = 2"));
+  write("tiny_bed.toml",
+        replaced(bed, "[preparation]", "[preparation]\nmethod = \"expansion\"\ninitial_scale = 2"));
   expect_refused(base_case(), {"'preparation.initial_scale'"});
   write("tiny_bed.toml", bed);
 }

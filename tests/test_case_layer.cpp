@@ -303,8 +303,10 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
   std::map<std::string, std::string> by_model;
   for (const std::string model : {"peers", "paper", "lammps-validation"}) {
     std::string text;
-    ASSERT_EQ(run("bench --bed " + ckpt + " --steps 100 --warmup 0 --threads 2 --rock "
-                  "--rock-radius 0.05 --rock-speed 5 --json --model " + model,
+    ASSERT_EQ(run("bench --bed " + ckpt +
+                      " --steps 100 --warmup 0 --threads 2 --rock "
+                      "--rock-radius 0.05 --rock-speed 5 --json --model " +
+                      model,
                   &text),
               0)
         << text;

@@ -37,8 +37,8 @@ TEST(Clump, MassPropertiesAreThePebbles) {
   EXPECT_NEAR(b.radius, d + r, 1e-12) << "bounding radius";
   // the pebbles where they were given
   const BodySphere s0 = b.sphere(0), s1 = b.sphere(1);
-  const double e0 = std::min(norm2(s0.position - (centre + d * axis)),
-                             norm2(s0.position - (centre - d * axis)));
+  const double e0 =
+      std::min(norm2(s0.position - (centre + d * axis)), norm2(s0.position - (centre - d * axis)));
   EXPECT_LT(e0, 1e-28);
   EXPECT_NEAR(norm2(s0.position - s1.position), 4 * d * d, 1e-12);
   EXPECT_THROW(sim.add_clump({{centre}, {}, {}, {}, M}), Error);
@@ -56,9 +56,21 @@ TEST(Clump, TorqueFreeRotationKeepsAngularMomentumAndEnergy) {
                                    {},
                                    {3.0, -1.0, 2.0},
                                    5.0});
+  const double radii[3] = {0.1, 0.08, 0.06};
+  double volume = 0;
+  for (const double r : radii) volume += r * r * r;
+  // L and 1/2 w . L summed over the pebbles where they are (solid spheres of the clump's mass
+  // shared by volume): sum m r x (w x r) + 2/5 m a^2 w, independent of the body's inertia
   auto state = [&] {
     const LargeBody& b = sim.body(id);
-    const Vec3d L = angular_momentum(b.orientation, b.principal_inertia, b.spin);
+    Vec3d L{};
+    for (std::size_t k = 0; k < 3; ++k) {
+      const double m = 5.0 * radii[k] * radii[k] * radii[k] / volume;
+      const Vec3d arm = b.sphere(k).position - b.position;
+      L += m * cross(arm, cross(b.spin, arm)) + (0.4 * m * radii[k] * radii[k]) * b.spin;
+    }
+    EXPECT_NEAR(sim.energies().kinetic_bodies, 0.5 * dot(b.spin, L), 1e-12)
+        << "the diagnostics' kinetic energy";
     return std::pair{L, 0.5 * dot(b.spin, L)};
   };
   const auto [L0, E0] = state();
@@ -69,6 +81,7 @@ TEST(Clump, TorqueFreeRotationKeepsAngularMomentumAndEnergy) {
   std::printf("|L| %.6f -> %.6f, E %.6f -> %.6f J, spin changed by %.3f rad/s\n",
               std::sqrt(norm2(L0)), std::sqrt(norm2(L1)), E0, E1, dw);
   EXPECT_LT(std::sqrt(norm2(L1 - L0)), 1e-9 * std::sqrt(norm2(L0)));  // (round-off, 1e5 steps)
+  EXPECT_GT(std::sqrt(norm2(L0)), 0.1);
   EXPECT_NEAR(E1 / E0, 1.0, 1e-6);
   EXPECT_GT(dw, 0.1) << "an asymmetric body's spin precesses";
 }
@@ -85,17 +98,17 @@ TEST(Clump, OnePebbleClumpIsTheLargeSphere) {
     sim.add_plane({{0, 0, 0}, {0, 0, 1}, 0});
     sim.add_sphere({{1.5, 1.5, 0.05}, {}, {}, 0.01, 2600, 0});
     const Vec3d p{0, 0, 0.3}, v{0.5, 0, -1}, w{0, 2, 5};
-    const BodyId id = clump ? sim.add_clump({{p}, {0.1}, v, w, 8.0})
-                            : sim.add_large_sphere({p, v, w, 0.1, 8.0});
+    const BodyId id =
+        clump ? sim.add_clump({{p}, {0.1}, v, w, 8.0}) : sim.add_large_sphere({p, v, w, 0.1, 8.0});
     sim.step(30000);
     const LargeBody& b = sim.body(id);
-    return std::array<double, 9>{b.position.x, b.position.y, b.position.z, b.velocity.x,
-                                 b.velocity.y, b.velocity.z, b.spin.x,     b.spin.y,
-                                 b.spin.z};
+    return std::array<double, 9>{b.position.x, b.position.y, b.position.z,
+                                 b.velocity.x, b.velocity.y, b.velocity.z,
+                                 b.spin.x,     b.spin.y,     b.spin.z};
   };
   const auto a = drop(false), b = drop(true);
   for (int k = 0; k < 9; ++k) EXPECT_NEAR(a[k], b[k], 1e-9) << k;
-  EXPECT_GT(std::abs(a[4 + 0]), -1.0);
+  EXPECT_GT(std::abs(a[1 + 0]) + std::abs(a[3] - 0.5), 1e-3) << "the floor acted on it";
 }
 
 TEST(Clump, ABlockComesToRestOnTheFloorWhichCarriesItsWeight) {
@@ -113,21 +126,65 @@ TEST(Clump, ABlockComesToRestOnTheFloorWhichCarriesItsWeight) {
     for (int j = 0; j < 2; ++j)
       for (int k = 0; k < 2; ++k) centres.push_back({0.1 * i, 0.1 * j + 0.03 * k, 0.3 + 0.1 * k});
   const double M = 12.0;
-  const BodyId id =
-      sim.add_clump({centres, std::vector<double>(8, 0.05), {0, 0, -0.5}, {1, 0, 0}, M, 0,
-                     false, 0.3});
+  const BodyId id = sim.add_clump(
+      {centres, std::vector<double>(8, 0.05), {0, 0, -0.5}, {1, 0, 0}, M, 0, false, 0.3});
   sim.step(100000);  // 2 s
   const LargeBody& b = sim.body(id);
   const double weight = M * kGravity, carried = -sim.wall_force(floor).z;  // (the sand's on it)
-  std::printf("at rest: speed %.2e m/s, spin %.2e rad/s, lowest point %.5f m, floor %.2f N of "
-              "%.2f N\n",
-              std::sqrt(norm2(b.velocity)), std::sqrt(norm2(b.spin)), b.lowest_point(), carried,
-              weight);
+  std::printf(
+      "at rest: speed %.2e m/s, spin %.2e rad/s, lowest point %.5f m, floor %.2f N of "
+      "%.2f N\n",
+      std::sqrt(norm2(b.velocity)), std::sqrt(norm2(b.spin)), b.lowest_point(), carried, weight);
   EXPECT_LT(std::sqrt(norm2(b.velocity)), 1e-3);
   EXPECT_LT(std::sqrt(norm2(b.spin)), 1e-2);
   EXPECT_NEAR(carried / weight, 1.0, 0.005);
   EXPECT_GT(b.lowest_point(), -0.002);
   EXPECT_LT(b.lowest_point(), 0.0) << "resting on the floor, in contact";
+}
+
+TEST(Clump, StrikingGrainsKeepsTheTotalAngularMomentum) {
+  // A spinning clump thrown off-centre through a cluster of free grains in zero gravity: the
+  // pebbles' forces act on the clump about its centre of mass; grains and clump together keep
+  // their angular momentum about the origin (orbital + spin), while each changes.
+  Simulation sim(open_space());
+  sim.set_contact(0, 0, PairParams::given(2e5, 4e4, 0.5));  // friction, no dashpots
+  const double rho = 2600, r = 0.02;
+  std::vector<ParticleId> grains;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      grains.push_back(
+          sim.add_sphere({{0.3 + 0.05 * i, 0.05 * j - 0.05, 0.02 * i}, {}, {}, r, rho, 0}));
+  const double M = 4.0;
+  const BodyId id = sim.add_clump({{{-0.2, 0.02, 0.0}, {-0.3, 0.05, 0.03}, {-0.25, -0.03, 0.05}},
+                                   {0.05, 0.04, 0.03},
+                                   {3.0, 0, 0},
+                                   {0, 5, 20},
+                                   M});
+  auto total = [&] {
+    Vec3d L{};
+    const double m = rho * 4.0 / 3.0 * M_PI * r * r * r;
+    for (const ParticleId g : grains)
+      L +=
+          m * cross(sim.position(g), sim.velocity(g)) + (0.4 * m * r * r) * sim.angular_velocity(g);
+    const LargeBody& b = sim.body(id);
+    return L + M * cross(b.position, b.velocity) +
+           angular_momentum(b.orientation, b.principal_inertia, b.spin);
+  };
+  const Vec3d before = total(), spin_before = sim.body(id).spin;
+  sim.step(40000);  // 0.4 s: through the cluster and beyond
+  const Vec3d after = total();
+  double grain_speed = 0;
+  for (const ParticleId g : grains)
+    grain_speed = std::max(grain_speed, std::sqrt(norm2(sim.velocity(g))));
+  const double change = std::sqrt(norm2(after - before)) / std::sqrt(norm2(before));
+  std::printf(
+      "|L| %.6f -> %.6f (relative change %.2e); the clump's spin changed by %.3f rad/s, "
+      "grains up to %.2f m/s\n",
+      std::sqrt(norm2(before)), std::sqrt(norm2(after)), change,
+      std::sqrt(norm2(sim.body(id).spin - spin_before)), grain_speed);
+  EXPECT_GT(grain_speed, 0.5) << "the clump struck the grains";
+  EXPECT_GT(std::sqrt(norm2(sim.body(id).spin - spin_before)), 0.1);
+  EXPECT_LT(change, 1e-6);
 }
 
 TEST(Clump, AClumpInABedIsRestoredBitwise) {

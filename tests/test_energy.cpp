@@ -65,9 +65,9 @@ Balance energy_balance(double friction, double beta, double alpha, double dt, bo
   c.time_step = dt;
   c.skin = 0.004;
   Simulation sim(c);
-  sim.set_contact(0, 0,
-                  PairParams::given(2e4, 2e3, friction, beta, beta)
-                      .with_rolling_friction(rolling_friction));
+  sim.set_contact(
+      0, 0,
+      PairParams::given(2e4, 2e3, friction, beta, beta).with_rolling_friction(rolling_friction));
   sim.add_box_walls(c.domain, false);
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> uv(-1.0, 1.0);
@@ -103,18 +103,21 @@ TEST(Energy, BalanceWithFrictionDashpotsAndLocalDamping) {
     double friction, beta, alpha;
     LawPolicy law = kSpecLaw;
     double rolling_friction = 0.0;
+    double least_share = 0.2;  // of the available energy the mechanisms take
   };
   for (const Case m : {Case{"friction", 0.5, 0.0, 0.0}, Case{"dashpots", 0.0, 0.3, 0.0},
                        Case{"local damping", 0.0, 0.0, 0.3}, Case{"all three", 0.5, 0.3, 0.3},
                        Case{"LAMMPS's law", 0.5, 0.3, 0.3, kLammpsLaw},
-                       Case{"rolling resist.", 0.5, 0.0, 0.0, kSpecLaw, 0.3}}) {
+                       Case{"rolling resist.", 0.5, 0.0, 0.0, kSpecLaw, 0.3},
+                       // frictionless: only the spins' energy is the rolling springs' to take
+                       Case{"rolling alone", 0.0, 0.0, 0.0, kSpecLaw, 0.3, 0.002}}) {
     const Balance b =
         energy_balance(m.friction, m.beta, m.alpha, 2.5e-5, true, m.law, m.rolling_friction);
     std::printf(
         "%-14s dissipated %.1f %% of the available energy (local damping %.1f %%), "
         "balance within %.3f %% of it\n",
         m.name, 100 * b.dissipated_share, 100 * b.local_damping_share, 100 * b.error);
-    EXPECT_GT(b.dissipated_share, 0.2) << m.name;  // each mechanism takes a large share
+    EXPECT_GT(b.dissipated_share, m.least_share) << m.name;  // each mechanism takes a share
     EXPECT_LT(b.error, 0.01) << m.name;
   }
   // First order: twice the step, about twice the error (the strongest dashpots).

@@ -93,73 +93,74 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
     for (const bool ledger : {false, true})
       for (const bool rolling : {false, true})
-      for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
-        for (int table : {0, 1, 2}) {
-          if (rolling && (law != kSpecLaw || table == 1)) continue;
-          SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
-                       (law == kSpecLaw ? " spec law" : " LAMMPS law") + (ledger ? " ledger" : "") +
-                       (rolling ? " rolling" : ""));
-          const bool uniform = table < 2;
-          RandomPairs a(1500, 42), b(1500, 42);
-          ASSERT_GT(a.pi.size(), 500u);
-          PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
-          PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
-          const PairParams peers = PairParams::given(2e6, 2e5, 0.5).with_mass_damping(190, 95);
-          if (table == 1) {
-            const LawTerms used = terms_used(peers);
-            ASSERT_FALSE(used.deformability || used.critical_damping) << "not the fast path";
-          }
-          if (rolling) p0 = p0.with_rolling_friction(0.3), p1 = p1.with_rolling_friction(0.1);
-          const PairParams table2[4] = {p0, p1, p1, p0};
-          const PairParams table1[1] = {table == 1 ? peers : p0};
-          ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
-          t.law = law;
-          t.energy_ledger = ledger;
-          t.rolling = rolling;
-          ASSERT_EQ(table_rolls(t), rolling);
-          if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
-          const AlignedVector<double> rx0 = a.rx;
-          pair_forces_scalar(a.spheres(), a.pairs(rolling), t, 2e-5, 0, a.pi.size());
-          pair_forces(kind, b.spheres(), b.pairs(rolling), t, 2e-5, 0, b.pi.size());
-          double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0, dscale = 0, dworst = 0;
-          for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
-            for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
-              const double* u = u_all->data() + k;
-              const double* v = v_all->data() + k;
-              for (int c = 0; c < 3; ++c) {
-                fscale = std::max(fscale, std::abs(u[c])),
-                mscale = std::max(mscale, std::abs(u[4 + c]));
-                fworst = std::max(fworst, std::abs(u[c] - v[c])),
-                mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
-              }
-              hworst = std::max(hworst, std::abs(u[3] - v[3]));
-              dscale = std::max(dscale, std::abs(u[7]));
-              dworst = std::max(dworst, std::abs(u[7] - v[7]));
+        for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
+          for (int table : {0, 1, 2}) {
+            if (rolling && (law != kSpecLaw || table == 1)) continue;
+            SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
+                         (law == kSpecLaw ? " spec law" : " LAMMPS law") +
+                         (ledger ? " ledger" : "") + (rolling ? " rolling" : ""));
+            const bool uniform = table < 2;
+            RandomPairs a(1500, 42), b(1500, 42);
+            ASSERT_GT(a.pi.size(), 500u);
+            PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05).with_mass_damping(190, 95);
+            PairParams p1 = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+            const PairParams peers = PairParams::given(2e6, 2e5, 0.5).with_mass_damping(190, 95);
+            if (table == 1) {
+              const LawTerms used = terms_used(peers);
+              ASSERT_FALSE(used.deformability || used.critical_damping) << "not the fast path";
             }
-          ASSERT_GT(fscale, 1.0);
-          EXPECT_LE(fworst, 1e-12 * fscale) << "force";
-          EXPECT_LE(mworst, 1e-12 * mscale) << "torque";
-          EXPECT_LE(hworst, 1e-15) << "half overlap";
-          if (ledger) {
-            EXPECT_GT(dscale, 0.0) << "the ledger counts";
-            EXPECT_LE(dworst, 1e-12 * dscale) << "dissipated";
-          } else {
-            EXPECT_EQ(dscale, 0.0) << "no ledger, no energies";
+            if (rolling) p0 = p0.with_rolling_friction(0.3), p1 = p1.with_rolling_friction(0.1);
+            const PairParams table2[4] = {p0, p1, p1, p0};
+            const PairParams table1[1] = {table == 1 ? peers : p0};
+            ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
+            t.law = law;
+            t.energy_ledger = ledger;
+            t.rolling = rolling;
+            ASSERT_EQ(table_rolls(t), rolling);
+            if (uniform) a.mat.assign(a.mat.size(), 0), b.mat.assign(b.mat.size(), 0);
+            const AlignedVector<double> rx0 = a.rx;
+            pair_forces_scalar(a.spheres(), a.pairs(rolling), t, 2e-5, 0, a.pi.size());
+            pair_forces(kind, b.spheres(), b.pairs(rolling), t, 2e-5, 0, b.pi.size());
+            double fscale = 0, mscale = 0, fworst = 0, mworst = 0, hworst = 0, dscale = 0,
+                   dworst = 0;
+            for (auto [u_all, v_all] : {std::pair{&a.sums, &b.sums}, std::pair{&a.out, &b.out}})
+              for (std::size_t k = 0; k < u_all->size(); k += kOutStride) {  // sums, then slots
+                const double* u = u_all->data() + k;
+                const double* v = v_all->data() + k;
+                for (int c = 0; c < 3; ++c) {
+                  fscale = std::max(fscale, std::abs(u[c])),
+                  mscale = std::max(mscale, std::abs(u[4 + c]));
+                  fworst = std::max(fworst, std::abs(u[c] - v[c])),
+                  mworst = std::max(mworst, std::abs(u[4 + c] - v[4 + c]));
+                }
+                hworst = std::max(hworst, std::abs(u[3] - v[3]));
+                dscale = std::max(dscale, std::abs(u[7]));
+                dworst = std::max(dworst, std::abs(u[7] - v[7]));
+              }
+            ASSERT_GT(fscale, 1.0);
+            EXPECT_LE(fworst, 1e-12 * fscale) << "force";
+            EXPECT_LE(mworst, 1e-12 * mscale) << "torque";
+            EXPECT_LE(hworst, 1e-15) << "half overlap";
+            if (ledger) {
+              EXPECT_GT(dscale, 0.0) << "the ledger counts";
+              EXPECT_LE(dworst, 1e-12 * dscale) << "dissipated";
+            } else {
+              EXPECT_EQ(dscale, 0.0) << "no ledger, no energies";
+            }
+            for (auto [u, v, name] :
+                 {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
+              expect_close(*u, *v, fscale, name);
+            for (auto [u, v, name] :
+                 {std::tuple{&a.rx, &b.rx, "rx"}, {&a.ry, &b.ry, "ry"}, {&a.rz, &b.rz, "rz"}})
+              expect_close(*u, *v, 1.0, name);
+            // the rolling springs move only with the term (and then: some capped, all changed)
+            std::size_t changed = 0;
+            for (std::size_t k = 0; k < rx0.size(); ++k) changed += a.rx[k] != rx0[k];
+            if (rolling)
+              EXPECT_EQ(changed, rx0.size());
+            else
+              EXPECT_EQ(changed, 0u);
           }
-          for (auto [u, v, name] :
-               {std::tuple{&a.sx, &b.sx, "sx"}, {&a.sy, &b.sy, "sy"}, {&a.sz, &b.sz, "sz"}})
-            expect_close(*u, *v, fscale, name);
-          for (auto [u, v, name] :
-               {std::tuple{&a.rx, &b.rx, "rx"}, {&a.ry, &b.ry, "ry"}, {&a.rz, &b.rz, "rz"}})
-            expect_close(*u, *v, 1.0, name);
-          // the rolling springs move only with the term (and then: some capped, all changed)
-          std::size_t changed = 0;
-          for (std::size_t k = 0; k < rx0.size(); ++k) changed += a.rx[k] != rx0[k];
-          if (rolling)
-            EXPECT_EQ(changed, rx0.size());
-          else
-            EXPECT_EQ(changed, 0u);
-        }
 }
 
 // The sand-wall contacts: the vector law (planes only, W entries at a time, the ragged tail as a
@@ -167,81 +168,81 @@ TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
 TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
     for (const bool rolling : {false, true})
-    for (const bool uniform : {true, false}) {
-      if (rolling && law != kSpecLaw) continue;  // (rolling resistance: the spec's law only)
-      const bool ledger = uniform;  // (the energy ledger with one material)
-      SCOPED_TRACE(std::string(uniform ? "one material, ledger" : "two materials") +
-                   (law == kSpecLaw ? ", spec law" : ", LAMMPS law") +
-                   (rolling ? ", rolling" : ""));
-      RandomPairs s(301, 7);  // the spheres only; 301: a ragged tail
-      if (uniform) s.mat.assign(s.mat.size(), 0);
-      const std::vector<Plane> planes =
-          box_walls({{-0.33, -0.33, -0.33}, {0.33, 0.33, 0.33}}, false, uniform ? 0 : 1);
-      const double mu_r = rolling ? 0.2 : 0.0;
-      const PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05)
-                                .with_mass_damping(190, 95)
-                                .with_rolling_friction(mu_r);
-      const PairParams p1 =
-          PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02).with_rolling_friction(mu_r);
-      const PairParams table2[4] = {p0, p1, p1, p0};
-      const PairParams table1[1] = {p1};
-      ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
-      t.law = law;
-      t.energy_ledger = ledger;
-      t.rolling = rolling;
-      std::mt19937_64 rng(3);
-      std::uniform_real_distribution<double> u(-1, 1);
-      WallContacts a;
-      for (std::uint32_t p = 0; p < s.x.size(); ++p)
-        for (std::uint16_t w = 0; w < planes.size(); ++w) {
-          double gap;
-          planes[w].seen_from({s.x[p], s.y[p], s.z[p]}, gap);
-          if (gap < s.r[p] + 0.05) a.particle.push_back(p), a.wall.push_back(w);
+      for (const bool uniform : {true, false}) {
+        if (rolling && law != kSpecLaw) continue;  // (rolling resistance: the spec's law only)
+        const bool ledger = uniform;               // (the energy ledger with one material)
+        SCOPED_TRACE(std::string(uniform ? "one material, ledger" : "two materials") +
+                     (law == kSpecLaw ? ", spec law" : ", LAMMPS law") +
+                     (rolling ? ", rolling" : ""));
+        RandomPairs s(301, 7);  // the spheres only; 301: a ragged tail
+        if (uniform) s.mat.assign(s.mat.size(), 0);
+        const std::vector<Plane> planes =
+            box_walls({{-0.33, -0.33, -0.33}, {0.33, 0.33, 0.33}}, false, uniform ? 0 : 1);
+        const double mu_r = rolling ? 0.2 : 0.0;
+        const PairParams p0 = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05)
+                                  .with_mass_damping(190, 95)
+                                  .with_rolling_friction(mu_r);
+        const PairParams p1 =
+            PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02).with_rolling_friction(mu_r);
+        const PairParams table2[4] = {p0, p1, p1, p0};
+        const PairParams table1[1] = {p1};
+        ParamTable t = uniform ? ParamTable{1, table1, true} : ParamTable{2, table2, false};
+        t.law = law;
+        t.energy_ledger = ledger;
+        t.rolling = rolling;
+        std::mt19937_64 rng(3);
+        std::uniform_real_distribution<double> u(-1, 1);
+        WallContacts a;
+        for (std::uint32_t p = 0; p < s.x.size(); ++p)
+          for (std::uint16_t w = 0; w < planes.size(); ++w) {
+            double gap;
+            planes[w].seen_from({s.x[p], s.y[p], s.z[p]}, gap);
+            if (gap < s.r[p] + 0.05) a.particle.push_back(p), a.wall.push_back(w);
+          }
+        ASSERT_GT(a.size(), 20u);
+        for (auto* v : {&a.shear_x, &a.shear_y, &a.shear_z}) {
+          v->resize(a.size());
+          for (auto& x : *v) x = 20 * u(rng);
         }
-      ASSERT_GT(a.size(), 20u);
-      for (auto* v : {&a.shear_x, &a.shear_y, &a.shear_z}) {
-        v->resize(a.size());
-        for (auto& x : *v) x = 20 * u(rng);
+        for (auto* v : {&a.roll_x, &a.roll_y, &a.roll_z}) {
+          v->resize(a.size());
+          for (auto& x : *v) x = 0.05 * u(rng);
+        }
+        for (auto* v : {&a.force_x, &a.force_y, &a.force_z, &a.torque_x, &a.torque_y, &a.torque_z,
+                        &a.dissipated})
+          v->assign(a.size(), 0.0);
+        const AlignedVector<double> roll0 = a.roll_x;
+        WallContacts b = a;
+        const SphereArrays arrays = s.spheres();
+        const DeepestOverlap da = a.compute(arrays, planes, t, 2e-5, 0, a.size());
+        const DeepestOverlap db = b.compute_scalar(arrays, planes, t, 2e-5, 0, b.size());
+        double scale = 0;
+        for (const double f : b.force_z) scale = std::max(scale, std::abs(f));
+        ASSERT_GT(scale, 1.0);
+        for (auto [x, y, name] : {std::tuple{&a.force_x, &b.force_x, "fx"},
+                                  {&a.force_y, &b.force_y, "fy"},
+                                  {&a.force_z, &b.force_z, "fz"},
+                                  {&a.torque_x, &b.torque_x, "tx"},
+                                  {&a.torque_y, &b.torque_y, "ty"},
+                                  {&a.torque_z, &b.torque_z, "tz"},
+                                  {&a.shear_x, &b.shear_x, "sx"},
+                                  {&a.shear_y, &b.shear_y, "sy"},
+                                  {&a.shear_z, &b.shear_z, "sz"},
+                                  {&a.roll_x, &b.roll_x, "rx"},
+                                  {&a.roll_y, &b.roll_y, "ry"},
+                                  {&a.roll_z, &b.roll_z, "rz"},
+                                  {&a.dissipated, &b.dissipated, "dissipated"}})
+          expect_close(*x, *y, scale, name);
+        EXPECT_EQ(a.roll_x != roll0, rolling) << "the rolling springs move with the term only";
+        const double most = *std::max_element(a.dissipated.begin(), a.dissipated.end());
+        if (ledger) {
+          EXPECT_GT(most, 0.0);
+        } else {
+          EXPECT_EQ(most, 0.0);
+        }
+        EXPECT_EQ(da.particle, db.particle);
+        EXPECT_NEAR(da.ratio, db.ratio, 1e-14);
       }
-      for (auto* v : {&a.roll_x, &a.roll_y, &a.roll_z}) {
-        v->resize(a.size());
-        for (auto& x : *v) x = 0.05 * u(rng);
-      }
-      for (auto* v : {&a.force_x, &a.force_y, &a.force_z, &a.torque_x, &a.torque_y, &a.torque_z,
-                      &a.dissipated})
-        v->assign(a.size(), 0.0);
-      const AlignedVector<double> roll0 = a.roll_x;
-      WallContacts b = a;
-      const SphereArrays arrays = s.spheres();
-      const DeepestOverlap da = a.compute(arrays, planes, t, 2e-5, 0, a.size());
-      const DeepestOverlap db = b.compute_scalar(arrays, planes, t, 2e-5, 0, b.size());
-      double scale = 0;
-      for (const double f : b.force_z) scale = std::max(scale, std::abs(f));
-      ASSERT_GT(scale, 1.0);
-      for (auto [x, y, name] : {std::tuple{&a.force_x, &b.force_x, "fx"},
-                                {&a.force_y, &b.force_y, "fy"},
-                                {&a.force_z, &b.force_z, "fz"},
-                                {&a.torque_x, &b.torque_x, "tx"},
-                                {&a.torque_y, &b.torque_y, "ty"},
-                                {&a.torque_z, &b.torque_z, "tz"},
-                                {&a.shear_x, &b.shear_x, "sx"},
-                                {&a.shear_y, &b.shear_y, "sy"},
-                                {&a.shear_z, &b.shear_z, "sz"},
-                                {&a.roll_x, &b.roll_x, "rx"},
-                                {&a.roll_y, &b.roll_y, "ry"},
-                                {&a.roll_z, &b.roll_z, "rz"},
-                                {&a.dissipated, &b.dissipated, "dissipated"}})
-        expect_close(*x, *y, scale, name);
-      EXPECT_EQ(a.roll_x != roll0, rolling) << "the rolling springs move with the term only";
-      const double most = *std::max_element(a.dissipated.begin(), a.dissipated.end());
-      if (ledger) {
-        EXPECT_GT(most, 0.0);
-      } else {
-        EXPECT_EQ(most, 0.0);
-      }
-      EXPECT_EQ(da.particle, db.particle);
-      EXPECT_NEAR(da.ratio, db.ratio, 1e-14);
-    }
 }
 
 TEST(Kernels, DeliverEachPairToBothParticlesInPairOrder) {

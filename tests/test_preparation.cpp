@@ -86,10 +86,11 @@ TEST(Preparation, RadiusExpansionFillsTheClosedBoxToTheTargetPorosityThenSettles
     outside += s.x[i] < 0 || s.x[i] > 0.4 || s.y[i] < 0 || s.y[i] > 0.4 || s.z[i] < 0;
     largest_error = std::max(largest_error, std::abs(s.radius[i] - radii[s.id[i]]));
   }
-  std::printf("lid at %.4f m; settled: surface %.4f m, highest grain top %.4f m, coordination "
-              "%.2f, kinetic energy %.2e J per grain, %.2f s simulated\n",
-              lid, p.report.surface_m, top, p.report.coordination,
-              p.report.kinetic_energy / double(p.report.particles), p.report.simulated_s);
+  std::printf(
+      "lid at %.4f m; settled: surface %.4f m, highest grain top %.4f m, coordination "
+      "%.2f, kinetic energy %.2e J per grain, %.2f s simulated\n",
+      lid, p.report.surface_m, top, p.report.coordination,
+      p.report.kinetic_energy / double(p.report.particles), p.report.simulated_s);
   EXPECT_EQ(p.report.particles, bed.spec.count);
   EXPECT_EQ(outside, 0u);
   EXPECT_LT(largest_error, 1e-15) << "every grain at its full seeded radius";

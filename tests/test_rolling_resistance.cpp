@@ -95,9 +95,10 @@ TEST(RollingResistance, RollingSphereOnAFloorStopsWhereTheCappedMomentSays) {
   const double a = 5.0 / 7.0 * mu_r * kGravity;
   const double t_stop = v0 / a, d_stop = v0 * v0 / (2 * a);
   const Rolled rolled = roll_on_floor(mu_r, v0, 2 * t_stop);
-  std::printf("stopped at t = %.4f s (analytic %.4f), after %.4f m (analytic %.4f); largest speed "
-              "over the next 0.2 s %.2e m/s\n",
-              rolled.stop_time, t_stop, rolled.distance, d_stop, rolled.speed_after);
+  std::printf(
+      "stopped at t = %.4f s (analytic %.4f), after %.4f m (analytic %.4f); largest speed "
+      "over the next 0.2 s %.2e m/s\n",
+      rolled.stop_time, t_stop, rolled.distance, d_stop, rolled.speed_after);
   ASSERT_GT(rolled.stop_time, 0) << "never stopped";
   EXPECT_NEAR(rolled.stop_time / t_stop, 1.0, 0.01);
   EXPECT_NEAR(rolled.distance / d_stop, 1.0, 0.01);
@@ -112,6 +113,30 @@ TEST(RollingResistance, APairsMomentsAreEqualAndOppositeSoAngularMomentumIsKept)
   // Two spheres pressed together in zero gravity, spinning differently: the contact's forces
   // (normal, shear) and rolling moments change each sphere's spin; the total angular momentum
   // about the origin (orbital + spin) stays what it was.
+  // Frictionless, only the rolling moment changes the relative bend spin (across n): it stays
+  // without rolling resistance and falls with it (its share of |w_b - w_a|, after over before).
+  double bend_left[2] = {0, 0};
+  for (const double mu_r : {0.0, 0.3}) {
+    SimulationConfig c;
+    c.domain = {{-1, -1, -1}, {1, 1, 1}};
+    c.gravity = {0, 0, 0};
+    c.time_step = 2e-6;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.0).with_rolling_friction(mu_r));
+    const auto a = sim.add_sphere({{0, 0, 0}, {0, 0, 0.002}, {30, -10, 5}, 0.02, 2600, 0});
+    const auto b = sim.add_sphere({{0, 0, 0.05 - 2e-4}, {}, {-20, 40, 0}, 0.03, 2600, 0});
+    auto bend = [&] {  // n stays z: the spheres move along it only
+      const Vec3d w = sim.angular_velocity(b) - sim.angular_velocity(a);
+      return std::sqrt(w.x * w.x + w.y * w.y);
+    };
+    const double bend0 = bend();
+    sim.step(3000);
+    bend_left[mu_r > 0] = bend() / bend0;
+  }
+  std::printf("relative bend spin left: %.6f without rolling resistance, %.6f with\n", bend_left[0],
+              bend_left[1]);
+  EXPECT_NEAR(bend_left[0], 1.0, 1e-12);
+  EXPECT_LT(bend_left[1], 0.97) << "the rolling moment resists the relative rotation";
   for (const double mu_r : {0.0, 0.3}) {
     SimulationConfig c;
     c.domain = {{-1, -1, -1}, {1, 1, 1}};
@@ -157,7 +182,8 @@ TEST(RollingResistance, SpringsSurviveRebuildsAndCheckpointsBitwise) {
   c.max_overlap_fraction = 4.0;  // the soft rock (E* 3e5 Pa) dropped into the pile engulfs grains
   auto sim = std::make_unique<Simulation>(c);
   sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2).with_rolling_friction(0.2));
-  sim->set_contact(0, 1, PairParams::deformability(3e5, 10, 0.5, 0.05, 0.05).with_rolling_friction(0.1));
+  sim->set_contact(0, 1,
+                   PairParams::deformability(3e5, 10, 0.5, 0.05, 0.05).with_rolling_friction(0.1));
   sim->set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
   sim->add_box_walls(c.domain, true);
   for (const auto& s : test::lattice_spheres(600, c.domain, 0.01, 0.02, 5)) sim->add_sphere(s);
@@ -171,8 +197,8 @@ TEST(RollingResistance, SpringsSurviveRebuildsAndCheckpointsBitwise) {
   for (const auto& h : st.pair_history) pairs += rolling(h.rx, h.ry, h.rz);
   for (const auto& h : st.wall_history) walls += rolling(h.rolling.x, h.rolling.y, h.rolling.z);
   for (const auto& h : st.body_history) bodies += rolling(h.rolling.x, h.rolling.y, h.rolling.z);
-  std::printf("rolling springs: %zu of %zu pairs, %zu of %zu walls, %zu of %zu rock contacts\n", pairs,
-              st.pair_history.size(), walls, st.wall_history.size(), bodies,
+  std::printf("rolling springs: %zu of %zu pairs, %zu of %zu walls, %zu of %zu rock contacts\n",
+              pairs, st.pair_history.size(), walls, st.wall_history.size(), bodies,
               st.body_history.size());
   ASSERT_GT(pairs, 50u);
   ASSERT_GT(walls, 10u);

@@ -1,7 +1,7 @@
 #include "bed.hpp"
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "engine/errors.hpp"

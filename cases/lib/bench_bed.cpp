@@ -9,8 +9,8 @@
 
 #include "bed.hpp"
 #include "engine/checkpoint.hpp"
-#include "prepare.hpp"
 #include "engine/errors.hpp"
+#include "prepare.hpp"
 
 namespace dem::cases {
 
@@ -112,8 +112,7 @@ ContactModel bench_contact(BenchModel m) {
 }  // namespace
 
 std::unique_ptr<Simulation> bed_simulation(const DataFile& bed, int threads, KernelKind kernel,
-                                           Ordering ordering, double inner_skin,
-                                           BenchModel model) {
+                                           Ordering ordering, double inner_skin, BenchModel model) {
   SimulationConfig c;
   c.domain = bed_domain(bed);
   c.time_step = 2e-5;

@@ -64,8 +64,7 @@ ContactModel read_contact(TableReader& t, const ContactModel& defaults) {
     t.fail("rock_stiffness", "with stiffness = \"given\" the sand-rock stiffness is kn_rock");
   c.law = read_law(t, c.law);
   c.rolling_friction = t.number("rolling_friction", c.rolling_friction, 0.0, 10.0, "");
-  c.rock_rolling_friction =
-      t.number("rock_rolling_friction", c.sand_rock_rolling(), 0.0, 10.0, "");
+  c.rock_rolling_friction = t.number("rock_rolling_friction", c.sand_rock_rolling(), 0.0, 10.0, "");
   if ((c.rolling_friction > 0.0 || c.rock_rolling_friction > 0.0) && !(c.law == kSpecLaw))
     t.fail(t.has("rolling_friction") ? "rolling_friction" : "rock_rolling_friction",
            "rolling resistance is implemented under the spec's law only (law = \"spec\")");
@@ -138,7 +137,7 @@ BedCase read_bed(const TomlDocument& doc, TableReader& root) {
   } else {
     b.initial_scale = p.number("initial_scale", 0.5, 0.05, 1.0, "");
     b.expansion_stages = int(p.integer("expansion_stages", 10, 1, 1000));
-    b.expansion_time = p.number("expansion_time", 0.5, 0.0, 1e4, "s");
+    b.expansion_time = p.number("expansion_time", 0.5, 0.0, 1e4, "s", true);
     b.expansion_friction = p.number("expansion_friction", 0.0, 0.0, 10.0, "");
     if (solid > volume * (1.0 - b.target_porosity) * 1.0001)
       t.fail("box", "the grains at the target porosity do not fit in the box's height");
@@ -220,8 +219,13 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
   c.rock.gap = r.number("gap", 0.005, 0.0, 1.0, "m");
   c.rock.local_damping = r.number("local_damping", 0.0, 0.0, 0.99, "");
   const Vec3d e = c.bed.spec.box.extent();
-  if (2.0 * c.rock.radius >= std::min(e.x, e.y))
-    r.fail("radius", "the rock (diameter " + fmt(2 * c.rock.radius) + " m) does not fit the box");
+  // the rock's half extents in plan: its radius, or a block's half sides
+  const double half_x = c.rock.shape == "block" ? 0.5 * c.rock.block.x : c.rock.radius,
+               half_y = c.rock.shape == "block" ? 0.5 * c.rock.block.y : c.rock.radius;
+  if (2.0 * half_x >= e.x || 2.0 * half_y >= e.y)
+    r.fail(c.rock.shape == "block" ? "block" : "radius", "the rock (" + fmt(2 * half_x) + " x " +
+                                                             fmt(2 * half_y) +
+                                                             " m in plan) does not fit the box");
 
   TableReader& u = root.table("run");
   c.run.time_step = u.number("time_step", 0.0, 0.0, 1.0, "s");
@@ -259,7 +263,7 @@ ImpactCase read_impact(const TomlDocument& doc, TableReader& root,
     spec.name = s->text("name", "");
     if (spec.name.empty()) s->fail("name", "every series needs a name");
     for (const auto& p : s->points("points", 2)) {
-      if (std::abs(p[0]) + c.rock.radius > 0.5 * e.x || std::abs(p[1]) + c.rock.radius > 0.5 * e.y)
+      if (std::abs(p[0]) + half_x > 0.5 * e.x || std::abs(p[1]) + half_y > 0.5 * e.y)
         s->fail("points", "the impact point (" + fmt(p[0]) + ", " + fmt(p[1]) +
                               ") relative to the bed centre puts the rock outside the bed (" +
                               fmt(e.x) + " x " + fmt(e.y) + " m)");
@@ -336,8 +340,7 @@ std::string ImpactCase::settings_key() const {
     << (rock.shape == "sphere" ? std::string()
                                : ",block," + fmt(rock.block.x) + "," + fmt(rock.block.y) + "," +
                                      fmt(rock.block.z) + "," + fmt(rock.pebble_radius))
-    << "|"
-    << fmt(run.time_step) << "," << fmt(run.max_time) << "," << fmt(run.rest_speed) << ","
+    << "|" << fmt(run.time_step) << "," << fmt(run.max_time) << "," << fmt(run.rest_speed) << ","
     << fmt(run.rest_time) << "," << fmt(run.settle_time) << "," << fmt(run.settle_ke) << ","
     << fmt(run.settle_ratio) << "," << fmt(run.settle_damping)
     << (run.end_on_rebound ? "" : ",falls back");

@@ -171,11 +171,13 @@ void settle_until(Simulation& sim, double max_time, double ke_per_particle, doub
 PreparedBed expanded_bed(const BedCase& bed, int threads, const ProgressFn& progress) {
   const BedSpec& spec = bed.spec;
   const double area = (spec.box.upper.x - spec.box.lower.x) * (spec.box.upper.y - spec.box.lower.y);
-  const double solid = double(spec.count) * mean_sphere_volume(spec);
+  double solid = 0.0;  // of the radii drawn (not their expectation: a small bed differs)
+  for (const double r : seeded_radii(spec)) solid += 4.0 / 3.0 * M_PI * r * r * r;
   const double height = solid / ((1.0 - bed.target_porosity) * area);  // the lid's
   const std::vector<SphereSpec> grains = random_loose_bed(spec, height, bed.initial_scale);
   SimulationConfig c;
-  c.domain = {spec.box.lower, {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height + 0.01}};
+  c.domain = {spec.box.lower,
+              {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height + 0.01}};
   c.skin = 0.4 * spec.rmax;
   c.body_skin = 2.0 * spec.rmax;
   c.threads = threads;
@@ -183,18 +185,20 @@ PreparedBed expanded_bed(const BedCase& bed, int threads, const ProgressFn& prog
   c.time_step = 1.0;  // set below from the estimate, at every stage
   c.gravity = {0.0, 0.0, 0.0};
   Simulation sim(c);
-  ContactModel expansion = bed.contact;
+  ContactModel expansion = bed.contact;  // (no rolling resistance either while it expands)
   expansion.friction = bed.expansion_friction;
+  expansion.rolling_friction = expansion.rock_rolling_friction = 0.0;
   sim.set_contact_table(contact_table(expansion));
-  sim.add_box_walls({spec.box.lower, {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height}},
-                    false, kWall);  // closed: the lid is the last wall
+  sim.add_box_walls(
+      {spec.box.lower, {spec.box.upper.x, spec.box.upper.y, spec.box.lower.z + height}}, false,
+      kWall);  // closed: the lid is the last wall
   for (SphereSpec s : grains) {
     s.material = kSand;
     sim.add_sphere(s);
   }
   if (progress)
-    progress("preparing bed '" + bed.name + "' by radius expansion: " +
-             std::to_string(sim.particle_count()) + " grains at " +
+    progress("preparing bed '" + bed.name +
+             "' by radius expansion: " + std::to_string(sim.particle_count()) + " grains at " +
              std::to_string(bed.initial_scale) + " of their radii in a box closed at " +
              std::to_string(height) + " m");
   double scale = bed.initial_scale;
@@ -247,8 +251,9 @@ PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& chec
     c.materials = kMaterials;
     c.time_step = 1.0;  // set below from the estimate
     Simulation sim(c);
-    ContactModel compaction = bed.contact;
+    ContactModel compaction = bed.contact;  // (no rolling resistance either while compacting)
     compaction.friction = bed.compaction_friction;
+    compaction.rolling_friction = compaction.rock_rolling_friction = 0.0;
     sim.set_contact_table(contact_table(compaction));
     sim.add_box_walls(bed.spec.box, true, kWall);
     for (SphereSpec s : lattice) {
