@@ -60,6 +60,11 @@ PY
 fi
 cd "$work"
 data=data.bed; [ $rock = 1 ] && data=data.rock
+if [ $peer = lig ] && [ $rock = 0 ]; then  # common.lig declares the rock's type too: a bed
+  # exported by `dem bench --write-data` has one atom type; LIGGGHTS wants both declared
+  sed -E 's/^([[:space:]]*)1 atom types/\12 atom types/' data.bed > data.lig
+  data=data.lig
+fi
 nstyle=bin; [ $rock = 1 ] && [ $peer = lmp ] && nstyle=multi
 ratios=()
 for r in $(seq 1 "$reps"); do
