@@ -25,7 +25,6 @@ using BodyId = std::uint32_t;
 struct Pebble {  // one sphere of a clump, in the body frame (the clump's principal axes)
   Vec3d offset;  // from the centre of mass, m
   double radius = 0.0;
-  bool operator==(const Pebble&) const = default;
 };
 
 struct BodySphere {  // one of a body's contact spheres, in space

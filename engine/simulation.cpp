@@ -9,6 +9,7 @@
 #include <cmath>
 #include <exception>
 
+#include "clump_inertia.hpp"
 #include "parallel.hpp"
 #include "simulation_internal.hpp"
 
@@ -153,32 +154,14 @@ BodyId Simulation::add_clump(const ClumpSpec& c) {
   if (!(c.mass > 0.0)) throw Error("add_clump: mass must be positive");
   if (c.material < 0 || c.material >= table_.materials())
     throw Error("add_clump: unknown material index");
-  double volume = 0.0;
-  for (const double r : c.radii) {
+  for (const double r : c.radii)
     if (!(r > 0.0)) throw Error("add_clump: a pebble radius must be positive");
-    volume += r * r * r;
-  }
-  // centre of mass and inertia tensor about it (each pebble: 2/5 m r^2, parallel axes)
-  Vec3d com{};
-  for (std::size_t k = 0; k < n; ++k)
-    com += (c.radii[k] * c.radii[k] * c.radii[k] / volume) * c.centres[k];
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
-  for (std::size_t k = 0; k < n; ++k) {
-    const double m = c.mass * c.radii[k] * c.radii[k] * c.radii[k] / volume;
-    const Vec3d d = c.centres[k] - com;
-    const Eigen::Vector3d e{d.x, d.y, d.z};
-    inertia += m * (0.4 * c.radii[k] * c.radii[k] + e.squaredNorm()) * Eigen::Matrix3d::Identity() -
-               m * e * e.transpose();
-  }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> principal(inertia);
-  Eigen::Matrix3d axes = principal.eigenvectors();         // columns: body axes in space
-  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);  // a rotation, not a reflection
-  const Eigen::Quaterniond q(axes);
+  const ClumpInertia inertia = clump_inertia(c.centres, c.radii, c.mass);
+  const Vec3d com = inertia.centre;
   LargeBody b;
   b.id = next_body_id_++;
-  b.orientation = {q.w(), q.x(), q.y(), q.z()};
-  b.principal_inertia = {principal.eigenvalues()(0), principal.eigenvalues()(1),
-                         principal.eigenvalues()(2)};
+  b.orientation = inertia.orientation;
+  b.principal_inertia = inertia.principal;
   if (!(b.principal_inertia.x > 0.0)) throw Error("add_clump: a degenerate inertia");
   b.inertia = b.principal_inertia.x;
   for (std::size_t k = 0; k < n; ++k) {

@@ -7,12 +7,7 @@
 
 namespace dem {
 
-// GCC 12 flags the self-initialised _mm512_undefined_pd() of its own intrinsics (the unused merge
-// source of sqrt and max) once the batched plane law is inlined here: a false positive.
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#if !defined(__clang__)  // (a GCC warning; clang does not know it)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
+// (GCC 12's false 'uninitialized' warnings from its AVX-512 headers: kernels/CMakeLists.txt)
 
 namespace {
 
