@@ -18,17 +18,22 @@ void LargeBody::resize_wall_shear(std::size_t planes) {
 }
 
 void BodyContacts::index_spheres(const std::vector<LargeBody>& bodies) {
-  kinematics_.clear();  // (kept: no allocation per step)
   sphere_body_.clear(), sphere_pebble_.clear(), first_sphere_.assign(1, 0);
   for (std::size_t b = 0; b < bodies.size(); ++b) {
-    const LargeBody& lb = bodies[b];
-    for (std::size_t k = 0; k < lb.sphere_count(); ++k) {
-      const BodySphere s = lb.sphere(k);
-      kinematics_.push_back({s.position, s.velocity, lb.spin, s.radius, lb.inv_mass(), lb.material,
-                             lb.facet_stiffness, lb.id});
+    for (std::size_t k = 0; k < bodies[b].sphere_count(); ++k)
       sphere_body_.push_back(std::uint32_t(b)), sphere_pebble_.push_back(std::uint32_t(k));
-    }
-    first_sphere_.push_back(std::uint32_t(kinematics_.size()));
+    first_sphere_.push_back(std::uint32_t(sphere_body_.size()));
+  }
+  kinematics_.resize(sphere_body_.size());
+  refresh_kinematics(bodies);
+}
+
+void BodyContacts::refresh_kinematics(const std::vector<LargeBody>& bodies) {
+  for (std::size_t s = 0; s < kinematics_.size(); ++s) {
+    const LargeBody& lb = bodies[sphere_body_[s]];
+    const BodySphere ball = lb.sphere(sphere_pebble_[s]);
+    kinematics_[s] = {ball.position, ball.velocity,      lb.spin, ball.radius, lb.inv_mass(),
+                      lb.material,   lb.facet_stiffness, lb.id};
   }
 }
 
@@ -103,7 +108,8 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
-  index_spheres(bodies);
+  if (first_sphere_.size() != bodies.size() + 1) index_spheres(bodies);  // (not listed yet)
+  refresh_kinematics(bodies);  // (the spheres were indexed at the last build)
   const BodyEntries e{size(),
                       sand.data(),
                       body.data(),

@@ -139,7 +139,8 @@ class BodyContacts {
  private:
   // The contact spheres: their kinematics (compute()'s view of the bodies, reused), body index
   // and pebble, and each body's first sphere (CSR).
-  void index_spheres(const std::vector<LargeBody>& bodies);
+  void index_spheres(const std::vector<LargeBody>& bodies);       // at a build
+  void refresh_kinematics(const std::vector<LargeBody>& bodies);  // every evaluation
   std::vector<BodyKinematics> kinematics_;
   std::vector<std::uint32_t> sphere_body_, sphere_pebble_, first_sphere_;
 };

@@ -6,6 +6,25 @@
 
 namespace dem::test {
 
+SimulationConfig pile_config(int threads) {
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
+  c.time_step = 5e-5;
+  c.skin = 0.004;
+  c.threads = threads;
+  c.particle_block = 128;
+  c.materials = 2;
+  c.max_overlap_fraction = 4.0;
+  return c;
+}
+
+void pour_pile(Simulation& sim) {
+  sim.add_box_walls(sim.config().domain, true);
+  for (const auto& s : lattice_spheres(600, sim.config().domain, 0.01, 0.02, 5)) sim.add_sphere(s);
+  sim.set_local_damping(0.3);
+  sim.step(5000);
+}
+
 std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rmin, double rmax,
                                         std::uint32_t seed, double density) {
   std::mt19937_64 rng(seed);

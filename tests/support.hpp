@@ -15,6 +15,14 @@ std::vector<SphereSpec> lattice_spheres(std::size_t n, const Box& box, double rm
 // lists then has its two particles the other way round.
 void rebuild_reversed(Simulation& sim);
 
+// The small pile of the history tests: a 0.3 x 0.3 x 0.6 m domain, two materials (grains 0,
+// bodies 1), 128-grain blocks (pairs routed across them), the overlap guard at 4 r (a soft body
+// dropped into the pile engulfs grains).
+SimulationConfig pile_config(int threads);
+// Walls of the domain (open top), 600 lattice grains r 0.01-0.02 m poured in and damped
+// (alpha 0.3) for 5,000 steps.
+void pour_pile(Simulation& sim);
+
 // Every quantity of the state of every particle, by id: for bitwise comparisons.
 std::vector<double> state_by_id(const Simulation& sim);
 

@@ -18,15 +18,7 @@ namespace dem {
 namespace {
 
 SimulationConfig config(int threads) {
-  SimulationConfig c;
-  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
-  c.time_step = 5e-5;
-  c.skin = 0.004;
-  c.threads = threads;
-  c.particle_block = 128;
-  c.materials = 2;
-  c.max_overlap_fraction = 4.0;  // the soft rock (E* 3e5 Pa) dropped into the pile engulfs grains
-  return c;
+  return test::pile_config(threads);  // (the guard at 4 r: the soft rock, E* 3e5 Pa)
 }
 
 // A piling bed with a rock falling into it: contacts with shear history of every kind.
@@ -35,11 +27,7 @@ std::unique_ptr<Simulation> piling_bed(int threads) {
   sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
   sim->set_contact(0, 1, PairParams::deformability(3e5, 10, 0.5, 0.05, 0.05));
   sim->set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
-  sim->add_box_walls(sim->config().domain, true);
-  for (const auto& s : test::lattice_spheres(600, sim->config().domain, 0.01, 0.02, 5))
-    sim->add_sphere(s);
-  sim->set_local_damping(0.3);
-  sim->step(5000);
+  test::pour_pile(*sim);
   sim->add_large_sphere({{0.15, 0.15, 0.35}, {0.1, 0, -2.0}, {}, 0.05, 1.0, 1, false, 0.0});
   sim->step(500);
   return sim;

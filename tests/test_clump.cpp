@@ -188,21 +188,11 @@ TEST(Clump, StrikingGrainsKeepsTheTotalAngularMomentum) {
 }
 
 TEST(Clump, AClumpInABedIsRestoredBitwise) {
-  SimulationConfig c;
-  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
-  c.time_step = 5e-5;
-  c.skin = 0.004;
-  c.particle_block = 128;
-  c.materials = 2;
-  c.max_overlap_fraction = 4.0;  // the soft clump dropped into the pile
-  auto sim = std::make_unique<Simulation>(c);
+  auto sim = std::make_unique<Simulation>(test::pile_config(1));
   sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
   sim->set_contact(0, 1, PairParams::given(5e4, 5e3, 0.5, 0.2, 0.2));
   sim->set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
-  sim->add_box_walls(c.domain, true);
-  for (const auto& s : test::lattice_spheres(600, c.domain, 0.01, 0.02, 5)) sim->add_sphere(s);
-  sim->set_local_damping(0.3);
-  sim->step(5000);
+  test::pour_pile(*sim);
   const BodyId id = sim->add_clump({{{0.13, 0.15, 0.43}, {0.17, 0.15, 0.45}, {0.15, 0.12, 0.48}},
                                     {0.03, 0.025, 0.02},
                                     {0.1, 0, -1.5},

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 
 #include "engine/checkpoint.hpp"
 #include "engine/simulation.hpp"
@@ -109,6 +110,17 @@ TEST(RollingResistance, RollingSphereOnAFloorStopsWhereTheCappedMomentSays) {
   EXPECT_NEAR(free.speed_after, v0, 1e-3 * v0);
 }
 
+// Zero gravity, no walls, one material (kn 1e5, ks 2e4 N/m, no dashpots), dt 2e-6 s.
+std::unique_ptr<Simulation> in_empty_space(double friction, double mu_r) {
+  SimulationConfig c;
+  c.domain = {{-1, -1, -1}, {1, 1, 1}};
+  c.gravity = {0, 0, 0};
+  c.time_step = 2e-6;
+  auto sim = std::make_unique<Simulation>(c);
+  sim->set_contact(0, 0, PairParams::given(1e5, 2e4, friction).with_rolling_friction(mu_r));
+  return sim;
+}
+
 TEST(RollingResistance, APairsMomentsAreEqualAndOppositeSoAngularMomentumIsKept) {
   // Two spheres pressed together in zero gravity, spinning differently: the contact's forces
   // (normal, shear) and rolling moments change each sphere's spin; the total angular momentum
@@ -117,12 +129,8 @@ TEST(RollingResistance, APairsMomentsAreEqualAndOppositeSoAngularMomentumIsKept)
   // without rolling resistance and falls with it (its share of |w_b - w_a|, after over before).
   double bend_left[2] = {0, 0};
   for (const double mu_r : {0.0, 0.3}) {
-    SimulationConfig c;
-    c.domain = {{-1, -1, -1}, {1, 1, 1}};
-    c.gravity = {0, 0, 0};
-    c.time_step = 2e-6;
-    Simulation sim(c);
-    sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.0).with_rolling_friction(mu_r));
+    auto space = in_empty_space(0.0, mu_r);
+    Simulation& sim = *space;
     const auto a = sim.add_sphere({{0, 0, 0}, {0, 0, 0.002}, {30, -10, 5}, 0.02, 2600, 0});
     const auto b = sim.add_sphere({{0, 0, 0.05 - 2e-4}, {}, {-20, 40, 0}, 0.03, 2600, 0});
     auto bend = [&] {  // n stays z: the spheres move along it only
@@ -138,12 +146,8 @@ TEST(RollingResistance, APairsMomentsAreEqualAndOppositeSoAngularMomentumIsKept)
   EXPECT_NEAR(bend_left[0], 1.0, 1e-12);
   EXPECT_LT(bend_left[1], 0.97) << "the rolling moment resists the relative rotation";
   for (const double mu_r : {0.0, 0.3}) {
-    SimulationConfig c;
-    c.domain = {{-1, -1, -1}, {1, 1, 1}};
-    c.gravity = {0, 0, 0};
-    c.time_step = 2e-6;
-    Simulation sim(c);
-    sim.set_contact(0, 0, PairParams::given(1e5, 2e4, 0.5).with_rolling_friction(mu_r));
+    auto space = in_empty_space(0.5, mu_r);
+    Simulation& sim = *space;
     const double r1 = 0.02, r2 = 0.03, rho = 2600;
     const auto a = sim.add_sphere({{0, 0, 0}, {0.01, 0, 0.02}, {30, -10, 5}, r1, rho, 0});
     const auto b = sim.add_sphere({{0.001, 0.002, r1 + r2 - 2e-4}, {}, {-20, 40, 0}, r2, rho, 0});
@@ -172,23 +176,12 @@ TEST(RollingResistance, APairsMomentsAreEqualAndOppositeSoAngularMomentumIsKept)
 // A small bed settling with rolling resistance: the rolling springs are carried through
 // rebuilds and a checkpoint, so a restored run continues bitwise (both thread counts).
 TEST(RollingResistance, SpringsSurviveRebuildsAndCheckpointsBitwise) {
-  SimulationConfig c;
-  c.domain = {{0, 0, 0}, {0.3, 0.3, 0.6}};
-  c.time_step = 5e-5;
-  c.skin = 0.004;
-  c.particle_block = 128;  // several blocks: pairs routed across them
-  c.threads = 2;
-  c.materials = 2;
-  c.max_overlap_fraction = 4.0;  // the soft rock (E* 3e5 Pa) dropped into the pile engulfs grains
-  auto sim = std::make_unique<Simulation>(c);
+  auto sim = std::make_unique<Simulation>(test::pile_config(2));
   sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2).with_rolling_friction(0.2));
   sim->set_contact(0, 1,
                    PairParams::deformability(3e5, 10, 0.5, 0.05, 0.05).with_rolling_friction(0.1));
   sim->set_contact(1, 1, PairParams::given(2e4, 2e3, 0.5));
-  sim->add_box_walls(c.domain, true);
-  for (const auto& s : test::lattice_spheres(600, c.domain, 0.01, 0.02, 5)) sim->add_sphere(s);
-  sim->set_local_damping(0.3);
-  sim->step(5000);
+  test::pour_pile(*sim);
   sim->add_large_sphere({{0.15, 0.15, 0.35}, {0.1, 0, -2.0}, {}, 0.05, 1.0, 1, false, 0.0});
   sim->step(500);
   const SimulationState st = sim->capture_state();
