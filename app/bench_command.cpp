@@ -129,6 +129,12 @@ int run_bench(const BenchOptions& o) {
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
   const std::uint64_t digest = state_digest(*sim);
   if (o.json) {
+    std::string phases;
+    PhaseTimes::each(p, [&](const char* name, double t) {
+      char item[64];
+      std::snprintf(item, sizeof item, "%s\"%s\": %.4f", phases.empty() ? "" : ", ", name, t);
+      phases += item;
+    });
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
@@ -138,18 +144,13 @@ int run_bench(const BenchOptions& o) {
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {\"integrate\": %.4f, \"neighbours\": %.4f, \"rebuild\": %.4f, "
-        "\"partial_rebuild\": %.4f, "
-        "\"sand_sand\": %.4f, \"walls\": "
-        "%.4f, "
-        "\"bodies\": %.4f, \"gather\": %.4f}, \"state_digest\": \"%016llx\"}\n",
+        "\"phases_s\": {%s}, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
         (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
         sim->candidate_count(), o.threads, o.model.c_str(), sim->config().time_step,
         o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), p.integrate,
-        p.neighbours, p.rebuild, p.partial_rebuild, p.sand_sand, p.walls, p.bodies, p.gather,
+        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), phases.c_str(),
         (unsigned long long)digest);
     return 0;
   }

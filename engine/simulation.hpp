@@ -68,6 +68,19 @@ struct PhaseTimes {  // seconds of busy time per phase, summed over steps
   double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
   double rebuild = 0;          // the part of `neighbours` spent rebuilding the lists
   double partial_rebuild = 0;  // the part of `rebuild` spent in partial rebuilds
+  // f(name, value) for each phase, in the order `dem bench` reports them (its JSON keys)
+  template <class Self, class F>
+  static void each(Self& t, F&& f) {
+    f("integrate", t.integrate), f("neighbours", t.neighbours), f("rebuild", t.rebuild);
+    f("partial_rebuild", t.partial_rebuild), f("sand_sand", t.sand_sand), f("walls", t.walls);
+    f("bodies", t.bodies), f("gather", t.gather);
+  }
+  PhaseTimes since(const PhaseTimes& b) const {  // the times spent after `b` was read
+    return {integrate - b.integrate, neighbours - b.neighbours,
+            sand_sand - b.sand_sand, walls - b.walls,
+            bodies - b.bodies,       gather - b.gather,
+            rebuild - b.rebuild,     partial_rebuild - b.partial_rebuild};
+  }
 };
 
 struct Energies {  // J

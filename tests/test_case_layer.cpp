@@ -69,7 +69,7 @@ std::map<std::string, std::string> results_of(const fs::path& out) {
       std::istringstream in(text);
       std::string line, kept;
       while (std::getline(in, line))
-        if (line.rfind("wall_s", 0) != 0) kept += line + "\n";
+        if (line.rfind("wall_s", 0) != 0 && line.rfind("phases_s", 0) != 0) kept += line + "\n";
       text = kept;
     }
     r[fs::relative(e.path(), out).string()] = text;
@@ -105,7 +105,26 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
       "'residual_penetration_m')); "
       "assert all(k in s['bed'] for k in ('particles','porosity','depth_m','coordination'))\"";
   EXPECT_EQ(std::system(check.c_str()), 0) << "summary.json does not parse or lacks keys";
+  // each impact's timing: its steps, and the engine's phases within its wall time
+  const std::string timing =
+      "/usr/bin/python3 -c \"import json; s=json.load(open('" + (out / "summary.json").string() +
+      "')); i=s['series'][0]['impacts']; t=[x['timing'] for x in i]; "
+      "assert all(x['steps'] > 0 and x['ms_per_step'] > 0 and x['rebuilds'] >= 1 for x in t); "
+      "p=[x['phases_s'] for x in t]; "
+      "assert all(q['sand_sand'] > 0 and q['gather'] > 0 and q['rebuild'] <= q['neighbours'] "
+      "and q['partial_rebuild'] <= q['rebuild'] for q in p); "
+      "assert all(0 <= v <= x['wall_s'] for q,x in zip(p,t) for v in q.values()), (p,t); "
+      "assert sum(x['steps'] for x in t) <= s['timing']['steps']\"";
+  EXPECT_EQ(std::system(timing.c_str()), 0) << "an impact's timing is missing or inconsistent";
   const fs::path dir = out / "centre-H2";
+  {  // the stored result keeps the timing (a reused impact reports it again)
+    const std::string stored = read_file((dir / "impact_1.toml").string());
+    const cases::ImpactResult r = cases::impact_result_from_toml(stored, "impact_1.toml");
+    EXPECT_GT(r.phases.sand_sand, 0.0);
+    EXPECT_GT(r.phases.gather, 0.0);
+    EXPECT_GE(r.rebuilds, 1u);
+    EXPECT_EQ(double(r.steps), number_in(stored, "steps"));
+  }
   const double first =
       number_in(read_file((dir / "impact_1.toml").string()), "residual_penetration_m");
   const double third =

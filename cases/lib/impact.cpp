@@ -82,6 +82,9 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   const ImpactCase& c = *ctx.c;
   const auto w0 = Clock::now();
   const std::uint64_t s0 = sim.steps();
+  const PhaseTimes phases0 = sim.phase_times();
+  const std::uint64_t rebuilds0 = sim.rebuilds(), partial0 = sim.partial_rebuilds(),
+                      prunes0 = sim.prunes();
   ImpactResult r;
   r.index = index, r.x_m = x, r.y_m = y, r.height_m = height;
   r.v0 = std::sqrt(2.0 * kG * height);
@@ -189,6 +192,9 @@ ImpactResult run_impact(Simulation& sim, const ImpactContext& ctx, int index, do
   r.rock = rock;
   r.steps = sim.steps() - s0;
   r.wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
+  r.phases = sim.phase_times().since(phases0);
+  r.rebuilds = sim.rebuilds() - rebuilds0, r.partial_rebuilds = sim.partial_rebuilds() - partial0;
+  r.prunes = sim.prunes() - prunes0;
   return r;
 }
 
@@ -290,6 +296,13 @@ std::string impact_result_toml(const ImpactResult& r) {
   num("end_time_s", r.end_time_s), num("end_speed_m_s", r.end_speed_m_s);
   m << "steps = " << r.steps << "\n";
   num("wall_s", r.wall_s);
+  m << "rebuilds = " << r.rebuilds << "\npartial_rebuilds = " << r.partial_rebuilds
+    << "\nprunes = " << r.prunes << "\n";
+  m << "phases_s = {";  // inline: the text is also an [[impact]] of a calibration's record
+  const char* sep = " ";
+  PhaseTimes::each(r.phases,
+                   [&](const char* k, double v) { m << sep << k << " = " << v, sep = ", "; });
+  m << " }\n";
   return m.str();
 }
 
@@ -332,6 +345,12 @@ ImpactResult impact_result_from_toml(const std::string& text, const std::string&
   r.end_time_s = num("end_time_s"), r.end_speed_m_s = num("end_speed_m_s");
   r.steps = std::uint64_t(t.integer("steps", 0, 0, 1ll << 62));
   r.wall_s = num("wall_s");
+  const auto count = [&](const char* k) { return std::uint64_t(t.integer(k, 0, 0, 1ll << 62)); };
+  r.rebuilds = count("rebuilds"), r.partial_rebuilds = count("partial_rebuilds");
+  r.prunes = count("prunes");
+  TableReader& phases = t.table("phases_s");
+  PhaseTimes::each(r.phases,
+                   [&](const char* k, double& v) { v = phases.number(k, 0, 0, 1e300, "s"); });
   t.finish();
   return r;
 }

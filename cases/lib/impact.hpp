@@ -49,6 +49,11 @@ struct ImpactResult {
   double end_time_s = 0, end_speed_m_s = 0;
   std::uint64_t steps = 0;
   double wall_s = 0;
+  // Where the wall time went: the engine's phases over the impact's steps, and its list
+  // maintenance (full and partial rebuilds, inner-list re-selections). Zero for a result stored
+  // by an older version.
+  PhaseTimes phases;
+  std::uint64_t rebuilds = 0, partial_rebuilds = 0, prunes = 0;
   BodyId rock = 0;  // still in the simulation when run_impact returns (not saved)
 };
 

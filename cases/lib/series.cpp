@@ -521,6 +521,22 @@ CaseResult run_case(const std::vector<ImpactCase>& variants, const RunOptions& o
   return res;
 }
 
+namespace {
+// An impact's timing in summary.json: its steps and wall time, the engine's phases over them and
+// its list maintenance (ImpactResult::phases).
+toml::table impact_timing(const ImpactResult& i) {
+  toml::table phases;
+  PhaseTimes::each(i.phases, [&](const char* k, double v) { phases.insert(k, v); });
+  return toml::table{{"steps", std::int64_t(i.steps)},
+                     {"wall_s", i.wall_s},
+                     {"ms_per_step", i.steps > 0 ? 1e3 * i.wall_s / double(i.steps) : 0.0},
+                     {"rebuilds", std::int64_t(i.rebuilds)},
+                     {"partial_rebuilds", std::int64_t(i.partial_rebuilds)},
+                     {"prunes", std::int64_t(i.prunes)},
+                     {"phases_s", std::move(phases)}};
+}
+}  // namespace
+
 std::string summary_json(const CaseResult& r) {
   toml::table root;
   root.insert("case", r.name);
@@ -611,6 +627,7 @@ std::string summary_json(const CaseResult& r) {
       if (std::isfinite(i.penetration_50ms_m)) t.insert("penetration_50ms_m", i.penetration_50ms_m);
       if (std::isfinite(i.penetration_100ms_m))
         t.insert("penetration_100ms_m", i.penetration_100ms_m);
+      t.insert("timing", impact_timing(i));
       impacts.push_back(std::move(t));
     }
     toml::table st{{"name", s.name},
