@@ -110,6 +110,63 @@ TEST(Calibration, RecoversTheDampingThatMadeItsTargets) {
   EXPECT_EQ(strip(read_file((dir / "cal" / "calibration.json").string())), strip(first_json));
 }
 
+// Replicas: each evaluation runs the case once per replica (here two packings of the tiny bed,
+// bed seeds 7 and 8) and scores each target on the replicas' mean; a replica's run is the case
+// run with that override, and a bad replica is refused before any run.
+TEST(Calibration, ReplicasScoreTheMeanOfTheirRuns) {
+  const fs::path dir = scratch("replicas");
+  const std::string cmd = "calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
+                          cache().string() + " --out " + (dir / "cal").string() +
+                          " --set 'search.replicas=[\"bed.seed=7\", \"bed.seed=8\"]'" +
+                          " --set search.budget=1 --set search.start_points=0" +
+                          " --set search.sensitivity_step=0";
+  std::string log;
+  ASSERT_EQ(run(cmd, &log), 0) << log;
+  // the one evaluation (the start, local damping 0.7) and its two runs
+  fs::path eval;
+  for (const auto& e : fs::directory_iterator(dir / "cal" / "evaluations")) eval = e.path();
+  ASSERT_TRUE(fs::exists(eval / "replica_1")) << eval;
+  ASSERT_TRUE(fs::exists(eval / "replica_2")) << eval;
+  const cases::ImpactResult a = first_impact(eval / "replica_1");
+  const cases::ImpactResult b = first_impact(eval / "replica_2");
+  EXPECT_NE(a.peak_force_kN, b.peak_force_kN) << "two packings, two results";
+  // replica 2 is the case run on the bed of seed 8
+  const fs::path alone = dir / "seed8";
+  ASSERT_EQ(
+      run("run " + kCases + "/tiny_single.toml --quiet --no-figures --cache " + cache().string() +
+              " --set contact.local_damping=0.7 --set bed.seed=8 --out " + alone.string(),
+          &log),
+      0)
+      << log;
+  EXPECT_EQ(first_impact(alone).peak_force_kN, b.peak_force_kN);
+  // the evaluation's simulated values are the replicas' means
+  const std::string probe = (dir / "simulated.txt").string();
+  ASSERT_EQ(std::system(
+                ("/usr/bin/python3 -c \"import json; e=json.load(open('" +
+                 (dir / "cal" / "calibration.json").string() +
+                 "'))['evaluations'][0]; print('%.17g %.17g' % tuple(e['simulated']))\" > " + probe)
+                    .c_str()),
+            0);
+  std::istringstream in(read_file(probe));
+  double force = 0, penetration = 0;
+  in >> force >> penetration;
+  EXPECT_NEAR(force, 0.5 * (a.peak_force_kN + b.peak_force_kN), 1e-9 * force);
+  EXPECT_NEAR(penetration, 0.5 * (a.max_penetration_m + b.max_penetration_m), 1e-9 * penetration);
+  EXPECT_NE(read_file((dir / "cal" / "report.md").string()).find("mean of 2 replicas"),
+            std::string::npos);
+  // run again: stored (both replicas in the one record)
+  ASSERT_EQ(run(cmd, &log), 0) << log;
+  EXPECT_NE(log.find("(stored)"), std::string::npos) << log;
+  // a replica the case refuses
+  const int rc = run("calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
+                         cache().string() + " --out " + (dir / "bad").string() +
+                         " --set 'search.replicas=[\"bed.no_such_key=1\"]'",
+                     &log);
+  EXPECT_NE(rc, 0);
+  EXPECT_NE(log.find("search.replicas"), std::string::npos) << log;
+  EXPECT_NE(log.find("no_such_key"), std::string::npos) << log;
+}
+
 TEST(Calibration, AnUnstableEvaluationIsAFailureAndTheSearchGoesOn) {
   const fs::path dir = scratch("unstable");
   // A guard so tight that the rock's first contacts trip it at the high end of the range.

@@ -46,7 +46,10 @@ int run_mpi(int ranks, const std::string& args, std::string* output) {
 
 // The lines that hold wall-clock figures, and (for a resumed run) what this run itself did.
 bool varies(const std::string& line, bool resumed) {
-  for (const char* k : {"wall_s", "particle_steps_per_s", "Study wall time"})
+  for (const char* k : {"wall_s", "particle_steps_per_s", "Study wall time", "ms_per_step",
+                        "phases_s =", "\"integrate\" :", "\"neighbours\" :", "\"rebuild\" :",
+                        "\"partial_rebuild\" :", "\"sand_sand\" :", "\"walls\" :", "\"bodies\" :",
+                        "\"gather\" :"})  // (an impact's timing: its phases)
     if (line.find(k) != std::string::npos) return true;
   if (resumed)
     for (const char* k : {"impacts_run", "impacts_reused", "\"steps\""})
@@ -121,6 +124,13 @@ TEST(Mpi, ACalibrationOnThreeRanksFindsWhatOneProcessFinds) {
   ASSERT_EQ(test::run_dem(args + " --out " + (dir / "one").string(), &log), 0) << log;
   ASSERT_EQ(run_mpi(3, args + " --out " + (dir / "three").string(), &log), 0) << log;
   expect_same_results(dir / "one", dir / "three");  // calibration.json, report, best case
+  // with replicas: the pool runs each evaluation's replicas on the ranks
+  const std::string replicas =
+      args + " --set search.budget=4 --set search.start_points=2 --set search.sensitivity_step=0" +
+      " --set 'search.replicas=[\"bed.seed=7\", \"bed.seed=8\"]'";
+  ASSERT_EQ(test::run_dem(replicas + " --out " + (dir / "one_r").string(), &log), 0) << log;
+  ASSERT_EQ(run_mpi(3, replicas + " --out " + (dir / "three_r").string(), &log), 0) << log;
+  expect_same_results(dir / "one_r", dir / "three_r");
 }
 
 // The deepest contact of an impact (over the grain's radius, every kind), from its result file.

@@ -17,11 +17,11 @@
 #include "case_file.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
-#include "text_format.hpp"
 #include "engine/files.hpp"
 #include "engine_fingerprint.hpp"
 #include "impact.hpp"
 #include "series.hpp"
+#include "text_format.hpp"
 #include "toml_reader.hpp"
 
 namespace dem::cases {
@@ -130,6 +130,16 @@ CalibrationSpec load_calibration(const std::string& path,
   c.sensitivity_step =
       search.number("sensitivity_step", c.sensitivity_step, 0.0, 0.5, "(of the range)");
   c.failure_error = search.number("failure_error", c.failure_error, 0.0, 1e6, "", true);
+  if (const toml::node* r = doc.root.at_path("search.replicas").node()) {
+    const toml::array* a = r->as_array();
+    if (!a || a->empty())
+      search.fail("replicas", "expected a non-empty list of \"key=value\" overrides, one run each");
+    for (const toml::node& e : *a) {
+      if (!e.is_string()) search.fail("replicas", "expected a list of \"key=value\" strings");
+      c.replicas.push_back(*e.value<std::string>());
+    }
+    search.touch("replicas");
+  }
 
   for (TableReader* p : root.array_of_tables("parameter")) {
     CalibrationParameter q;
@@ -166,8 +176,9 @@ CalibrationSpec load_calibration(const std::string& path,
       const std::string where = path + ": parameter '" + c.parameters[k].key + "': values";
       if (!a || a->empty()) throw Error(where + ": expected a non-empty list of readings");
       for (const toml::node& e : *a) {
-        if (e.is_string())
-          c.parameters[k].values.push_back("\"" + *e.value<std::string>() + "\"");
+        if (e.is_string())  // (quoted by appending: GCC 12 warned of the + chain, -Wrestrict)
+          c.parameters[k].values.push_back(std::string(1, '"').append(*e.value<std::string>()) +
+                                           '"');
         else if (e.is_floating_point())
           c.parameters[k].values.push_back(fmt(*e.value<double>()));
         else if (e.is_integer())
@@ -214,6 +225,15 @@ CalibrationSpec load_calibration(const std::string& path,
   if (c.targets.empty()) root.fail("target", "missing: at least one [[target]]");
   root.finish();
 
+  for (const auto& r : c.replicas) {  // each replica is a valid case
+    std::vector<std::string> set = c.set;
+    set.push_back(r);
+    try {
+      load_impact_case(c.case_file, set);
+    } catch (const Error& e) {
+      throw Error(path + ": search.replicas: \"" + r + "\": the case refuses it: " + e.what());
+    }
+  }
   // Every reading the search may try is a valid case: the bounds and the discrete values.
   for (const auto& p : c.parameters) {
     std::vector<std::string> probes;
@@ -244,6 +264,7 @@ struct StoredImpact {
   std::string series;
   double height;
   ImpactResult r;
+  int replica = 0;  // which of the spec's replicas ran it (0 without replicas)
 };
 
 class Evaluator {
@@ -283,17 +304,21 @@ class Evaluator {
     std::vector<CaseRequest> requests;
     for (const auto& a : assignments) {
       const fs::path dir = dir_of(a);
-      bool again = false;  // the same point twice in a batch: run once
-      for (const auto& q : requests) again = again || q.out_dir == dir.string();
-      if (again || fs::exists(dir / "evaluation.toml")) continue;
-      CaseRequest q;
-      q.case_file = spec_.case_file;
-      q.overrides = overrides_of(a);
-      q.out_dir = dir.string();
-      q.store_dir = store();
-      q.cache_dir = o_.cache_dir.empty() ? default_cache_dir() : o_.cache_dir;
-      q.threads = o_.threads;
-      requests.push_back(std::move(q));
+      if (fs::exists(dir / "evaluation.toml")) continue;
+      for (int k = 0; k < replica_count(); ++k) {
+        const std::string out = run_dir(dir, k).string();
+        bool again = false;  // the same point twice in a batch: run once
+        for (const auto& q : requests) again = again || q.out_dir == out;
+        if (again) continue;
+        CaseRequest q;
+        q.case_file = spec_.case_file;
+        q.overrides = overrides_of(a, k);
+        q.out_dir = out;
+        q.store_dir = store();
+        q.cache_dir = o_.cache_dir.empty() ? default_cache_dir() : o_.cache_dir;
+        q.threads = o_.threads;
+        requests.push_back(std::move(q));
+      }
     }
     if (!requests.empty()) o_.pool->run(requests);
   }
@@ -311,11 +336,20 @@ class Evaluator {
     std::string key = spec_.case_file + "|" + kEngineFingerprint;
     for (const auto& s : spec_.set) key += "|" + s;
     for (const auto& a : assignment) key += "|" + a;
+    if (!spec_.replicas.empty()) key += "|replicas";  // (keys without replicas stay as they were)
+    for (const auto& r : spec_.replicas) key += "|" + r;
     return fs::path(out_) / "evaluations" / hex(fnv1a64(key));
   }
-  std::vector<std::string> overrides_of(const std::vector<std::string>& assignment) const {
+  int replica_count() const { return std::max(1, int(spec_.replicas.size())); }
+  // Where replica k of an evaluation runs: its directory, or a sub-directory per replica.
+  fs::path run_dir(const fs::path& dir, int k) const {
+    return spec_.replicas.empty() ? dir : dir / ("replica_" + std::to_string(k + 1));
+  }
+  std::vector<std::string> overrides_of(const std::vector<std::string>& assignment,
+                                        int replica = 0) const {
     std::vector<std::string> set = spec_.set;
     set.insert(set.end(), assignment.begin(), assignment.end());
+    if (!spec_.replicas.empty()) set.push_back(spec_.replicas[std::size_t(replica)]);
     return set;
   }
   std::string store() const {  // shared by the evaluations: equal impacts run once
@@ -323,11 +357,14 @@ class Evaluator {
   }
 
   void run(const fs::path& dir, Evaluation& e, std::vector<StoredImpact>& impacts) {
+    for (int k = 0; k < replica_count(); ++k) run_replica(dir, k, e, impacts);
+  }
+  void run_replica(const fs::path& dir, int k, Evaluation& e, std::vector<StoredImpact>& impacts) {
     try {
       const std::vector<ImpactCase> variants =
-          load_impact_case(spec_.case_file, overrides_of(e.assignment));
+          load_impact_case(spec_.case_file, overrides_of(e.assignment, k));
       RunOptions ro;
-      ro.out_dir = dir.string();
+      ro.out_dir = run_dir(dir, k).string();
       ro.store_dir = store();
       ro.cache_dir = o_.cache_dir;
       ro.threads = o_.threads;
@@ -336,7 +373,7 @@ class Evaluator {
       ro.pool = o_.pool;
       const CaseResult r = run_case(variants, ro);
       for (const auto& s : r.series) {
-        for (const auto& i : s.impacts) impacts.push_back({s.name, s.height_m, i});
+        for (const auto& i : s.impacts) impacts.push_back({s.name, s.height_m, i, k});
         if (!s.failed.empty()) {
           e.failed = true;
           e.message += (e.message.empty() ? "" : "; ") + s.dir + ": " + s.failed;
@@ -346,14 +383,28 @@ class Evaluator {
       throw;
     } catch (const Error& err) {  // refused or unstable before any impact: scored as a failure
       e.failed = true;
-      e.message = err.what();
+      e.message += (e.message.empty() ? "" : "; ") + replica_label(k) + err.what();
     }
   }
+  std::string replica_label(int k) const {
+    return spec_.replicas.empty() ? "" : spec_.replicas[std::size_t(k)] + ": ";
+  }
 
-  static double simulated(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts) {
+  // A target's simulated value: its value in each replica's run, averaged (NaN if a replica's
+  // run did not get there).
+  double simulated(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts) const {
+    double sum = 0.0;
+    for (int k = 0; k < replica_count(); ++k) sum += simulated(t, impacts, k);
+    return sum / replica_count();
+  }
+
+  static double simulated(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts,
+                          int replica) {
     auto find = [&](int index) -> const ImpactResult* {
       for (const auto& s : impacts)
-        if (s.series == t.series && s.height == t.height && s.r.index == index) return &s.r;
+        if (s.replica == replica && s.series == t.series && s.height == t.height &&
+            s.r.index == index)
+          return &s.r;
       return nullptr;
     };
     const ImpactResult* a = find(t.impact);
@@ -377,6 +428,7 @@ class Evaluator {
       << "\nmessage = " << toml::value<std::string>(e.message) << "\nwall_s = " << e.wall_s << "\n";
     for (const auto& s : impacts) {
       m << "\n[[impact]]\nseries = " << toml::value<std::string>(s.series) << "\n"
+        << "replica = " << s.replica << "\n"
         << impact_result_toml(s.r);  // with its height_m
     }
     write_file_atomically(path, m.str());
@@ -399,11 +451,12 @@ class Evaluator {
         const toml::table& it = *n.as_table();
         toml::table rest = it;
         const std::string series = rest["series"].value_or(std::string());
-        rest.erase("series");
+        const int replica = int(rest["replica"].value_or(std::int64_t(0)));
+        rest.erase("series"), rest.erase("replica");
         std::ostringstream m;
         m << rest;
         const ImpactResult r = impact_result_from_toml(m.str(), path);
-        impacts.push_back({series, r.height_m, r});
+        impacts.push_back({series, r.height_m, r, replica});
       }
   }
 
@@ -641,6 +694,11 @@ CalibrationResult run_calibration(const CalibrationSpec& spec, const Calibration
   root.insert("budget", spec.budget);
   root.insert("start_points", spec.start_points);
   root.insert("seed", std::int64_t(spec.seed));
+  if (!spec.replicas.empty()) {
+    toml::array replicas;
+    for (const auto& r : spec.replicas) replicas.push_back(r);
+    root.insert("replicas", std::move(replicas));
+  }
   root.insert("wall_s", res.wall_s);
   toml::array targets;
   for (const auto& t : spec.targets)
@@ -706,7 +764,14 @@ CalibrationResult run_calibration(const CalibrationSpec& spec, const Calibration
   for (const auto& s : spec.set) md << ", `" << s << "`";
   md << ". " << res.evaluations.size() << " evaluations (" << spec.algorithm << " after "
      << spec.start_points << " Latin-hypercube points, seed " << spec.seed << "), "
-     << fixed(res.wall_s, 0) << " s wall. Objective: weighted RMS of the relative errors.\n\n";
+     << fixed(res.wall_s, 0) << " s wall. Objective: weighted RMS of the relative errors";
+  if (!spec.replicas.empty()) {
+    md << ", each target on the mean of " << spec.replicas.size() << " replicas (";
+    for (std::size_t k = 0; k < spec.replicas.size(); ++k)
+      md << (k ? ", " : "") << "`" << spec.replicas[k] << "`";
+    md << ")";
+  }
+  md << ".\n\n";
   md << "## Best reading (evaluation " << best + 1 << ", objective "
      << fixed(best_eval.objective, 4) << ")\n\n";
   for (const auto& a : best_eval.assignment) md << "- `" << a << "`\n";

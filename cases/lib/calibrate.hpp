@@ -41,6 +41,10 @@ struct CalibrationSpec {
   std::string file, name, description;
   std::string case_file;         // the base case (absolute or relative to the working directory)
   std::vector<std::string> set;  // fixed overrides of the base case
+  // Replicas: one more override per run ("bed.seed=2024": another packing of the same bed).
+  // Each evaluation runs the case once per replica and scores each target on the mean of the
+  // replicas' values (a ratio target: the mean of their ratios). Empty: one run.
+  std::vector<std::string> replicas;
   std::vector<CalibrationParameter> parameters;
   std::vector<CalibrationTarget> targets;
   std::string algorithm = "bobyqa";  // bobyqa, sbplx, neldermead, cobyla
