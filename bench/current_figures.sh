@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The runs behind docs/PERFORMANCE.md's "Current figures" tables, in one go on an idle machine:
+#   bench/current_figures.sh DATA_BED [ROUNDS]
+# (DATA_BED: the peers' bed, `zcat ../shared/peers/data.bed.gz > data.bed`.) Prints one line per
+# run: kind, round, model / setting, then ms/step, pairs, rebuilds, partial rebuilds, prunes,
+# peak RSS (MB), particles, state digest and the phases (s). Then the peer pairs (LAMMPS and
+# LIGGGHTS, 2 ranks, compare_peers.sh). Take medians over the rounds: the machine drifts.
+set -euo pipefail
+here=$(cd "$(dirname "$0")/.." && pwd)
+dem=${DEM:-$here/build/app/dem}
+bed=${1:?usage: bench/current_figures.sh DATA_BED [ROUNDS]}
+rounds=${2:-3}
+grep -m1 'model name' /proc/cpuinfo
+git -C "$here" log --oneline -1
+date -u
+line() {
+  python3 -c 'import json, sys
+d = json.load(sys.stdin)
+print(d["ms_per_step"], d["pairs"], d["rebuilds"], d["partial_rebuilds"], d["prunes"],
+      d["peak_rss_mb"], d["particles"], d["state_digest"],
+      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()))'
+}
+for r in $(seq "$rounds"); do  # the models, bed and rock, all six in each round
+  for m in peers paper lammps-validation; do
+    for rock in "" --rock; do
+      echo "models r$r $m ${rock:-bed} $("$dem" bench --bed "$bed" --steps 200 --warmup 20 \
+        --threads 2 --model "$m" $rock --json | line)"
+    done
+  done
+done
+for r in $(seq "$rounds"); do  # thread scaling per model
+  for m in peers paper lammps-validation; do
+    for t in 1 2; do
+      echo "threads r$r $m t$t $("$dem" bench --bed "$bed" --steps 300 --warmup 20 --threads "$t" \
+        --model "$m" --json | line)"
+    done
+  done
+done
+for r in $(seq 2); do  # size: the bed and 4 x 4 copies of it (1,228,816 grains)
+  echo "size r$r 77k $("$dem" bench --bed "$bed" --steps 100 --warmup 300 --json | line)"
+  echo "size r$r tile4 $("$dem" bench --bed "$bed" --tile 4 --steps 100 --warmup 300 --json | line)"
+done
+"$here"/bench/compare_peers.sh --bed "$bed" --reps "$rounds" --steps 1000 2>&1 | tail -n $((rounds + 1))
+"$here"/bench/compare_peers.sh --peer lig --bed "$bed" --reps "$rounds" --steps 1000 2>&1 |
+  tail -n $((rounds + 1))
+date -u
