@@ -68,18 +68,23 @@ struct PhaseTimes {  // seconds of busy time per phase, summed over steps
   double integrate = 0, neighbours = 0, sand_sand = 0, walls = 0, bodies = 0, gather = 0;
   double rebuild = 0;          // the part of `neighbours` spent rebuilding the lists
   double partial_rebuild = 0;  // the part of `rebuild` spent in partial rebuilds
-  // f(name, value) for each phase, in the order `dem bench` reports them (its JSON keys)
-  template <class Self, class F>
-  static void each(Self& t, F&& f) {
-    f("integrate", t.integrate), f("neighbours", t.neighbours), f("rebuild", t.rebuild);
-    f("partial_rebuild", t.partial_rebuild), f("sand_sand", t.sand_sand), f("walls", t.walls);
-    f("bodies", t.bodies), f("gather", t.gather);
+  // f(name, a's phase, b's phase) for each phase, in the order `dem bench` reports them (its
+  // JSON keys): the one list of the phases
+  template <class A, class B, class F>
+  static void each_pair(A& a, B& b, F&& f) {
+    f("integrate", a.integrate, b.integrate), f("neighbours", a.neighbours, b.neighbours);
+    f("rebuild", a.rebuild, b.rebuild), f("partial_rebuild", a.partial_rebuild, b.partial_rebuild);
+    f("sand_sand", a.sand_sand, b.sand_sand), f("walls", a.walls, b.walls);
+    f("bodies", a.bodies, b.bodies), f("gather", a.gather, b.gather);
   }
-  PhaseTimes since(const PhaseTimes& b) const {  // the times spent after `b` was read
-    return {integrate - b.integrate, neighbours - b.neighbours,
-            sand_sand - b.sand_sand, walls - b.walls,
-            bodies - b.bodies,       gather - b.gather,
-            rebuild - b.rebuild,     partial_rebuild - b.partial_rebuild};
+  template <class Self, class F>
+  static void each(Self& t, F&& f) {  // f(name, value)
+    each_pair(t, t, [&](const char* name, auto& v, auto&) { f(name, v); });
+  }
+  PhaseTimes since(const PhaseTimes& before) const {  // the times spent after `before`
+    PhaseTimes d = *this;
+    each_pair(d, before, [](const char*, double& v, const double& b) { v -= b; });
+    return d;
   }
 };
 

@@ -99,10 +99,10 @@ TEST(Calibration, RecoversTheDampingThatMadeItsTargets) {
   EXPECT_EQ(log.find("objective") != std::string::npos, true);
   EXPECT_DOUBLE_EQ(best_damping(dir / "cal"), found);
   // (wall-clock fields aside, the record of evaluations is the same)
-  auto strip = [](const std::string& s) {
-    std::istringstream in(s);
+  auto strip = [](const std::string& text) {
+    std::istringstream lines(text);
     std::string line, kept;
-    while (std::getline(in, line))
+    while (std::getline(lines, line))
       if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
         kept += line + "\n";
     return kept;
@@ -154,9 +154,19 @@ TEST(Calibration, ReplicasScoreTheMeanOfTheirRuns) {
   EXPECT_NEAR(penetration, 0.5 * (a.max_penetration_m + b.max_penetration_m), 1e-9 * penetration);
   EXPECT_NE(read_file((dir / "cal" / "report.md").string()).find("mean of 2 replicas"),
             std::string::npos);
-  // run again: stored (both replicas in the one record)
+  // run again: stored (both replicas in the one record), read back to the same scores
+  const std::string first_json = read_file((dir / "cal" / "calibration.json").string());
   ASSERT_EQ(run(cmd, &log), 0) << log;
   EXPECT_NE(log.find("(stored)"), std::string::npos) << log;
+  auto strip = [](const std::string& text) {
+    std::istringstream lines(text);
+    std::string line, kept;
+    while (std::getline(lines, line))
+      if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
+        kept += line + "\n";
+    return kept;
+  };
+  EXPECT_EQ(strip(read_file((dir / "cal" / "calibration.json").string())), strip(first_json));
   // a replica the case refuses
   const int rc = run("calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
                          cache().string() + " --out " + (dir / "bad").string() +
@@ -165,6 +175,14 @@ TEST(Calibration, ReplicasScoreTheMeanOfTheirRuns) {
   EXPECT_NE(rc, 0);
   EXPECT_NE(log.find("search.replicas"), std::string::npos) << log;
   EXPECT_NE(log.find("no_such_key"), std::string::npos) << log;
+  // and one that would override the searched parameter
+  EXPECT_NE(run("calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
+                    cache().string() + " --out " + (dir / "bad2").string() +
+                    " --set 'search.replicas=[\"contact.local_damping=0.5\"]'",
+                &log),
+            0);
+  EXPECT_NE(log.find("sets the searched parameter 'contact.local_damping'"), std::string::npos)
+      << log;
 }
 
 TEST(Calibration, AnUnstableEvaluationIsAFailureAndTheSearchGoesOn) {

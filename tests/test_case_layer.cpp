@@ -123,7 +123,17 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
     EXPECT_GT(r.phases.sand_sand, 0.0);
     EXPECT_GT(r.phases.gather, 0.0);
     EXPECT_GE(r.rebuilds, 1u);
-    EXPECT_EQ(double(r.steps), number_in(stored, "steps"));
+    // a result stored by an older version (no timing keys) reads with zeros
+    std::istringstream in(stored);
+    std::string line, older;
+    while (std::getline(in, line))
+      if (line.rfind("phases_s", 0) != 0 && line.rfind("rebuilds", 0) != 0 &&
+          line.rfind("partial_rebuilds", 0) != 0 && line.rfind("prunes", 0) != 0)
+        older += line + "\n";
+    const cases::ImpactResult o = cases::impact_result_from_toml(older, "older.toml");
+    EXPECT_EQ(o.phases.sand_sand, 0.0);
+    EXPECT_EQ(o.rebuilds, 0u);
+    EXPECT_EQ(o.peak_force_kN, r.peak_force_kN);
   }
   const double first =
       number_in(read_file((dir / "impact_1.toml").string()), "residual_penetration_m");

@@ -131,6 +131,16 @@ TEST(Mpi, ACalibrationOnThreeRanksFindsWhatOneProcessFinds) {
   ASSERT_EQ(test::run_dem(replicas + " --out " + (dir / "one_r").string(), &log), 0) << log;
   ASSERT_EQ(run_mpi(3, replicas + " --out " + (dir / "three_r").string(), &log), 0) << log;
   expect_same_results(dir / "one_r", dir / "three_r");
+  // the replicas' own runs too (results_of leaves the evaluations out: their layout is by key)
+  int replica_runs = 0;
+  for (const auto& e : fs::directory_iterator(dir / "one_r" / "evaluations"))
+    for (const char* r : {"replica_1", "replica_2"}) {
+      const fs::path rel = fs::path("evaluations") / e.path().filename() / r;
+      ASSERT_TRUE(fs::exists(dir / "three_r" / rel)) << rel;
+      expect_same_results(dir / "one_r" / rel, dir / "three_r" / rel);
+      ++replica_runs;
+    }
+  EXPECT_GE(replica_runs, 4);
 }
 
 // The deepest contact of an impact (over the grain's radius, every kind), from its result file.

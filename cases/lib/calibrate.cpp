@@ -225,7 +225,12 @@ CalibrationSpec load_calibration(const std::string& path,
   if (c.targets.empty()) root.fail("target", "missing: at least one [[target]]");
   root.finish();
 
-  for (const auto& r : c.replicas) {  // each replica is a valid case
+  for (const auto& r : c.replicas) {  // each replica is a valid case, of no searched key
+    const std::string key = r.substr(0, r.find('='));
+    for (const auto& p : c.parameters)
+      if (p.key == key)
+        throw Error(path + ": search.replicas: \"" + r + "\" sets the searched parameter '" + key +
+                    "'");
     std::vector<std::string> set = c.set;
     set.push_back(r);
     try {
@@ -287,6 +292,7 @@ class Evaluator {
       read_record(record.string(), e, impacts);
       e.reused = true;
     } else {
+      if (!spec_.replicas.empty()) prefetch({assignment});  // the replicas side by side (MPI)
       run(dir, e, impacts);
       e.wall_s = std::chrono::duration<double>(Clock::now() - w0).count();
       write_record(record.string(), e, impacts);
@@ -394,12 +400,12 @@ class Evaluator {
   // run did not get there).
   double simulated(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts) const {
     double sum = 0.0;
-    for (int k = 0; k < replica_count(); ++k) sum += simulated(t, impacts, k);
+    for (int k = 0; k < replica_count(); ++k) sum += simulated_in(t, impacts, k);
     return sum / replica_count();
   }
 
-  static double simulated(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts,
-                          int replica) {
+  static double simulated_in(const CalibrationTarget& t, const std::vector<StoredImpact>& impacts,
+                             int replica) {
     auto find = [&](int index) -> const ImpactResult* {
       for (const auto& s : impacts)
         if (s.replica == replica && s.series == t.series && s.height == t.height &&
