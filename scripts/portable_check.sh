@@ -25,7 +25,7 @@ digest() {
 impact() {
   "$1" run tests/cases/tiny_single.toml --quiet --no-figures --threads 2 --bed "$bed" \
     --out "$work/$2" >/dev/null 2>&1
-  grep -v '^wall_s' "$work/$2/centre-H2/impact_1.toml"
+  grep -v -e '^wall_s' -e '^phases_s' "$work/$2/centre-H2/impact_1.toml"  # (wall-clock lines)
 }
 status=0
 a=$(digest $native) b=$(digest $portable)
