@@ -108,8 +108,10 @@ void BodyContacts::build(const CellGrid& grid, const ParticleStore& s, double ma
 
 DeepestOverlap BodyContacts::compute(const SphereArrays& s, const std::vector<LargeBody>& bodies,
                                      const ParamTable& t, double dt) {
-  if (first_sphere_.size() != bodies.size() + 1) index_spheres(bodies);  // (not listed yet)
-  refresh_kinematics(bodies);  // (the spheres were indexed at the last build)
+  if (first_sphere_.size() != bodies.size() + 1)
+    index_spheres(bodies);  // (not listed yet: indexes and takes the kinematics)
+  else
+    refresh_kinematics(bodies);  // (the spheres were indexed at the last build)
   const BodyEntries e{size(),
                       sand.data(),
                       body.data(),

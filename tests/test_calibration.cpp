@@ -63,6 +63,16 @@ std::string targets_at_03(const fs::path& dir) {
          "},{height=2.0,observable=\"max_penetration_m\",value=" + num(r.max_penetration_m) + "}]'";
 }
 
+// A calibration.json without its wall-clock lines (wall_s, reused): what a rerun must repeat.
+std::string without_wall_clock(const std::string& text) {
+  std::istringstream lines(text);
+  std::string line, kept;
+  while (std::getline(lines, line))
+    if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
+      kept += line + "\n";
+  return kept;
+}
+
 double best_damping(const fs::path& out) {
   const std::string text = read_file((out / "best_case.toml").string());
   const auto at = text.find("local_damping = ");
@@ -99,15 +109,8 @@ TEST(Calibration, RecoversTheDampingThatMadeItsTargets) {
   EXPECT_EQ(log.find("objective") != std::string::npos, true);
   EXPECT_DOUBLE_EQ(best_damping(dir / "cal"), found);
   // (wall-clock fields aside, the record of evaluations is the same)
-  auto strip = [](const std::string& text) {
-    std::istringstream lines(text);
-    std::string line, kept;
-    while (std::getline(lines, line))
-      if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
-        kept += line + "\n";
-    return kept;
-  };
-  EXPECT_EQ(strip(read_file((dir / "cal" / "calibration.json").string())), strip(first_json));
+  EXPECT_EQ(without_wall_clock(read_file((dir / "cal" / "calibration.json").string())),
+            without_wall_clock(first_json));
 }
 
 // Replicas: each evaluation runs the case once per replica (here two packings of the tiny bed,
@@ -158,15 +161,8 @@ TEST(Calibration, ReplicasScoreTheMeanOfTheirRuns) {
   const std::string first_json = read_file((dir / "cal" / "calibration.json").string());
   ASSERT_EQ(run(cmd, &log), 0) << log;
   EXPECT_NE(log.find("(stored)"), std::string::npos) << log;
-  auto strip = [](const std::string& text) {
-    std::istringstream lines(text);
-    std::string line, kept;
-    while (std::getline(lines, line))
-      if (line.find("wall_s") == std::string::npos && line.find("reused") == std::string::npos)
-        kept += line + "\n";
-    return kept;
-  };
-  EXPECT_EQ(strip(read_file((dir / "cal" / "calibration.json").string())), strip(first_json));
+  EXPECT_EQ(without_wall_clock(read_file((dir / "cal" / "calibration.json").string())),
+            without_wall_clock(first_json));
   // a replica the case refuses
   const int rc = run("calibrate " + kCases + "/tiny_calibration.toml --no-figures --cache " +
                          cache().string() + " --out " + (dir / "bad").string() +

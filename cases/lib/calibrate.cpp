@@ -96,6 +96,25 @@ double calibration_objective(const std::vector<CalibrationTarget>& targets,
 // ---------------------------------------------------------------------------------------------
 // The calibration file
 
+namespace {
+// The list of "key=value" overrides at `key` of `table` (read through `reader`, which names the
+// place of an error); empty where absent.
+std::vector<std::string> override_list(const toml::table* table, TableReader& reader,
+                                       const std::string& key) {
+  std::vector<std::string> out;
+  const toml::node* n = table ? table->get(key) : nullptr;
+  if (!n) return out;
+  const toml::array* a = n->as_array();
+  if (!a) reader.fail(key, "expected a list of \"key=value\" overrides of the case");
+  for (const toml::node& e : *a) {
+    if (!e.is_string()) reader.fail(key, "expected a list of \"key=value\" strings");
+    out.push_back(*e.value<std::string>());
+  }
+  reader.touch(key);
+  return out;
+}
+}  // namespace
+
 CalibrationSpec load_calibration(const std::string& path,
                                  const std::vector<std::string>& overrides) {
   TomlDocument doc = parse_toml_file(path);
@@ -109,15 +128,7 @@ CalibrationSpec load_calibration(const std::string& path,
   if (base.empty()) root.fail("case", "missing: the base case file to calibrate");
   c.case_file = relative_to(path, base);
   if (!fs::exists(c.case_file)) root.fail("case", "no such case file: " + c.case_file);
-  if (const toml::node* s = doc.root.get("set")) {
-    const toml::array* a = s->as_array();
-    if (!a) root.fail("set", "expected a list of \"key=value\" overrides of the case");
-    for (const toml::node& e : *a) {
-      if (!e.is_string()) root.fail("set", "expected a list of \"key=value\" strings");
-      c.set.push_back(*e.value<std::string>());
-    }
-    root.touch("set");
-  }
+  c.set = override_list(&doc.root, root, "set");
   TableReader& search = root.table("search");
   c.algorithm =
       search.choice("algorithm", c.algorithm, {"bobyqa", "sbplx", "neldermead", "cobyla"});
@@ -130,16 +141,9 @@ CalibrationSpec load_calibration(const std::string& path,
   c.sensitivity_step =
       search.number("sensitivity_step", c.sensitivity_step, 0.0, 0.5, "(of the range)");
   c.failure_error = search.number("failure_error", c.failure_error, 0.0, 1e6, "", true);
-  if (const toml::node* r = doc.root.at_path("search.replicas").node()) {
-    const toml::array* a = r->as_array();
-    if (!a || a->empty())
-      search.fail("replicas", "expected a non-empty list of \"key=value\" overrides, one run each");
-    for (const toml::node& e : *a) {
-      if (!e.is_string()) search.fail("replicas", "expected a list of \"key=value\" strings");
-      c.replicas.push_back(*e.value<std::string>());
-    }
-    search.touch("replicas");
-  }
+  c.replicas = override_list(doc.root["search"].as_table(), search, "replicas");
+  if (search.has("replicas") && c.replicas.empty())
+    search.fail("replicas", "expected a non-empty list of \"key=value\" overrides, one run each");
 
   for (TableReader* p : root.array_of_tables("parameter")) {
     CalibrationParameter q;
@@ -225,19 +229,23 @@ CalibrationSpec load_calibration(const std::string& path,
   if (c.targets.empty()) root.fail("target", "missing: at least one [[target]]");
   root.finish();
 
+  // The base case with the fixed overrides and one more is a valid case (else: `where` refuses).
+  const auto check_with = [&](const std::string& extra, const std::string& where) {
+    std::vector<std::string> set = c.set;
+    set.push_back(extra);
+    try {
+      load_impact_case(c.case_file, set);
+    } catch (const Error& e) {
+      throw Error(path + ": " + where + ": the case refuses it: " + e.what());
+    }
+  };
   for (const auto& r : c.replicas) {  // each replica is a valid case, of no searched key
     const std::string key = r.substr(0, r.find('='));
     for (const auto& p : c.parameters)
       if (p.key == key)
         throw Error(path + ": search.replicas: \"" + r + "\" sets the searched parameter '" + key +
                     "'");
-    std::vector<std::string> set = c.set;
-    set.push_back(r);
-    try {
-      load_impact_case(c.case_file, set);
-    } catch (const Error& e) {
-      throw Error(path + ": search.replicas: \"" + r + "\": the case refuses it: " + e.what());
-    }
+    check_with(r, "search.replicas: \"" + r + "\"");
   }
   // Every reading the search may try is a valid case: the bounds and the discrete values.
   for (const auto& p : c.parameters) {
@@ -246,16 +254,8 @@ CalibrationSpec load_calibration(const std::string& path,
       probes = {p.key + "=" + fmt(p.lo), p.key + "=" + fmt(p.hi)};
     else
       for (const auto& v : p.values) probes.push_back(p.key + "=" + v);
-    for (const auto& a : probes) {
-      std::vector<std::string> set = c.set;
-      set.push_back(a);
-      try {
-        load_impact_case(c.case_file, set);
-      } catch (const Error& e) {
-        throw Error(path + ": parameter '" + p.key + "' at " + a.substr(p.key.size() + 1) +
-                    ": the case refuses it: " + e.what());
-      }
-    }
+    for (const auto& a : probes)
+      check_with(a, "parameter '" + p.key + "' at " + a.substr(p.key.size() + 1));
   }
   return c;
 }
