@@ -42,6 +42,9 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "at an inner-list re-selection, the grains that drifted more than this share of "
                  "the inner skin get new references (and their rows are selected again)")
       ->check(CLI::Range(0.0, 0.5));
+  cmd.add_flag("--no-pipeline", o.no_pipeline,
+               "the pair kernel on every particle block, then the gather (default: each block "
+               "gathered as soon as the kernel has run on the blocks up to it)");
   cmd.add_option("--model", o.model,
                  "contact model: peers (the peers' timing model), paper (the paper's literal "
                  "model at its time step rule), lammps-validation (the LAMMPS cross-check's)")
@@ -107,6 +110,7 @@ int run_bench(const BenchOptions& o) {
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
+  sim->set_pipelined(!o.no_pipeline);
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock)
     cases::push_rock(*sim, o.rock_speed, o.rock_radius,
@@ -138,7 +142,7 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
-        "\"partial_share\": %g, \"inner_renewal\": %g, "
+        "\"partial_share\": %g, \"inner_renewal\": %g, \"pipelined\": %s, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"model\": \"%s\", \"dt_s\": %.6g, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
@@ -147,11 +151,11 @@ int run_bench(const BenchOptions& o) {
         "\"phases_s\": {%s}, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
-        (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
-        sim->candidate_count(), o.threads, o.model.c_str(), sim->config().time_step,
-        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), phases.c_str(),
-        (unsigned long long)digest);
+        o.no_pipeline ? "false" : "true", (unsigned long long)body_rebuilds,
+        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
+        o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
+        o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
+        rss_mb, simd_width(), phases.c_str(), (unsigned long long)digest);
     return 0;
   }
   std::printf(

@@ -25,6 +25,7 @@ struct BenchOptions {
   int sort_every = 1;
   double partial_share = 0.1;  // SimulationConfig::partial_share
   double inner_renewal = 0.1;  // SimulationConfig::inner_renewal
+  bool no_pipeline = false;    // SimulationConfig::pipelined off
   int tile = 1;
   double crop = 0.0;
   double inner_skin = 0.0;      // 0: the engine's default (skin/20)

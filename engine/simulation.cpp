@@ -46,9 +46,10 @@ void Simulation::advance_one_step() {
   const double dt = config_.time_step;
   kick_drift();  // v += F dt/2m, x += v dt (the sand's already done where the last gather fused it)
   neighbours();  // skin checks: list rebuilds, inner re-selections, body lists
-  body_contacts(dt);                   // the large bodies' contacts: sand, walls, other bodies
-  sand_sand(dt);                       // the pair kernel, one task per particle block
-  gather_kick(true, dt, fuse_drift_);  // sums per particle, gravity, damping, v += F dt/2m
+  body_contacts(dt);  // the large bodies' contacts: sand, walls, other bodies
+  // the bodies' second half kick; the pair kernel (one task per particle block) and the sums
+  // per particle, gravity, damping, v += F dt/2m
+  sand_forces_and_kick(true, dt, fuse_drift_);
 }
 
 void Simulation::set_contact(int a, int b, const PairParams& p) {
@@ -306,8 +307,7 @@ void Simulation::evaluate_initial_forces() {
   for_blocks(store_.size(), config_.particle_block,
              [&](std::size_t, std::size_t b, std::size_t e) { pack_kinematics(b, e); });
   body_contacts(0.0);
-  sand_sand(0.0);
-  gather_kick(false, 0.0, false);
+  sand_forces_and_kick(false, 0.0, false);
   forces_valid_ = true;
 }
 

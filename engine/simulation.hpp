@@ -3,10 +3,13 @@
 //
 // One time step (velocity Verlet, kick-drift-kick), its phases in order (advance_one_step):
 //
-//   kick_drift ──> neighbours ──┬─> sand_sand ──┬──> gather_kick
-//   (v += F dt/2m,  (skin check, │   (side by    │   (sand-wall contacts of the block, then
-//    x += v dt)      rebuild)    └─> bodies  side)┘   the sum per particle in a fixed order,
-//                                                      gravity, local damping, v += F dt/2m)
+//   kick_drift ──> neighbours ──> bodies ──> sand_forces_and_kick
+//   (v += F dt/2m,  (skin check,   (their     (the bodies' second half kick; then per particle
+//    x += v dt)      rebuild)       contacts)  block the sand-sand kernel and the gather: the
+//                                              block's sand-wall contacts, the sum per particle
+//                                              in a fixed order, gravity, local damping,
+//                                              v += F dt/2m; a block gathered as soon as the
+//                                              kernel has run on the blocks up to it)
 //
 // Contact forces use x(t+dt) and v(t+dt/2): the shear increment ks*vt*dt is the exact relative
 // tangential displacement of the step. Every sum has a fixed order (the pair list's, per
@@ -147,8 +150,9 @@ class Simulation {
   // 0: none after the first). A measurement knob of the benchmark, not part of the configuration
   // (not in checkpoints).
   void set_sort_every(int n) { sort_every_ = n; }
-  void set_partial_share(double share);  // see SimulationConfig::partial_share
-  void set_inner_renewal(double share);  // see SimulationConfig::inner_renewal
+  void set_partial_share(double share);                    // see SimulationConfig::partial_share
+  void set_inner_renewal(double share);                    // see SimulationConfig::inner_renewal
+  void set_pipelined(bool on) { config_.pipelined = on; }  // see SimulationConfig::pipelined
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;
@@ -278,11 +282,25 @@ class Simulation {
   void rebuild_body_lists();  // the large bodies' candidate lists only (counted)
   void list_bodies();         // ... not counted (within a partial rebuild)
   bool body_lists_stale() const;
-  void sand_sand(double dt);
+  // The pair kernel on one particle block's pairs (the state and list as they were when made).
+  struct SandKernel {
+    SphereArrays spheres;
+    PairArrays list;
+    ParamTable table;
+    KernelKind kind;
+    double dt;
+    SandPairs* pairs;
+    void operator()(std::size_t p0, std::size_t p1) const;
+  };
+  SandKernel sand_kernel(double dt);
+  void sand_sand(double dt);  // the kernel on every block
   void body_contacts(double dt);
-  // every block, after the kernel over the whole list; drift_next: each block then does the
-  // next step's kick and drift (step() fuses them when nothing looks at the state in between)
-  void gather_kick(bool kick, double dt, bool drift_next);
+  // The bodies' second half kick (and, kicking, the step counted and the watcher asked), then
+  // the sand-sand kernel and the gather, pipelined over the blocks or one after the other
+  // (config_.pipelined); drift_next: each block then does the next step's kick and drift
+  // (step() fuses them when nothing looks at the state in between).
+  void sand_forces_and_kick(bool kick, double dt, bool drift_next);
+  bool finish_bodies(bool kick, bool drift_next);  // returns drift_next, as the watcher leaves it
   void begin_gather();
   void gather_block(std::size_t blk, bool kick, double dt, bool drift_next);
   void reduce_block(std::size_t blk, std::size_t p0, std::size_t p1, double dt);
@@ -324,6 +342,7 @@ class Simulation {
   std::vector<double> block_wall_seconds_;    // per gather block: time in the sand-wall law
   std::vector<double> block_gather_seconds_;  // per gather block: its time, walls included
   std::vector<double> block_drift_seconds_;   // per gather block: the fused kick and drift
+  std::vector<double> block_kernel_seconds_;  // per block: the pair kernel's (pipelined)
   bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
   bool drift_done_ = false;  // ... and so the next step's kick_drift has only the bodies to do
   const Watcher* watcher_ = nullptr;          // step(n, watch, look): called in each step's gather

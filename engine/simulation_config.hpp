@@ -59,6 +59,12 @@ struct SimulationConfig {
   // its particles' force sums: the summation order, and so the results to round-off, depend on
   // it, never on the thread count).
   std::size_t particle_block = 2048;
+  // The pair kernel and the gather pipelined over the particle blocks: block b is gathered as
+  // soon as the kernel has run on the blocks up to it (the only ones whose pairs reach its
+  // particles), its records still in cache; false: the kernel on every block, then the gather.
+  // The same operations on the same values either way (the same state bitwise). A measurement
+  // knob (`dem bench --no-pipeline`); not in checkpoints.
+  bool pipelined = true;
 };
 
 }  // namespace dem

@@ -35,17 +35,20 @@ ParamTable Simulation::param_table() const {
 
 void Simulation::sand_sand(double dt) {
   const auto t0 = Clock::now();
-  const SphereArrays s = sphere_arrays();
-  const PairArrays p = pairs_.arrays();
-  const ParamTable t = param_table();
-  const KernelKind kind = config_.kernel;
-  // One task per particle block: it owns the sums of its particles (views.hpp: route).
-  SandPairs& P = pairs_;
-  for_blocks(store_.size(), P.block(), [&](std::size_t, std::size_t p0, std::size_t p1) {
-    P.clear_sums(p0, p1);
-    pair_forces(kind, s, p, t, dt, P.row_begin(p0), P.row_begin(p1));
-  });
+  const SandKernel kernel = sand_kernel(dt);
+  for_blocks(store_.size(), pairs_.block(),
+             [&](std::size_t, std::size_t p0, std::size_t p1) { kernel(p0, p1); });
   times_.sand_sand += seconds_since(t0);
+}
+
+Simulation::SandKernel Simulation::sand_kernel(double dt) {
+  return {sphere_arrays(), pairs_.arrays(), param_table(), config_.kernel, dt, &pairs_};
+}
+
+// One task per particle block: it owns the sums of its particles (views.hpp: route).
+void Simulation::SandKernel::operator()(std::size_t p0, std::size_t p1) const {
+  pairs->clear_sums(p0, p1);
+  pair_forces(kind, spheres, list, table, dt, pairs->row_begin(p0), pairs->row_begin(p1));
 }
 
 void Simulation::body_contacts(double dt) {

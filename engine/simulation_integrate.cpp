@@ -453,10 +453,10 @@ void Simulation::end_gather() {
   times_.gather += (gather_s - wall_s) / double(config_.threads);
 }
 
-void Simulation::gather_kick(bool kick, double dt, bool drift_next) {
+bool Simulation::finish_bodies(bool kick, bool drift_next) {
   // The bodies' second half kick needs only their contact forces (the bodies' phase): first,
-  // so that a watcher sees them at the step's end before the sand is gathered (and the last
-  // gather's records, which begin_gather resets, are still there for it).
+  // so that a watcher sees them at the step's end before the sand's forces are summed (and the
+  // last gather's records, which begin_gather resets, are still there for it).
   integrate_bodies_second_half(kick);
   if (kick) {
     time_ += config_.time_step;
@@ -466,12 +466,37 @@ void Simulation::gather_kick(bool kick, double dt, bool drift_next) {
       if (watch_reply_ != Watch::go_on) drift_next = fuse_drift_ = false;  // looked at after it
     }
   }
+  return drift_next;
+}
+
+void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
+  drift_next = finish_bodies(kick, drift_next);
   begin_gather();
   if (drift_next) begin_drift();
   block_drift_seconds_.assign(block_first_bad_.size(), 0.0);
-  for_blocks(store_.size(), config_.particle_block, [&](std::size_t blk, std::size_t, std::size_t) {
+  const auto gather = [&](std::size_t blk, std::size_t, std::size_t) {
     gather_block(blk, kick, dt, drift_next);
-  });
+  };
+  if (config_.pipelined) {
+    // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so
+    // it is gathered once the kernel has run on those.
+    const SandKernel kernel = sand_kernel(dt);
+    block_kernel_seconds_.assign(block_first_bad_.size(), 0.0);
+    for_blocks_pipelined(
+        store_.size(), config_.particle_block, config_.threads,
+        [&](std::size_t blk, std::size_t p0, std::size_t p1) {
+          const auto t0 = Clock::now();
+          kernel(p0, p1);
+          block_kernel_seconds_[blk] = seconds_since(t0);
+        },
+        gather);
+    double kernel_s = 0.0;
+    for (const double t : block_kernel_seconds_) kernel_s += t;
+    times_.sand_sand += kernel_s / double(config_.threads);
+  } else {
+    sand_sand(dt);
+    for_blocks(store_.size(), config_.particle_block, gather);
+  }
   end_gather();
   if (drift_next) {  // (the walls and bodies move in the next step's kick_drift)
     double drift_s = 0.0;

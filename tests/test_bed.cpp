@@ -341,6 +341,24 @@ TEST(PartialRebuild, ChangesNothingBitwiseInTheSameOrder) {
   EXPECT_EQ(differing, 0u);
 }
 
+TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
+  // The kernel and the gather pipelined over the blocks (each block gathered once the kernel has
+  // run on the blocks up to it) against the kernel on every block, then the gather: the same
+  // operations on the same values, so the same state bit for bit, for any thread count (a rock
+  // into a piled bed: every contact kind, full and partial rebuilds).
+  const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
+  std::uint64_t full = 0, partial = 0;
+  SimulationConfig c = bed_config(2);
+  c.pipelined = false;
+  const auto phase_by_phase = rock_into_bed(c, &full, &partial);
+  EXPECT_GT(partial, 0u);
+  c.pipelined = true;
+  for (const int threads : {1, 2, 3}) {
+    c.threads = threads;
+    EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial)) << threads << " threads";
+  }
+}
+
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {
   // No gravity, grains at rest away from the walls, and the one nearest each of five walls
   // thrown at it: only partial rebuilds list them against the walls (the grains thrown are few),
