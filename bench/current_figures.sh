@@ -20,25 +20,33 @@ print(d["ms_per_step"], d["pairs"], d["rebuilds"], d["partial_rebuilds"], d["pru
       d["peak_rss_mb"], d["particles"], d["state_digest"],
       " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()))'
 }
+# One labelled line per run; a run that fails stops the script, naming it (no empty row).
+row() {
+  local label=$1 out
+  shift
+  out=$("$dem" bench --bed "$bed" "$@" --json | line) ||
+    { echo "current_figures.sh: '$label' failed: dem bench --bed $bed $*" >&2; exit 1; }
+  echo "$label $out"
+}
 for r in $(seq "$rounds"); do  # the models, bed and rock, all six in each round
   for m in peers paper lammps-validation; do
     for rock in "" --rock; do
-      echo "models r$r $m ${rock:-bed} $("$dem" bench --bed "$bed" --steps 200 --warmup 20 \
-        --threads 2 --model "$m" $rock --json | line)"
+      row "models r$r $m ${rock:-bed}" --steps 200 --warmup 20 --threads 2 --model "$m" $rock
     done
   done
 done
 for r in $(seq "$rounds"); do  # thread scaling per model
   for m in peers paper lammps-validation; do
     for t in 1 2; do
-      echo "threads r$r $m t$t $("$dem" bench --bed "$bed" --steps 300 --warmup 20 --threads "$t" \
-        --model "$m" --json | line)"
+      row "threads r$r $m t$t" --steps 300 --warmup 20 --threads "$t" --model "$m"
     done
   done
 done
-for r in $(seq 2); do  # size: the bed and 4 x 4 copies of it (1,228,816 grains)
-  echo "size r$r 77k $("$dem" bench --bed "$bed" --steps 100 --warmup 300 --json | line)"
-  echo "size r$r tile4 $("$dem" bench --bed "$bed" --tile 4 --steps 100 --warmup 300 --json | line)"
+for r in $(seq 2); do  # size: the bed and 4 x 4 copies of it (1,228,816 grains), the kernel
+  for p in "" --no-pipeline; do  # and the gather pipelined over the blocks or one after the other
+    row "size r$r 77k ${p:-pipelined}" --steps 100 --warmup 300 $p
+    row "size r$r tile4 ${p:-pipelined}" --tile 4 --steps 100 --warmup 300 $p
+  done
 done
 "$here"/bench/compare_peers.sh --bed "$bed" --reps "$rounds" --steps 1000 2>&1 | tail -n $((rounds + 1))
 "$here"/bench/compare_peers.sh --peer lig --bed "$bed" --reps "$rounds" --steps 1000 2>&1 |
