@@ -100,6 +100,7 @@ ParticleId Simulation::add_sphere(const SphereSpec& s) {
   store_.inv_mass[i] = 1.0 / mass;
   store_.inv_inertia[i] = 1.0 / (0.4 * mass * s.radius * s.radius);
   store_.material[i] = std::uint16_t(s.material);
+  note_sand_material(s.material);
   store_.id[i] = id;
   index_of_id_.push_back(std::uint32_t(i));
   ref_x_.push_back(s.position.x), ref_y_.push_back(s.position.y), ref_z_.push_back(s.position.z);

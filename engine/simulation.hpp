@@ -388,6 +388,13 @@ class Simulation {
   std::vector<double> block_still2_;
   std::size_t searched_since_full_ = 0;
   double max_sand_radius_ = 0.0;
+  // The one material every grain has (the pair kernel's one entry of the table), or none:
+  static constexpr int kNoGrains = -1, kMixedGrains = -2;
+  int sand_material_ = kNoGrains;
+  void note_sand_material(int material) {
+    sand_material_ =
+        sand_material_ == kNoGrains || sand_material_ == material ? material : kMixedGrains;
+  }
   bool lists_valid_ = false, forces_valid_ = false, step_checked_ = false;
   int sort_every_ = 1;  // set_sort_every
   double time_ = 0.0;

@@ -29,8 +29,10 @@ SphereArrays Simulation::sphere_arrays() const {
 }
 
 ParamTable Simulation::param_table() const {
-  return {table_.materials(), table_.data(),  table_.uniform(),
-          table_.law(),       energy_ledger_, table_.rolls()};
+  ParamTable t{table_.materials(), table_.data(),  table_.uniform(),
+               table_.law(),       energy_ledger_, table_.rolls()};
+  if (sand_material_ >= 0) t.sand_pair = &table_(sand_material_, sand_material_);
+  return t;
 }
 
 void Simulation::sand_sand(double dt) {

@@ -104,6 +104,7 @@ Simulation::Simulation(const SimulationState& st, int threads)
   table_ = st.table;
   pairs_.set_rolling(table_.rolls());  // (the walls' and bodies' come with their lists below)
   store_ = st.store;
+  for (const std::uint16_t m : store_.material) note_sand_material(m);
   next_id_ = st.next_particle_id;
   next_body_id_ = st.next_body_id;
   index_of_id_.assign(next_id_, std::uint32_t(~0u));

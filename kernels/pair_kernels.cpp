@@ -224,7 +224,9 @@ void over_batches(const PairArrays& p, std::size_t begin, std::size_t end, Body&
 template <class Loader, class Prefetch>
 void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end, Loader&& load, Prefetch&& prefetch) {
-  const ParamsOf<Batch> uniform = broadcast_params(t.pairs[0]);
+  // every pair's parameters, where one entry serves them all (null: each pair's looked up)
+  const PairParams* const one = t.uniform ? &t.pairs[0] : t.sand_pair;
+  const ParamsOf<Batch> uniform = broadcast_params(one != nullptr ? *one : t.pairs[0]);
   const Batch bdt(dt);
   auto run = [&]<LawTerms terms, LawPolicy law>(auto&& params) {
     over_batches<terms.rolling>(
@@ -260,14 +262,15 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   const auto gathered = [&](const std::uint32_t* ii, const std::uint32_t* jj) {
     return gather_params(t, s.material, ii, jj);
   };
-  // The spec's law broadcasts a uniform table; another law gathers the lanes' parameters from
-  // any table (the same numbers: one instantiation per policy instead of two).
+  // The spec's and LAMMPS's laws broadcast the one entry that serves every pair (a uniform
+  // table, or grains of one material); the other policies and rolling resistance gather the
+  // lanes' parameters from any table (the same numbers: one instantiation instead of two).
   with_law(t, [&]<LawTerms terms, LawPolicy law>() {
     if constexpr (!terms.deformability)  // (only ever for a uniform table)
       run.template operator()<terms, law>(broadcast);
-    else if constexpr (law != kSpecLaw || terms.rolling)
+    else if constexpr ((law != kSpecLaw && law != kLammpsLaw) || terms.rolling)
       run.template operator()<terms, law>(gathered);
-    else if (t.uniform)
+    else if (one != nullptr)
       run.template operator()<terms, law>(broadcast);
     else
       run.template operator()<terms, law>(gathered);

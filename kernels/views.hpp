@@ -52,6 +52,9 @@ struct ParamTable {
   bool energy_ledger = false;  // also each contact's dissipated energy (record slot 7, J)
   bool rolling = false;        // some pair resists rolling (table_rolls): the kernels carry the
                                // rolling springs (PairArrays::roll_*, the entries' roll_*)
+  // Every sand-sand pair's parameters where all the grains have one material (the pair kernel
+  // broadcasts them, as for a uniform table); null: looked up per pair.
+  const PairParams* sand_pair = nullptr;
 };
 
 // scalar: reference loop; simd: xsimd batches gathering from the SoA arrays; packed: xsimd

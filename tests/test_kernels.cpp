@@ -245,6 +245,40 @@ TEST(Kernels, VectorAndScalarWallContactsAgreeToRoundOff) {
       }
 }
 
+TEST(Kernels, GrainsOfOneMaterialBroadcastTheirEntryBitwiseAsLookedUp) {
+  // The paper's tables have three materials (sand, walls, rock), so they are not uniform, but
+  // every sand-sand pair reads the one entry (sand, sand): the pair kernel broadcasts it
+  // (ParamTable::sand_pair) instead of looking it up per lane. The same numbers, so the same
+  // result bit for bit, for each kernel and each law it broadcasts under.
+  const PairParams sand = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
+  const PairParams other = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05);
+  const PairParams table[9] = {other, other, other, other, sand, other, other, other, other};
+  for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
+    for (const KernelKind kind : {KernelKind::packed, KernelKind::simd, KernelKind::scalar}) {
+      SCOPED_TRACE(std::string(to_string(kind)) + (law == kSpecLaw ? ", spec law" : ", LAMMPS"));
+      RandomPairs looked_up(1501, 5), broadcast(1501, 5);  // 1501: a ragged tail
+      for (RandomPairs* r : {&looked_up, &broadcast}) r->mat.assign(r->mat.size(), 1);
+      ParamTable t{3, table, false};
+      t.law = law;
+      pair_forces(kind, looked_up.spheres(), looked_up.pairs(), t, 2e-5, 0, looked_up.pi.size());
+      t.sand_pair = &table[4];
+      pair_forces(kind, broadcast.spheres(), broadcast.pairs(), t, 2e-5, 0, broadcast.pi.size());
+      double most = 0.0;
+      for (const double f : looked_up.sums) most = std::max(most, std::abs(f));
+      EXPECT_GT(most, 1.0);
+      EXPECT_EQ(looked_up.sums, broadcast.sums);
+      EXPECT_EQ(looked_up.out, broadcast.out);
+      EXPECT_EQ(looked_up.sx, broadcast.sx);
+      EXPECT_EQ(looked_up.sz, broadcast.sz);
+      if (kind == KernelKind::scalar) continue;  // (the reference looks every pair up)
+      RandomPairs wrong(1501, 5);  // another entry named: the vector kernels read that one
+      wrong.mat.assign(wrong.mat.size(), 1);
+      t.sand_pair = &table[0];
+      pair_forces(kind, wrong.spheres(), wrong.pairs(), t, 2e-5, 0, wrong.pi.size());
+      EXPECT_NE(looked_up.sums, wrong.sums);
+    }
+}
+
 TEST(Kernels, DeliverEachPairToBothParticlesInPairOrder) {
   // A plain pass over the pairs with the law itself: the record [F, g/2, (ri - g/2) M, 0] added
   // into i's sum, [-F, g/2, (rj - g/2) M, 0] into j's or written to the pair's slot, sums taking
