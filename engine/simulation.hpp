@@ -176,13 +176,14 @@ class Simulation {
   void rebuild_in_order(const std::vector<ParticleId>& ids);
   using Observer = std::function<void(const Simulation&)>;
   void add_observer(std::uint64_t every, Observer f);
-  // Watched steps (an impact's loop). The watcher is called in every step as soon as the step's
-  // forces are known: the large bodies are then at the step's end (position, velocity, their
-  // contact forces by source), as are time() and steps(); the sand is not (its second half kick
-  // is still to come) and must not be read. Its answer: go on; look (after this step, `look`
-  // sees the whole state at its end); stop (the same, then step() returns). The steps it lets go
-  // on keep step(n)'s fused kick and drift; the state is bitwise that of step(1) each time.
-  // Returns the number of steps taken. The watcher must not change the simulation.
+  // Watched steps (an impact's loop). The watcher is called in every step as soon as the large
+  // bodies' forces are known, before the sand-sand kernel: the large bodies are then at the
+  // step's end (position, velocity, their contact forces by source), as are time() and steps();
+  // the sand is not (its forces and second half kick are still to come) and must not be read. Its
+  // answer: go on; look (after this step, `look` sees the whole state at its end); stop (the same,
+  // then step() returns). The steps it lets go on keep step(n)'s fused kick and drift; the state is
+  // bitwise that of step(1) each time. Returns the number of steps taken. The watcher must not
+  // change the simulation.
   enum class Watch { go_on, look, stop };
   using Watcher = std::function<Watch(const Simulation&)>;
   std::uint64_t step(std::uint64_t n, const Watcher& watch, const Observer& look);
@@ -345,8 +346,8 @@ class Simulation {
   std::vector<double> block_kernel_seconds_;  // per block: the pair kernel's (pipelined)
   bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
   bool drift_done_ = false;  // ... and so the next step's kick_drift has only the bodies to do
-  const Watcher* watcher_ = nullptr;          // step(n, watch, look): called in each step's gather
-  Watch watch_reply_ = Watch::go_on;          // its answer in this step
+  const Watcher* watcher_ = nullptr;  // step(n, watch, look): called in each step (finish_bodies)
+  Watch watch_reply_ = Watch::go_on;  // its answer in this step
   std::vector<std::size_t> block_first_bad_;  // per block: first non-finite particle, or kNone
   std::vector<std::size_t> block_first_out_;  // ... first grain out of the domain, or kNone
   std::vector<std::pair<double, std::size_t>> block_max_overlap_;  // largest overlap / radius
