@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -66,6 +68,31 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
 }
 
 namespace {
+// The machine's CPU time so far, as Linux counts it (/proc/stat's first line, in clock ticks):
+// all of it and what the hypervisor gave to other guests (steal). Nothing where it cannot be read.
+struct CpuTicks {
+  unsigned long long total = 0, steal = 0;
+};
+std::optional<CpuTicks> cpu_ticks() {
+  std::ifstream in("/proc/stat");
+  std::string cpu;
+  unsigned long long v[8] = {};  // user nice system idle iowait irq softirq steal
+  if (!(in >> cpu) || cpu != "cpu") return std::nullopt;
+  for (auto& x : v)
+    if (!(in >> x)) return std::nullopt;
+  CpuTicks t;
+  for (const auto x : v) t.total += x;
+  t.steal = v[7];
+  return t;
+}
+// The share of the machine's CPU time the hypervisor gave elsewhere between a and b (a VM's noisy
+// neighbours: a timing taken while it is large is slow for reasons outside the program).
+std::optional<double> steal_share(const std::optional<CpuTicks>& a,
+                                  const std::optional<CpuTicks>& b) {
+  if (!a || !b || b->total <= a->total) return std::nullopt;
+  return double(b->steal - a->steal) / double(b->total - a->total);
+}
+
 double peak_rss_mb() {
   rusage u{};
   getrusage(RUSAGE_SELF, &u);
@@ -120,9 +147,11 @@ int run_bench(const BenchOptions& o) {
              relisted0 = sim->grains_relisted(), body0 = sim->body_list_rebuilds(),
              prunes0 = sim->prunes();
   sim->reset_phase_times();
+  const auto ticks0 = cpu_ticks();
   const auto t0 = std::chrono::steady_clock::now();
   sim->step(std::uint64_t(o.steps));
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const std::optional<double> steal = steal_share(ticks0, cpu_ticks());
   const double ms = 1e3 * wall / o.steps;
   const double pps = double(sim->particle_count()) * o.steps / wall;
   const PhaseTimes& p = sim->phase_times();
@@ -132,6 +161,8 @@ int run_bench(const BenchOptions& o) {
              body_rebuilds = sim->body_list_rebuilds() - body0;
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
   const std::uint64_t digest = state_digest(*sim);
+  char steal_json[32] = "null";  // (JSON's null where /proc/stat cannot be read)
+  if (steal) std::snprintf(steal_json, sizeof steal_json, "%.3f", *steal);
   if (o.json) {
     std::string phases;
     PhaseTimes::each(p, [&](const char* name, double t) {
@@ -148,14 +179,14 @@ int run_bench(const BenchOptions& o) {
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {%s}, \"state_digest\": \"%016llx\"}\n",
+        "\"phases_s\": {%s}, \"steal_share\": %s, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
         o.no_pipeline ? "false" : "true", (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
-        rss_mb, simd_width(), phases.c_str(), (unsigned long long)digest);
+        rss_mb, simd_width(), phases.c_str(), steal_json, (unsigned long long)digest);
     return 0;
   }
   std::printf(
@@ -174,6 +205,9 @@ int run_bench(const BenchOptions& o) {
       "inner-list selections, %llu body-list rebuilds\n",
       ms, pps, (unsigned long long)rebuilds, (unsigned long long)partial,
       (unsigned long long)(sim->prunes() - prunes0), (unsigned long long)body_rebuilds);
+  if (steal)
+    std::printf("  CPU time stolen by the hypervisor while timed: %.1f %% of the machine's%s\n",
+                100.0 * *steal, *steal > 0.05 ? " (the timing is not the program's alone)" : "");
   std::printf("  peak memory %.1f MB (%.0f bytes per particle)\n", rss_mb,
               rss_mb * 1048576.0 / double(sim->particle_count()));
   std::printf("  final state digest %016llx (FNV-1a of ids, positions, velocities, spins)\n",

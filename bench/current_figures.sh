@@ -3,8 +3,10 @@
 #   bench/current_figures.sh DATA_BED [ROUNDS]
 # (DATA_BED: the peers' bed, `zcat ../shared/peers/data.bed.gz > data.bed`.) Prints one line per
 # run: kind, round, model / setting, then ms/step, pairs, rebuilds, partial rebuilds, prunes,
-# peak RSS (MB), particles, state digest and the phases (s). Then the peer pairs (LAMMPS and
-# LIGGGHTS, 2 ranks, compare_peers.sh). Take medians over the rounds: the machine drifts.
+# peak RSS (MB), particles, state digest, the phases (s) and the share of the machine's CPU time
+# the hypervisor gave elsewhere while it ran (steal: over ~0.05 the machine is not the run's).
+# Then the peer pairs (LAMMPS and LIGGGHTS, 2 ranks, compare_peers.sh). Take medians over the
+# rounds: the machine drifts.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 dem=${DEM:-$here/build/app/dem}
@@ -18,7 +20,7 @@ line() {
 d = json.load(sys.stdin)
 print(d["ms_per_step"], d["pairs"], d["rebuilds"], d["partial_rebuilds"], d["prunes"],
       d["peak_rss_mb"], d["particles"], d["state_digest"],
-      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()))'
+      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()), "steal=%s" % d["steal_share"])'
 }
 # One labelled line per run; a run that fails stops the script, naming it (no empty row).
 row() {

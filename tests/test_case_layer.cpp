@@ -306,6 +306,7 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "assert d['particles']==1800 and d['threads']==2 and d['kernel']=='packed', d; "
       "assert d['rebuilds']+d['partial_rebuilds']>0 and d['rock'] and d['ms_per_step']>0, d; "
       "assert d['grains_relisted']>=d['partial_rebuilds'], d; "
+      "assert d['steal_share'] is None or 0<=d['steal_share']<=1, d; "
       "assert d['phases_s']['partial_rebuild']<=d['phases_s']['rebuild'], d; "
       "assert all(k in d['phases_s'] for k in "
       "('rebuild','sand_sand','walls','bodies','integrate')) "
