@@ -196,10 +196,12 @@ int run_bench(const BenchOptions& o) {
       sim->particle_count(), sim->candidate_count(), sim->pair_count(), cpp,
       o.rock ? ", rock pushed in" : "");
   std::printf("model %s, dt %g s\n", o.model.c_str(), sim->config().time_step);
-  std::printf("%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m\n",
-              o.steps, o.threads, o.kernel.c_str(),
-              o.kernel != "scalar" ? simd_width() : std::size_t(1), o.ordering.c_str(),
-              sim->config().inner_skin);
+  std::printf(
+      "%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m, kernel and "
+      "gather %s\n",
+      o.steps, o.threads, o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
+      o.ordering.c_str(), sim->config().inner_skin,
+      o.no_pipeline ? "one after the other" : "pipelined");
   std::printf(
       "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (+ %llu partial), %llu "
       "inner-list selections, %llu body-list rebuilds\n",

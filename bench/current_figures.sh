@@ -20,7 +20,7 @@ line() {
 d = json.load(sys.stdin)
 print(d["ms_per_step"], d["pairs"], d["rebuilds"], d["partial_rebuilds"], d["prunes"],
       d["peak_rss_mb"], d["particles"], d["state_digest"],
-      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()), "steal=%s" % d["steal_share"])'
+      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()), "steal=%s" % json.dumps(d["steal_share"]))'
 }
 # One labelled line per run; a run that fails stops the script, naming it (no empty row).
 row() {
@@ -45,7 +45,9 @@ for r in $(seq "$rounds"); do  # thread scaling per model
   done
 done
 for r in $(seq 2); do  # size: the bed and 4 x 4 copies of it (1,228,816 grains), the kernel
-  for p in "" --no-pipeline; do  # and the gather pipelined over the blocks or one after the other
+  order=("" --no-pipeline)  # and the gather pipelined over the blocks or one after the other,
+  ((r % 2 == 1)) || order=(--no-pipeline "")  # in turn first
+  for p in "${order[@]}"; do
     row "size r$r 77k ${p:-pipelined}" --steps 100 --warmup 300 $p
     row "size r$r tile4 ${p:-pipelined}" --tile 4 --steps 100 --warmup 300 $p
   done

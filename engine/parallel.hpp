@@ -4,13 +4,14 @@
 #include <oneapi/tbb/blocked_range.h>
 #include <oneapi/tbb/parallel_for.h>
 #include <oneapi/tbb/partitioner.h>
+#include <oneapi/tbb/task_arena.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
-#include <exception>
 #include <memory>
 #include <thread>
+#include <utility>
 
 namespace dem {
 
@@ -35,7 +36,10 @@ void for_blocks(std::size_t n, std::size_t block, F&& f) {
 // blocks before b are what then reads). `workers` loops take the blocks in ascending order, each
 // taking the next then whenever one is ready and the next first otherwise, so that a block is
 // gathered soon after its own first pass, its data still in cache. Each call runs exactly once
-// per block, on one thread; the results are those of every first, then every then.
+// per block, on one thread; the results are those of every first, then every then. A worker
+// with nothing ready waits (yields) for another's first: at the end of the pass, or behind a
+// slow block. Each worker runs isolated, so that a first or then that runs TBB work itself
+// cannot have its thread take another worker of this loop while it waits.
 template <class First, class Then>
 void for_blocks_pipelined(std::size_t n, std::size_t block, int workers, First&& first,
                           Then&& then) {
@@ -44,12 +48,12 @@ void for_blocks_pipelined(std::size_t n, std::size_t block, int workers, First&&
   if (workers <= 1) {
     for (std::size_t b = 0; b < nb; ++b) {
       const auto [p0, p1] = range(b);
-      first(b, p0, p1), then(b, p0, p1);
+      first(b, p0, p1);
+      then(b, p0, p1);
     }
     return;
   }
-  const std::unique_ptr<std::atomic<bool>[]> done(new std::atomic<bool>[nb]);
-  for (std::size_t b = 0; b < nb; ++b) done[b].store(false, std::memory_order_relaxed);
+  const auto done = std::make_unique<std::atomic<bool>[]>(nb);  // (value-initialised: false)
   std::atomic<std::size_t> next_first{0}, next_then{0},
       ready{0};  // ready: first done on [0, ready)
   std::atomic<bool> failed{false};
@@ -84,12 +88,13 @@ void for_blocks_pipelined(std::size_t n, std::size_t block, int workers, First&&
         std::this_thread::yield();  // every first taken: another worker is finishing one
       }
     } catch (...) {
-      failed.store(true);  // the others stop waiting for a first that will not be done
+      failed.store(true, std::memory_order_relaxed);  // the others stop waiting for a first
+                                                      // that will not be done
       throw;
     }
   };
   tbb::parallel_for(
-      0, workers, [&](int) { work(); }, tbb::simple_partitioner());
+      0, workers, [&](int) { tbb::this_task_arena::isolate(work); }, tbb::simple_partitioner());
 }
 
 }  // namespace dem

@@ -102,7 +102,8 @@ class SandPairs {
   void clear_sums(std::size_t p0, std::size_t p1);
   // Adds the slots of particles [p0, p1) into their sums, each particle's in order (one flat
   // pass over the slots, no loop per particle): after it, sum_record(p) is everything p's pairs
-  // did to it. Run once per evaluation, after every block's kernel run.
+  // did to it. Run once per evaluation, after the kernel has run on every block up to p1's
+  // (a pair's j is above its i: no later block writes these slots).
   void fold_slots(std::size_t p0, std::size_t p1);
   std::uint32_t slot_owner(std::size_t slot) const { return slot_owner_[slot]; }
   // Pairs in contact (g > 0) at the particles' current positions.

@@ -295,13 +295,15 @@ class Simulation {
   };
   SandKernel sand_kernel(double dt);
   void sand_sand(double dt);  // the kernel on every block
+  void add_kernel_time();     // block_kernel_seconds_ into the phase row
   void body_contacts(double dt);
   // The bodies' second half kick (and, kicking, the step counted and the watcher asked), then
   // the sand-sand kernel and the gather, pipelined over the blocks or one after the other
   // (config_.pipelined); drift_next: each block then does the next step's kick and drift
   // (step() fuses them when nothing looks at the state in between).
   void sand_forces_and_kick(bool kick, double dt, bool drift_next);
-  bool finish_bodies(bool kick, bool drift_next);  // returns drift_next, as the watcher leaves it
+  [[nodiscard]] bool finish_bodies(bool kick, bool drift_next);  // drift_next, as the watcher
+                                                                 // leaves it
   void begin_gather();
   void gather_block(std::size_t blk, bool kick, double dt, bool drift_next);
   void reduce_block(std::size_t blk, std::size_t p0, std::size_t p1, double dt);
@@ -343,7 +345,7 @@ class Simulation {
   std::vector<double> block_wall_seconds_;    // per gather block: time in the sand-wall law
   std::vector<double> block_gather_seconds_;  // per gather block: its time, walls included
   std::vector<double> block_drift_seconds_;   // per gather block: the fused kick and drift
-  std::vector<double> block_kernel_seconds_;  // per block: the pair kernel's (pipelined)
+  std::vector<double> block_kernel_seconds_;  // per block: the pair kernel's
   bool fuse_drift_ = false;  // this step's gather does the next step's kick and drift ...
   bool drift_done_ = false;  // ... and so the next step's kick_drift has only the bodies to do
   const Watcher* watcher_ = nullptr;  // step(n, watch, look): called in each step (finish_bodies)

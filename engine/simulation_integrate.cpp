@@ -477,7 +477,9 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
   const auto gather = [&](std::size_t blk, std::size_t, std::size_t) {
     gather_block(blk, kick, dt, drift_next);
   };
-  if (config_.pipelined) {
+  // (the routes must be made for the gather's blocks: they are, simulation_lists.cpp; else the
+  // phases run one after the other)
+  if (config_.pipelined && pairs_.block() == config_.particle_block) {
     // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so
     // it is gathered once the kernel has run on those.
     const SandKernel kernel = sand_kernel(dt);
@@ -490,9 +492,7 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
           block_kernel_seconds_[blk] = seconds_since(t0);
         },
         gather);
-    double kernel_s = 0.0;
-    for (const double t : block_kernel_seconds_) kernel_s += t;
-    times_.sand_sand += kernel_s / double(config_.threads);
+    add_kernel_time();
   } else {
     sand_sand(dt);
     for_blocks(store_.size(), config_.particle_block, gather);

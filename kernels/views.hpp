@@ -27,7 +27,8 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   // energy ledger)]. The kernel adds i's record into sums (one record
   // per particle: forces and torques summed, g/2 the largest), and j's there too where
   // route[k] is kLocal (j in i's particle block, which one task owns); otherwise it writes j's
-  // record to out + kOutStride * route[k], for the gather to add after every block is done.
+  // record to out + kOutStride * route[k], for the gather to add once the blocks up to j's are
+  // done.
   double* sums;
   double* out;
   const std::uint32_t* route;

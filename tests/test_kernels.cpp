@@ -279,6 +279,62 @@ TEST(Kernels, GrainsOfOneMaterialBroadcastTheirEntryBitwiseAsLookedUp) {
     }
 }
 
+TEST(Kernels, GrainsOfTwoMaterialsGetEachPairsOwnEntry) {
+  // The pair kernel broadcasts one entry only where every grain has the same material. Grains of
+  // two (stiffnesses 10x apart, a lattice 5 % into each other, no gravity): the vector kernels'
+  // forces after a step agree with the scalar reference, which looks every pair up, in a new
+  // simulation and in one continued from its captured state; one material's entry for all
+  // would be off by up to 10x.
+  auto forces = [](KernelKind kind, bool restored) {
+    SimulationConfig c;
+    c.domain = {{0, 0, 0}, {0.3, 0.3, 0.3}};
+    c.gravity = {0, 0, 0};
+    c.time_step = 1e-5;
+    c.skin = 0.004;
+    c.materials = 2;
+    c.threads = 2;
+    c.particle_block = 64;
+    auto sim = std::make_unique<Simulation>(c);
+    sim->set_kernel(kind);
+    sim->set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+    sim->set_contact(1, 1, PairParams::given(2e5, 2e4, 0.5, 0.2, 0.2));
+    sim->set_contact(0, 1, PairParams::given(6e4, 6e3, 0.5, 0.2, 0.2));
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> jitter(-1e-4, 1e-4);
+    for (int k = 0; k < 512; ++k) {
+      SphereSpec s;
+      s.radius = 0.01, s.density = 2600.0, s.material = (k * 7) % 3 == 0 ? 1 : 0;
+      s.position = {0.05 + 0.019 * (k % 8) + jitter(rng), 0.05 + 0.019 * ((k / 8) % 8),
+                    0.05 + 0.019 * (k / 64) + jitter(rng)};
+      sim->add_sphere(s);
+    }
+    if (restored) {
+      sim->step(1);
+      const SimulationState st = sim->capture_state();
+      sim = std::make_unique<Simulation>(st);
+      sim->set_kernel(kind);
+    }
+    sim->step(1);
+    const ParticleStore& p = sim->particles();
+    std::vector<double> by_id(p.size());  // |F| of each grain, by id (the order is re-sorted)
+    for (std::size_t i = 0; i < p.size(); ++i)
+      by_id[p.id[i]] = std::sqrt(p.fx[i] * p.fx[i] + p.fy[i] * p.fy[i] + p.fz[i] * p.fz[i]);
+    return by_id;
+  };
+  for (const bool restored : {false, true}) {
+    const std::vector<double> reference = forces(KernelKind::scalar, restored);
+    const double most = *std::max_element(reference.begin(), reference.end());
+    ASSERT_GT(most, 1.0);
+    for (const KernelKind kind : {KernelKind::packed, KernelKind::simd}) {
+      const std::vector<double> f = forces(kind, restored);
+      double worst = 0.0;
+      for (std::size_t k = 0; k < f.size(); ++k)
+        worst = std::max(worst, std::abs(f[k] - reference[k]));
+      EXPECT_LE(worst, 1e-9 * most) << to_string(kind) << (restored ? ", restored" : "");
+    }
+  }
+}
+
 TEST(Kernels, DeliverEachPairToBothParticlesInPairOrder) {
   // A plain pass over the pairs with the law itself: the record [F, g/2, (ri - g/2) M, 0] added
   // into i's sum, [-F, g/2, (rj - g/2) M, 0] into j's or written to the pair's slot, sums taking
