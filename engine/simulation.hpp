@@ -294,8 +294,6 @@ class Simulation {
     void operator()(std::size_t p0, std::size_t p1) const;
   };
   SandKernel sand_kernel(double dt);
-  void sand_sand(double dt);  // the kernel on every block
-  void add_kernel_time();     // block_kernel_seconds_ into the phase row
   void body_contacts(double dt);
   // The bodies' second half kick (and, kicking, the step counted and the watcher asked), then
   // the sand-sand kernel and the gather, pipelined over the blocks or one after the other

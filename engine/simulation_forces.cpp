@@ -35,25 +35,6 @@ ParamTable Simulation::param_table() const {
   return t;
 }
 
-void Simulation::sand_sand(double dt) {
-  const SandKernel kernel = sand_kernel(dt);
-  block_kernel_seconds_.assign(block_count(store_.size(), pairs_.block()), 0.0);
-  for_blocks(store_.size(), pairs_.block(), [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    const auto t0 = Clock::now();
-    kernel(p0, p1);
-    block_kernel_seconds_[b] = seconds_since(t0);
-  });
-  add_kernel_time();
-}
-
-// The phase row: the blocks' summed kernel times over the thread count (their share of
-// wall-clock time), pipelined or not.
-void Simulation::add_kernel_time() {
-  double kernel_s = 0.0;
-  for (const double t : block_kernel_seconds_) kernel_s += t;
-  times_.sand_sand += kernel_s / double(config_.threads);
-}
-
 Simulation::SandKernel Simulation::sand_kernel(double dt) {
   return {sphere_arrays(), pairs_.arrays(), param_table(), config_.kernel, dt, &pairs_};
 }

@@ -477,26 +477,27 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
   const auto gather = [&](std::size_t blk, std::size_t, std::size_t) {
     gather_block(blk, kick, dt, drift_next);
   };
-  // (the routes must be made for the gather's blocks: they are, simulation_lists.cpp; else the
-  // phases run one after the other)
+  const SandKernel kernel = sand_kernel(dt);  // one task per block of the list's (its routes')
+  block_kernel_seconds_.assign(block_count(store_.size(), pairs_.block()), 0.0);
+  const auto kernel_block = [&](std::size_t blk, std::size_t p0, std::size_t p1) {
+    const auto t0 = Clock::now();
+    kernel(p0, p1);
+    block_kernel_seconds_[blk] = seconds_since(t0);
+  };
+  // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so it
+  // is gathered once the kernel has run on those; that needs the routes made for the gather's
+  // blocks (they are: simulation_lists.cpp), else the kernel runs on every block first.
   if (config_.pipelined && pairs_.block() == config_.particle_block) {
-    // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so
-    // it is gathered once the kernel has run on those.
-    const SandKernel kernel = sand_kernel(dt);
-    block_kernel_seconds_.assign(block_first_bad_.size(), 0.0);
-    for_blocks_pipelined(
-        store_.size(), config_.particle_block, config_.threads,
-        [&](std::size_t blk, std::size_t p0, std::size_t p1) {
-          const auto t0 = Clock::now();
-          kernel(p0, p1);
-          block_kernel_seconds_[blk] = seconds_since(t0);
-        },
-        gather);
-    add_kernel_time();
+    for_blocks_pipelined(store_.size(), config_.particle_block, config_.threads, kernel_block,
+                         gather);
   } else {
-    sand_sand(dt);
+    for_blocks(store_.size(), pairs_.block(), kernel_block);
     for_blocks(store_.size(), config_.particle_block, gather);
   }
+  // the phase rows: the blocks' summed times over the thread count (their share of wall time)
+  double kernel_s = 0.0;
+  for (const double t : block_kernel_seconds_) kernel_s += t;
+  times_.sand_sand += kernel_s / double(config_.threads);
   end_gather();
   if (drift_next) {  // (the walls and bodies move in the next step's kick_drift)
     double drift_s = 0.0;

@@ -249,12 +249,13 @@ TEST(Kernels, GrainsOfOneMaterialBroadcastTheirEntryBitwiseAsLookedUp) {
   // The paper's tables have three materials (sand, walls, rock), so they are not uniform, but
   // every sand-sand pair reads the one entry (sand, sand): the pair kernel broadcasts it
   // (ParamTable::sand_pair) instead of looking it up per lane. The same numbers, so the same
-  // result bit for bit, for each kernel and each law it broadcasts under.
+  // result bit for bit, for each vector kernel and each law it broadcasts under (the scalar
+  // reference looks every pair up: GrainsOfTwoMaterialsGetEachPairsOwnEntry compares with it).
   const PairParams sand = PairParams::deformability(30e6, 10, 0.4, 0.01, 0.02);
   const PairParams other = PairParams::given(2e6, 2e5, 0.5, 0.05, 0.05);
   const PairParams table[9] = {other, other, other, other, sand, other, other, other, other};
   for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
-    for (const KernelKind kind : {KernelKind::packed, KernelKind::simd, KernelKind::scalar}) {
+    for (const KernelKind kind : {KernelKind::packed, KernelKind::simd}) {
       SCOPED_TRACE(std::string(to_string(kind)) + (law == kSpecLaw ? ", spec law" : ", LAMMPS"));
       RandomPairs looked_up(1501, 5), broadcast(1501, 5);  // 1501: a ragged tail
       for (RandomPairs* r : {&looked_up, &broadcast}) r->mat.assign(r->mat.size(), 1);
@@ -270,7 +271,6 @@ TEST(Kernels, GrainsOfOneMaterialBroadcastTheirEntryBitwiseAsLookedUp) {
       EXPECT_EQ(looked_up.out, broadcast.out);
       EXPECT_EQ(looked_up.sx, broadcast.sx);
       EXPECT_EQ(looked_up.sz, broadcast.sz);
-      if (kind == KernelKind::scalar) continue;  // (the reference looks every pair up)
       RandomPairs wrong(1501, 5);  // another entry named: the vector kernels read that one
       wrong.mat.assign(wrong.mat.size(), 1);
       t.sand_pair = &table[0];
