@@ -145,7 +145,7 @@ int run_bench(const BenchOptions& o) {
   sim->step(std::uint64_t(o.warmup));
   const auto rebuilds0 = sim->rebuilds(), partial0 = sim->partial_rebuilds(),
              relisted0 = sim->grains_relisted(), body0 = sim->body_list_rebuilds(),
-             prunes0 = sim->prunes();
+             prunes0 = sim->prunes(), pipelined0 = sim->pipelined_passes();
   sim->reset_phase_times();
   const auto ticks0 = cpu_ticks();
   const auto t0 = std::chrono::steady_clock::now();
@@ -159,6 +159,8 @@ int run_bench(const BenchOptions& o) {
   const auto rebuilds = sim->rebuilds() - rebuilds0, partial = sim->partial_rebuilds() - partial0,
              relisted = sim->grains_relisted() - relisted0,
              body_rebuilds = sim->body_list_rebuilds() - body0;
+  // what the engine ran, not what was asked: every timed step's kernel and gather pipelined
+  const bool pipelined = sim->pipelined_passes() - pipelined0 >= std::uint64_t(o.steps);
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
   const std::uint64_t digest = state_digest(*sim);
   char steal_json[32] = "null";  // (JSON's null where /proc/stat cannot be read)
@@ -182,7 +184,7 @@ int run_bench(const BenchOptions& o) {
         "\"phases_s\": {%s}, \"steal_share\": %s, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal,
-        o.no_pipeline ? "false" : "true", (unsigned long long)body_rebuilds,
+        pipelined ? "true" : "false", (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
@@ -201,7 +203,7 @@ int run_bench(const BenchOptions& o) {
       "gather %s\n",
       o.steps, o.threads, o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
       o.ordering.c_str(), sim->config().inner_skin,
-      o.no_pipeline ? "one after the other" : "pipelined");
+      pipelined ? "pipelined" : "one after the other");
   std::printf(
       "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (+ %llu partial), %llu "
       "inner-list selections, %llu body-list rebuilds\n",

@@ -204,6 +204,8 @@ class Simulation {
   std::uint64_t grains_relisted() const { return grains_relisted_; }    // by partial rebuilds
   std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
   std::uint64_t prunes() const { return prunes_; }  // inner-list re-selections (no grid search)
+  // force passes that ran the pair kernel and the gather pipelined (SimulationConfig::pipelined)
+  std::uint64_t pipelined_passes() const { return pipelined_passes_; }
   std::size_t candidate_count() const { return pairs_.candidate_count(); }  // outer list
   std::size_t particle_count() const { return store_.size(); }
   const ParticleStore& particles() const { return store_; }  // indices valid until the next step
@@ -400,6 +402,7 @@ class Simulation {
   int sort_every_ = 1;  // set_sort_every
   double time_ = 0.0;
   std::uint64_t steps_ = 0, rebuilds_ = 0, partial_rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
+  std::uint64_t pipelined_passes_ = 0;  // (a diagnostic: not in the captured state)
   std::uint64_t grains_relisted_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;

@@ -490,6 +490,7 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
   if (config_.pipelined && pairs_.block() == config_.particle_block) {
     for_blocks_pipelined(store_.size(), config_.particle_block, config_.threads, kernel_block,
                          gather);
+    ++pipelined_passes_;
   } else {
     for_blocks(store_.size(), pairs_.block(), kernel_block);
     for_blocks(store_.size(), config_.particle_block, gather);

@@ -295,7 +295,8 @@ namespace {
 // and many partial rebuilds (partial_share 1: partial whenever the grains searched again since
 // the last full rebuild are fewer than all). Returns the state and the body's, and the rebuilds
 // while the body falls.
-std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial) {
+std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial,
+                                  std::uint64_t* pipelined = nullptr) {
   Simulation sim(c);
   fill_bed(sim, 1200, 5);
   sim.set_local_damping(0.5);
@@ -306,9 +307,11 @@ std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::
     top = std::max(top, sim.particles().z[p] + sim.particles().radius[p]);
   const BodyId rock = sim.add_large_sphere(
       {{0.2, 0.2, top + 0.065}, {0.2, 0.0, -1.0}, {}, 0.06, 0.5, 0, false, 0.0});
-  const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds();
+  const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds(),
+                      pipelined0 = sim.pipelined_passes();
   sim.step(1500);
   *full = sim.rebuilds() - full0, *partial = sim.partial_rebuilds() - partial0;
+  if (pipelined != nullptr) *pipelined = sim.pipelined_passes() - pipelined0;
   std::vector<double> state = test::state_by_id(sim);
   const LargeBody& b = sim.body(rock);
   for (const Vec3d& q : {b.position, b.velocity, b.spin})
@@ -347,15 +350,18 @@ TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
   // operations on the same values, so the same state bit for bit, for any thread count (a rock
   // into a piled bed: every contact kind, full and partial rebuilds).
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
-  std::uint64_t full = 0, partial = 0;
+  std::uint64_t full = 0, partial = 0, pipelined = 0;
   SimulationConfig c = bed_config(2);
   c.pipelined = false;
-  const auto phase_by_phase = rock_into_bed(c, &full, &partial);
+  const auto phase_by_phase = rock_into_bed(c, &full, &partial, &pipelined);
   EXPECT_GT(partial, 0u);
+  EXPECT_EQ(pipelined, 0u);
   c.pipelined = true;
   for (const int threads : {1, 2, 3}) {
     c.threads = threads;
-    EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial)) << threads << " threads";
+    EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial, &pipelined))
+        << threads << " threads";
+    EXPECT_GE(pipelined, 1500u) << "every step pipelined (else this compares the same path)";
   }
 }
 
