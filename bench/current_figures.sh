@@ -37,9 +37,11 @@ for r in $(seq "$rounds"); do  # the models, bed and rock, all six in each round
     done
   done
 done
-for r in $(seq "$rounds"); do  # thread scaling per model
+for r in $(seq "$rounds"); do  # thread scaling per model, one or two threads first in turn
+  threads=(1 2)                  # (the machine drifts within minutes: the order would bias it)
+  ((r % 2 == 1)) || threads=(2 1)
   for m in peers paper lammps-validation; do
-    for t in 1 2; do
+    for t in "${threads[@]}"; do
       row "threads r$r $m t$t" --steps 300 --warmup 20 --threads "$t" --model "$m"
     done
   done
