@@ -44,9 +44,12 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "at an inner-list re-selection, the grains that drifted more than this share of "
                  "the inner skin get new references (and their rows are selected again)")
       ->check(CLI::Range(0.0, 0.5));
-  cmd.add_flag("--no-pipeline", o.no_pipeline,
-               "the pair kernel on every particle block, then the gather (default: each block "
-               "gathered as soon as the kernel has run on the blocks up to it)");
+  cmd.add_option("--pipeline", o.pipeline,
+                 "the pair kernel and the gather: 'always' pipelined (each block gathered as soon "
+                 "as the kernel has run on the blocks up to it), 'never' (the kernel on every "
+                 "block, then the gather), or 'timed' (both timed now and then, the faster kept)")
+      ->check(CLI::IsMember({"timed", "always", "never"}));
+  cmd.add_flag("--no-pipeline", o.no_pipeline, "the same as --pipeline never");
   cmd.add_option("--model", o.model,
                  "contact model: peers (the peers' timing model), paper (the paper's literal "
                  "model at its time step rule), lammps-validation (the LAMMPS cross-check's)")
@@ -137,7 +140,10 @@ int run_bench(const BenchOptions& o) {
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
-  sim->set_pipelined(!o.no_pipeline);
+  sim->set_pipeline(o.no_pipeline            ? Pipeline::never
+                    : o.pipeline == "always" ? Pipeline::always
+                    : o.pipeline == "never"  ? Pipeline::never
+                                             : Pipeline::timed);
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock)
     cases::push_rock(*sim, o.rock_speed, o.rock_radius,
@@ -159,8 +165,10 @@ int run_bench(const BenchOptions& o) {
   const auto rebuilds = sim->rebuilds() - rebuilds0, partial = sim->partial_rebuilds() - partial0,
              relisted = sim->grains_relisted() - relisted0,
              body_rebuilds = sim->body_list_rebuilds() - body0;
-  // what the engine ran, not what was asked: every timed step's kernel and gather pipelined
-  const bool pipelined = sim->pipelined_passes() - pipelined0 >= std::uint64_t(o.steps);
+  // what the engine ran, not what was asked: the timed steps whose kernel and gather were
+  // pipelined
+  const std::uint64_t pipelined = sim->pipelined_passes() - pipelined0;
+  const char* pipeline = o.no_pipeline ? "never" : o.pipeline.c_str();
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
   const std::uint64_t digest = state_digest(*sim);
   char steal_json[32] = "null";  // (JSON's null where /proc/stat cannot be read)
@@ -175,7 +183,8 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
-        "\"partial_share\": %g, \"inner_renewal\": %g, \"pipelined\": %s, "
+        "\"partial_share\": %g, \"inner_renewal\": %g, \"pipeline\": \"%s\", \"pipelined_steps\": "
+        "%llu, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"model\": \"%s\", \"dt_s\": %.6g, "
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
@@ -183,8 +192,8 @@ int run_bench(const BenchOptions& o) {
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
         "\"phases_s\": {%s}, \"steal_share\": %s, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
-        (unsigned long long)relisted, o.partial_share, o.inner_renewal,
-        pipelined ? "true" : "false", (unsigned long long)body_rebuilds,
+        (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline,
+        (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
@@ -200,10 +209,10 @@ int run_bench(const BenchOptions& o) {
   std::printf("model %s, dt %g s\n", o.model.c_str(), sim->config().time_step);
   std::printf(
       "%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m, kernel and "
-      "gather %s\n",
+      "gather: pipeline %s (%llu of %d steps pipelined)\n",
       o.steps, o.threads, o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
-      o.ordering.c_str(), sim->config().inner_skin,
-      pipelined ? "pipelined" : "one after the other");
+      o.ordering.c_str(), sim->config().inner_skin, pipeline, (unsigned long long)pipelined,
+      o.steps);
   std::printf(
       "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (+ %llu partial), %llu "
       "inner-list selections, %llu body-list rebuilds\n",

@@ -30,6 +30,7 @@
 #include "kernels/simd_ops.hpp"
 #include "large_bodies.hpp"
 #include "particle_store.hpp"
+#include "pipeline_trial.hpp"
 #include "sand_pairs.hpp"
 #include "simulation_config.hpp"
 #include "state.hpp"
@@ -152,7 +153,7 @@ class Simulation {
   void set_sort_every(int n) { sort_every_ = n; }
   void set_partial_share(double share);                    // see SimulationConfig::partial_share
   void set_inner_renewal(double share);                    // see SimulationConfig::inner_renewal
-  void set_pipelined(bool on) { config_.pipelined = on; }  // see SimulationConfig::pipelined
+  void set_pipeline(Pipeline p) { config_.pipeline = p; }  // see SimulationConfig::pipeline
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;
@@ -204,7 +205,7 @@ class Simulation {
   std::uint64_t grains_relisted() const { return grains_relisted_; }    // by partial rebuilds
   std::uint64_t body_list_rebuilds() const { return body_rebuilds_; }
   std::uint64_t prunes() const { return prunes_; }  // inner-list re-selections (no grid search)
-  // force passes that ran the pair kernel and the gather pipelined (SimulationConfig::pipelined)
+  // force passes that ran the pair kernel and the gather pipelined (SimulationConfig::pipeline)
   std::uint64_t pipelined_passes() const { return pipelined_passes_; }
   std::size_t candidate_count() const { return pairs_.candidate_count(); }  // outer list
   std::size_t particle_count() const { return store_.size(); }
@@ -299,7 +300,7 @@ class Simulation {
   void body_contacts(double dt);
   // The bodies' second half kick (and, kicking, the step counted and the watcher asked), then
   // the sand-sand kernel and the gather, pipelined over the blocks or one after the other
-  // (config_.pipelined); drift_next: each block then does the next step's kick and drift
+  // (config_.pipeline); drift_next: each block then does the next step's kick and drift
   // (step() fuses them when nothing looks at the state in between).
   void sand_forces_and_kick(bool kick, double dt, bool drift_next);
   [[nodiscard]] bool finish_bodies(bool kick, bool drift_next);  // drift_next, as the watcher
@@ -403,6 +404,7 @@ class Simulation {
   double time_ = 0.0;
   std::uint64_t steps_ = 0, rebuilds_ = 0, partial_rebuilds_ = 0, body_rebuilds_ = 0, prunes_ = 0;
   std::uint64_t pipelined_passes_ = 0;  // (a diagnostic: not in the captured state)
+  PipelineTrial pipeline_trial_;        // Pipeline::timed: the two ways' times, the choice
   std::uint64_t grains_relisted_ = 0;
   PhaseTimes times_;
   std::vector<std::pair<std::uint64_t, Observer>> observers_;

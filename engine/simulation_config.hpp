@@ -1,6 +1,7 @@
 #pragma once
 // The settings of a simulation (domain, time step, skins, damping, threads, kernel, ordering).
 #include <cstddef>
+#include <cstdint>
 
 #include "box.hpp"
 #include "kernels/views.hpp"
@@ -15,6 +16,12 @@ inline constexpr double kGravity = 9.8;  // m/s^2: the spec's g (the study's v0 
 // The largest time step allowed, as a fraction of the critical estimate (contact_table.hpp).
 inline constexpr double kTimeStepSafety = 0.3;
 
+// How the pair kernel and the gather share a step (SimulationConfig::pipeline).
+enum class Pipeline : std::uint8_t {
+  timed,   // both ways timed (alternated steps) at the start and every kPipelineRetrial passes
+  always,  // pipelined over the blocks
+  never,   // the kernel on every block, then the gather
+};
 struct SimulationConfig {
   Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
   Vec3d gravity{0.0, 0.0, -kGravity};
@@ -61,10 +68,12 @@ struct SimulationConfig {
   std::size_t particle_block = 2048;
   // The pair kernel and the gather pipelined over the particle blocks: block b is gathered as
   // soon as the kernel has run on the blocks up to it (the only ones whose pairs reach its
-  // particles), its records still in cache; false: the kernel on every block, then the gather.
-  // The same operations on the same values either way (the same state bitwise). A measurement
-  // knob (`dem bench --no-pipeline`); not in checkpoints.
-  bool pipelined = true;
+  // particles), its records still in cache; or the kernel on every block, then the gather.
+  // The same operations on the same values either way (the same state bitwise). Which is faster
+  // depends on the machine and its load (docs/PERFORMANCE.md: 0.85x to 1.39x), so by default
+  // both are timed at the first steps and again now and then, and the faster is kept. Not in
+  // checkpoints (`dem bench --pipeline`).
+  Pipeline pipeline = Pipeline::timed;
 };
 
 }  // namespace dem

@@ -487,7 +487,12 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
   // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so it
   // is gathered once the kernel has run on those; that needs the routes made for the gather's
   // blocks (they are: simulation_lists.cpp), else the kernel runs on every block first.
-  if (config_.pipelined && pairs_.block() == config_.particle_block) {
+  const bool can_pipeline = pairs_.block() == config_.particle_block;
+  const bool timed = config_.pipeline == Pipeline::timed && can_pipeline;
+  const bool pipelined =
+      can_pipeline && (config_.pipeline == Pipeline::always || (timed && pipeline_trial_.next()));
+  const auto t_pass = Clock::now();
+  if (pipelined) {
     for_blocks_pipelined(store_.size(), config_.particle_block, config_.threads, kernel_block,
                          gather);
     ++pipelined_passes_;
@@ -495,6 +500,7 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
     for_blocks(store_.size(), pairs_.block(), kernel_block);
     for_blocks(store_.size(), config_.particle_block, gather);
   }
+  if (timed) pipeline_trial_.record(pipelined, seconds_since(t_pass));
   // the phase rows: the blocks' summed times over the thread count (their share of wall time)
   double kernel_s = 0.0;
   for (const double t : block_kernel_seconds_) kernel_s += t;

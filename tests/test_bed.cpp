@@ -352,17 +352,26 @@ TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
   std::uint64_t full = 0, partial = 0, pipelined = 0;
   SimulationConfig c = bed_config(2);
-  c.pipelined = false;
+  c.pipeline = Pipeline::never;
   const auto phase_by_phase = rock_into_bed(c, &full, &partial, &pipelined);
   EXPECT_GT(partial, 0u);
   EXPECT_EQ(pipelined, 0u);
-  c.pipelined = true;
+  // (the 1,500 steps and the one force pass the rock's arrival asks for before them)
+  c.pipeline = Pipeline::always;
   for (const int threads : {1, 2, 3}) {
     c.threads = threads;
     EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial, &pipelined))
         << threads << " threads";
-    EXPECT_GE(pipelined, 1500u) << "every step pipelined (else this compares the same path)";
+    EXPECT_EQ(pipelined, 1501u) << "every pass pipelined (else this compares the same path)";
   }
+  // timed: the two ways alternated at the first 16 passes (its trial), then the faster
+  c.pipeline = Pipeline::timed;
+  c.threads = 2;
+  EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial, &pipelined));
+  Simulation fresh(c);
+  fill_bed(fresh, 1200, 5);
+  fresh.step(15);  // the first force pass and 15 steps: the trial, every other pass pipelined
+  EXPECT_EQ(fresh.pipelined_passes(), 8u);
 }
 
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "engine/parallel.hpp"
+#include "engine/pipeline_trial.hpp"
 
 namespace dem {
 namespace {
@@ -75,6 +76,31 @@ TEST(Pipeline, AFailingBlockStopsTheOthersAndIsRethrown) {
     EXPECT_THROW(arena.execute(failing), std::runtime_error) << workers << " workers";
     EXPECT_LE(thens.load(), 3) << workers << " workers";
   }
+}
+
+TEST(PipelineTrial, AlternatesAtEachTrialThenKeepsTheFasterWay) {
+  // At the first kTrialPasses passes and every kRetrialPasses after: pipelined, then not, in
+  // turn; between trials the way whose trial passes took less time in all.
+  for (const bool pipelined_faster : {true, false}) {
+    PipelineTrial trial;
+    for (std::uint64_t k = 0; k < 2 * PipelineTrial::kRetrialPasses; ++k) {
+      const std::uint64_t in_cycle = k % PipelineTrial::kRetrialPasses;
+      const bool way = trial.next();
+      if (in_cycle < PipelineTrial::kTrialPasses)
+        ASSERT_EQ(way, in_cycle % 2 == 0) << "pass " << k;
+      else
+        ASSERT_EQ(way, pipelined_faster) << "pass " << k;
+      trial.record(way, way == pipelined_faster ? 1.0e-3 : 1.1e-3);
+    }
+    EXPECT_EQ(trial.chosen(), pipelined_faster);
+  }
+  PipelineTrial slower_later;  // a new trial changes a former choice
+  for (std::uint64_t k = 0; k < PipelineTrial::kRetrialPasses + PipelineTrial::kTrialPasses; ++k) {
+    const bool way = slower_later.next();
+    const bool second = k >= PipelineTrial::kRetrialPasses;
+    slower_later.record(way, way != second ? 1.0e-3 : 2.0e-3);  // pipelined faster, then not
+  }
+  EXPECT_FALSE(slower_later.chosen());
 }
 
 }  // namespace
