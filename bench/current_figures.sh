@@ -3,8 +3,9 @@
 #   bench/current_figures.sh DATA_BED [ROUNDS]
 # (DATA_BED: the peers' bed, `zcat ../shared/peers/data.bed.gz > data.bed`.) Prints one line per
 # run: kind, round, model / setting, then ms/step, pairs, rebuilds, partial rebuilds, prunes,
-# peak RSS (MB), particles, state digest, the phases (s) and the share of the machine's CPU time
-# the hypervisor gave elsewhere while it ran (steal: over ~0.05 the machine is not the run's).
+# peak RSS (MB), particles, state digest, the phases (s), the share of the machine's CPU time
+# the hypervisor gave elsewhere while it ran (steal: over ~0.05 the machine is not the run's; a
+# low share is not enough, docs/PERFORMANCE.md) and the pipeline mode / steps pipelined.
 # Then the peer pairs (LAMMPS and LIGGGHTS, 2 ranks, compare_peers.sh). Take medians over the
 # rounds: the machine drifts.
 set -euo pipefail
@@ -20,7 +21,8 @@ line() {
 d = json.load(sys.stdin)
 print(d["ms_per_step"], d["pairs"], d["rebuilds"], d["partial_rebuilds"], d["prunes"],
       d["peak_rss_mb"], d["particles"], d["state_digest"],
-      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()), "steal=%s" % json.dumps(d["steal_share"]))'
+      " ".join("%s=%.4f" % kv for kv in d["phases_s"].items()), "steal=%s" % json.dumps(d["steal_share"]),
+      "pipeline=%s/%d" % (d["pipeline"], d["pipelined_steps"]))'
 }
 # One labelled line per run; a run that fails stops the script, naming it (no empty row).
 row() {
@@ -47,11 +49,11 @@ for r in $(seq "$rounds"); do  # thread scaling per model, one or two threads fi
   done
 done
 for r in $(seq 2); do  # size: the bed and 4 x 4 copies of it (1,228,816 grains), the kernel
-  order=("" --no-pipeline)  # and the gather pipelined over the blocks or one after the other,
-  ((r % 2 == 1)) || order=(--no-pipeline "")  # in turn first
+  order=(always never)  # and the gather pipelined over the blocks or one after the other (the
+  ((r % 2 == 1)) || order=(never always)  # default, timed, picks one), in turn first
   for p in "${order[@]}"; do
-    row "size r$r 77k ${p:-pipelined}" --steps 100 --warmup 300 $p
-    row "size r$r tile4 ${p:-pipelined}" --tile 4 --steps 100 --warmup 300 $p
+    row "size r$r 77k $p" --steps 100 --warmup 300 --pipeline "$p"
+    row "size r$r tile4 $p" --tile 4 --steps 100 --warmup 300 --pipeline "$p"
   done
 done
 "$here"/bench/compare_peers.sh --bed "$bed" --reps "$rounds" --steps 1000 2>&1 | tail -n $((rounds + 1))

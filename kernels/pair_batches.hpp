@@ -3,6 +3,8 @@
 // particle states, the law on each full batch and the ragged tail, delivering the records.
 // The instantiations for the spec's law and for the others live in two translation units
 // (pair_kernels.cpp, pair_kernels_other_laws.cpp), which a parallel build compiles at once.
+// Include it from those two files only: everything below has internal linkage, so any other
+// includer would compile its own copies.
 #include <algorithm>
 #include <cstdint>
 #include <stdexcept>
@@ -178,6 +180,11 @@ enum class LawSet : std::uint8_t { spec, others };
 constexpr bool compiled_for(LawSet set, const LawPolicy& law) {
   return (set == LawSet::spec) == (law == kSpecLaw);
 }
+// The set whose instantiations run a table: with_law's choice (a table with rolling resistance
+// runs the spec's law, whatever t.law says; the simulation refuses that pairing anyway).
+inline LawSet law_set(const ParamTable& t) {
+  return t.rolling || t.law == kSpecLaw ? LawSet::spec : LawSet::others;
+}
 
 // The law on one batch, whatever the loader of the particle states. A uniform table is
 // broadcast once and read in place (a copy per batch had GCC call memcpy and spill the batch
@@ -227,7 +234,7 @@ void evaluate_batches(const SphereArrays& s, const PairArrays& p, const ParamTab
   // table, or grains of one material); the other policies and rolling resistance gather the
   // lanes' parameters from any table (the same numbers: one instantiation instead of two).
   with_law(t, [&]<LawTerms terms, LawPolicy law>() {
-    if constexpr (!compiled_for(laws, law))  // (the caller chose the set by t.law)
+    if constexpr (!compiled_for(laws, law))  // (the caller chose the set by law_set(t))
       throw std::logic_error("pair kernels: a law policy outside the set this was compiled for");
     else if constexpr (!terms.deformability)  // (only ever for a uniform table)
       run.template operator()<terms, law>(broadcast);

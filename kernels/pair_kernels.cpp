@@ -60,7 +60,7 @@ void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamT
 void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                       std::size_t begin, std::size_t end) {
   using namespace pair_batches;
-  if (t.law != kSpecLaw) return simd_other_laws(s, p, t, dt, begin, end);
+  if (law_set(t) == LawSet::others) return simd_other_laws(s, p, t, dt, begin, end);
   evaluate_batches<LawSet::spec>(s, p, t, dt, begin, end, GatheredStates{s}, NoPrefetch{});
 }
 
@@ -68,7 +68,8 @@ void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamT
                         std::size_t begin, std::size_t end) {
 #if XSIMD_WITH_AVX512F
   using namespace pair_batches;
-  if (t.law != kSpecLaw) return pair_forces_simd(s, p, t, dt, begin, end);  // (the same numbers)
+  if (law_set(t) == LawSet::others)  // (the simd kernels: the same numbers)
+    return pair_forces_simd(s, p, t, dt, begin, end);
   // The partners' packed rows (96 bytes, two cache lines) are scattered: fetched five batches
   // ahead; the first particles' rows run in order and the hardware streams them.
   evaluate_batches<LawSet::spec>(

@@ -6,6 +6,7 @@
 #include <random>
 #include <string>
 #include <tuple>
+#include <vector>
 
 #include "engine/simulation.hpp"
 #include "engine/walls.hpp"
@@ -84,21 +85,39 @@ void expect_close(const AlignedVector<double>& a, const AlignedVector<double>& b
   EXPECT_LE(worst, 1e-12 * scale) << what;
 }
 
+// The eight law policies: the spec's, LAMMPS's and the six mixes (each its own instantiation).
+std::vector<LawPolicy> every_law_policy() {
+  std::vector<LawPolicy> laws;
+  for (const NormalForce n : {NormalForce::compressive, NormalForce::tensile})
+    for (const FrictionCap c : {FrictionCap::elastic_spring, FrictionCap::damped_total})
+      for (const SpringFrame f : {SpringFrame::every_step, SpringFrame::above_round_off})
+        laws.push_back(LawPolicy{n, c, f});
+  return laws;
+}
+
+std::string law_name(const LawPolicy& law) {
+  return law == kSpecLaw ? "spec law"
+         : law == kLammpsLaw
+             ? "LAMMPS law"
+             : "mixed law " + std::to_string(int(law.normal)) + std::to_string(int(law.friction)) +
+                   std::to_string(int(law.frame));
+}
+
 TEST(Kernels, ScalarAndVectorKernelsAgreeToRoundOff) {
   // Three tables: uniform with every law term (critical dashpots); uniform with the peers'
   // model (given stiffness, mass-proportional dashpots only: the kernels' specialised fast path,
   // with_law); two materials (each lane its own parameters).
-  // Each under the spec's law, LAMMPS's, and with the energy ledger (record slot 7); tables 0
-  // and 2 also with PFC's rolling resistance (the spec's law; the rolling springs compared too).
-  for (const LawPolicy law : {kSpecLaw, kLammpsLaw})
+  // Each under every law policy (the spec's, LAMMPS's, the six mixes), and with the energy
+  // ledger (record slot 7); tables 0 and 2 also with PFC's rolling resistance (the spec's law;
+  // the rolling springs compared too).
+  for (const LawPolicy law : every_law_policy())
     for (const bool ledger : {false, true})
       for (const bool rolling : {false, true})
         for (KernelKind kind : {KernelKind::simd, KernelKind::packed})
           for (int table : {0, 1, 2}) {
             if (rolling && (law != kSpecLaw || table == 1)) continue;
-            SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) +
-                         (law == kSpecLaw ? " spec law" : " LAMMPS law") +
-                         (ledger ? " ledger" : "") + (rolling ? " rolling" : ""));
+            SCOPED_TRACE(std::string(to_string(kind)) + " table " + std::to_string(table) + " " +
+                         law_name(law) + (ledger ? " ledger" : "") + (rolling ? " rolling" : ""));
             const bool uniform = table < 2;
             RandomPairs a(1500, 42), b(1500, 42);
             ASSERT_GT(a.pi.size(), 500u);
