@@ -140,10 +140,10 @@ int run_bench(const BenchOptions& o) {
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
-  sim->set_pipeline(o.no_pipeline            ? Pipeline::never
-                    : o.pipeline == "always" ? Pipeline::always
-                    : o.pipeline == "never"  ? Pipeline::never
-                                             : Pipeline::timed);
+  const std::string pipeline = o.no_pipeline ? "never" : o.pipeline;  // (--no-pipeline: never)
+  sim->set_pipeline(pipeline == "always"  ? Pipeline::always
+                    : pipeline == "never" ? Pipeline::never
+                                          : Pipeline::timed);
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock)
     cases::push_rock(*sim, o.rock_speed, o.rock_radius,
@@ -168,7 +168,6 @@ int run_bench(const BenchOptions& o) {
   // what the engine ran, not what was asked: the timed steps whose kernel and gather were
   // pipelined
   const std::uint64_t pipelined = sim->pipelined_passes() - pipelined0;
-  const char* pipeline = o.no_pipeline ? "never" : o.pipeline.c_str();
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
   const std::uint64_t digest = state_digest(*sim);
   char steal_json[32] = "null";  // (JSON's null where /proc/stat cannot be read)
@@ -192,7 +191,7 @@ int run_bench(const BenchOptions& o) {
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
         "\"phases_s\": {%s}, \"steal_share\": %s, \"state_digest\": \"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
-        (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline,
+        (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline.c_str(),
         (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
@@ -211,7 +210,7 @@ int run_bench(const BenchOptions& o) {
       "%d steps, %d threads, kernel %s (%zu lanes), ordering %s, inner skin %g m, kernel and "
       "gather: pipeline %s (%llu of %d steps pipelined)\n",
       o.steps, o.threads, o.kernel.c_str(), o.kernel != "scalar" ? simd_width() : std::size_t(1),
-      o.ordering.c_str(), sim->config().inner_skin, pipeline, (unsigned long long)pipelined,
+      o.ordering.c_str(), sim->config().inner_skin, pipeline.c_str(), (unsigned long long)pipelined,
       o.steps);
   std::printf(
       "  %.3f ms/step   %.4g particle-steps/s   %llu neighbour rebuilds (+ %llu partial), %llu "

@@ -18,7 +18,7 @@ inline constexpr double kTimeStepSafety = 0.3;
 
 // How the pair kernel and the gather share a step (SimulationConfig::pipeline).
 enum class Pipeline : std::uint8_t {
-  timed,   // both ways timed (alternated steps) at the start and every kPipelineRetrial passes
+  timed,   // both ways timed, alternated (PipelineTrial: 16 passes at the start and every 4,096)
   always,  // pipelined over the blocks
   never,   // the kernel on every block, then the gather
 };
