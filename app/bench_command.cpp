@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <optional>
 #include <string>
@@ -14,6 +15,7 @@
 #include "commands.hpp"
 #include "engine/checkpoint.hpp"
 #include "engine/errors.hpp"
+#include "huge_pages.hpp"
 #include "kernels/pair_kernels.hpp"
 
 namespace dem::app {
@@ -189,14 +191,17 @@ int run_bench(const BenchOptions& o) {
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {%s}, \"steal_share\": %s, \"state_digest\": \"%016llx\"}\n",
+        "\"phases_s\": {%s}, \"steal_share\": %s, \"huge_pages\": %s, \"state_digest\": "
+        "\"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline.c_str(),
         (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
-        rss_mb, simd_width(), phases.c_str(), steal_json, (unsigned long long)digest);
+        rss_mb, simd_width(), phases.c_str(), steal_json,
+        huge_pages_asked(std::getenv("GLIBC_TUNABLES")) ? "true" : "false",
+        (unsigned long long)digest);
     return 0;
   }
   std::printf(

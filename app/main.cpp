@@ -9,16 +9,29 @@
 // Under mpirun (or srun), run, study and calibrate spread their series over the ranks
 // (mpi_runtime.hpp); the other commands run on rank 0 alone.
 #include <malloc.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 
 #include "commands.hpp"
 #include "engine/errors.hpp"
+#include "huge_pages.hpp"
 #include "mpi_runtime.hpp"
 
 namespace {
+
+// glibc's heap in transparent huge pages (huge_pages.hpp): the process starts itself once more
+// with the tunable that asks for them, which glibc reads only at start. Returns only where
+// nothing is to change or the restart failed (the run then goes on as it started).
+void restart_with_huge_pages(char** argv) {
+  const auto tunables = dem::app::tunables_with_huge_pages(std::getenv("GLIBC_TUNABLES"),
+                                                           std::getenv("DEM_HUGE_PAGES"));
+  if (!tunables || setenv("GLIBC_TUNABLES", tunables->c_str(), 1) != 0) return;
+  execv("/proc/self/exe", argv);
+}
 
 int run(int argc, char** argv, dem::cases::WorkPool* pool) {
   CLI::App app{
@@ -76,6 +89,7 @@ int run(int argc, char** argv, dem::cases::WorkPool* pool) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  restart_with_huge_pages(argv);
   // Keep freed memory in the heap: on the target VMs every fresh page costs ~14 us to fault in.
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);

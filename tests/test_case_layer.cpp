@@ -9,6 +9,7 @@
 #include <cctype>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -16,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "app/huge_pages.hpp"
 #include "cases/lib/impact.hpp"
 #include "cases/lib/plate.hpp"
 #include "dem_cli.hpp"
@@ -284,6 +286,31 @@ TEST(CaseLayer, StudyWritesTheReportWithTheAlphaFit) {
   }
 }
 
+// Whether `dem` started in this environment runs with glibc's heap in huge pages (it restarts
+// itself with the tunable unless DEM_HUGE_PAGES=0 or GLIBC_TUNABLES chose already).
+bool expect_huge_pages() {
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  return app::tunables_with_huge_pages(tunables, std::getenv("DEM_HUGE_PAGES")).has_value() ||
+         app::huge_pages_asked(tunables);
+}
+
+TEST(HugePages, TheTunableIsAddedOnceAndOnlyWhereNothingChoseAlready) {
+  using app::tunables_with_huge_pages;
+  EXPECT_EQ(tunables_with_huge_pages(nullptr, nullptr), "glibc.malloc.hugetlb=1");
+  EXPECT_EQ(tunables_with_huge_pages("", nullptr), "glibc.malloc.hugetlb=1");
+  EXPECT_EQ(tunables_with_huge_pages("glibc.malloc.check=3", "1"),
+            "glibc.malloc.check=3:glibc.malloc.hugetlb=1");
+  // the restarted process finds it set and goes on (no second restart)
+  EXPECT_EQ(tunables_with_huge_pages("glibc.malloc.hugetlb=1", nullptr), std::nullopt);
+  EXPECT_EQ(tunables_with_huge_pages("glibc.malloc.check=3:glibc.malloc.hugetlb=1", nullptr),
+            std::nullopt);
+  EXPECT_EQ(tunables_with_huge_pages("glibc.malloc.hugetlb=0", nullptr), std::nullopt);  // chosen
+  EXPECT_EQ(tunables_with_huge_pages(nullptr, "0"), std::nullopt);  // DEM_HUGE_PAGES=0: off
+  EXPECT_TRUE(app::huge_pages_asked("glibc.malloc.check=3:glibc.malloc.hugetlb=1"));
+  EXPECT_FALSE(app::huge_pages_asked("glibc.malloc.hugetlb=0"));
+  EXPECT_FALSE(app::huge_pages_asked(nullptr));
+}
+
 // `dem bench` on a prepared bed (a checkpoint) with a rock pushed in: the JSON carries the keys
 // the issue names, and the rock made the lists rebuild.
 TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
@@ -307,6 +334,9 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "assert d['rebuilds']+d['partial_rebuilds']>0 and d['rock'] and d['ms_per_step']>0, d; "
       "assert d['grains_relisted']>=d['partial_rebuilds'], d; "
       "assert d['steal_share'] is None or 0<=d['steal_share']<=1, d; "
+      "assert d['huge_pages']==" +
+      std::string(expect_huge_pages() ? "True" : "False") +
+      ", d; "
       "assert d['phases_s']['partial_rebuild']<=d['phases_s']['rebuild'], d; "
       "assert all(k in d['phases_s'] for k in "
       "('rebuild','sand_sand','walls','bodies','integrate')) "
@@ -328,6 +358,16 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
   EXPECT_EQ(two.find_first_not_of("0123456789abcdef"), std::string::npos) << two;
   EXPECT_EQ(digest("--steps 300 --threads 1"), two);
   EXPECT_NE(digest("--steps 299 --threads 2"), two);
+  {  // glibc's heap left in small pages (no restart): the same state
+    const char* before = std::getenv("DEM_HUGE_PAGES");
+    const std::string saved = before == nullptr ? "" : before;
+    setenv("DEM_HUGE_PAGES", "0", 1);
+    EXPECT_EQ(digest("--steps 300 --threads 2"), two);
+    if (before == nullptr)
+      unsetenv("DEM_HUGE_PAGES");
+    else
+      setenv("DEM_HUGE_PAGES", saved.c_str(), 1);
+  }
   // Each contact model of `--model`: said in the JSON, its own time step and results, and
   // independent of the thread count too.
   std::map<std::string, std::string> by_model;

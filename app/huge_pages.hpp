@@ -1,0 +1,33 @@
+#pragma once
+// Transparent huge pages for the heap. glibc's malloc marks its heap for them (madvise, which
+// Debian's default `/sys/kernel/mm/transparent_hugepage/enabled` = madvise honours) when the
+// tunable glibc.malloc.hugetlb=1 is set, and it reads its tunables only as a process starts; so
+// `dem` starts itself once more with it added (main.cpp). The pair kernel's and the gather's
+// scattered reads then miss the TLB less: ~4 % of the step at 77k grains, ~5 % at 1.2M
+// (docs/PERFORMANCE.md, "Huge pages"); the results are the same bit for bit.
+#include <optional>
+#include <string>
+#include <string_view>
+
+namespace dem::app {
+
+inline constexpr std::string_view kHugePageTunable = "glibc.malloc.hugetlb=1";
+
+// GLIBC_TUNABLES as `dem` wants it, given its value now and DEM_HUGE_PAGES's (either may be
+// null: unset); nullopt where nothing is to change: already asked for (or another hugetlb
+// setting chosen), or DEM_HUGE_PAGES=0 (under valgrind, say: it would not follow the restart).
+inline std::optional<std::string> tunables_with_huge_pages(const char* tunables,
+                                                           const char* dem_huge_pages) {
+  if (dem_huge_pages != nullptr && std::string_view(dem_huge_pages) == "0") return std::nullopt;
+  const std::string now = tunables == nullptr ? "" : tunables;
+  if (now.find("glibc.malloc.hugetlb") != std::string::npos) return std::nullopt;
+  return now.empty() ? std::string(kHugePageTunable) : now + ":" + std::string(kHugePageTunable);
+}
+
+// Whether this process started with glibc's huge pages asked for (`dem bench` reports it).
+inline bool huge_pages_asked(const char* tunables) {
+  return tunables != nullptr &&
+         std::string_view(tunables).find(kHugePageTunable) != std::string_view::npos;
+}
+
+}  // namespace dem::app
