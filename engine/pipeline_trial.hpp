@@ -14,11 +14,11 @@ class PipelineTrial {
   static constexpr std::uint64_t kRetrialPasses = 4096;
 
   // Whether the coming pass is to run pipelined.
-  bool next() const {
-    const std::uint64_t k = pass_ % kRetrialPasses;
-    return k < kTrialPasses ? k % 2 == 0 : pipelined_;
-  }
-  // The pass just run took `seconds` of wall time, pipelined or not.
+  bool next() const { return trialling() ? pass_ % kRetrialPasses % 2 == 0 : pipelined_; }
+  // Whether the coming pass is one of a trial's (only those need timing).
+  bool trialling() const { return pass_ % kRetrialPasses < kTrialPasses; }
+  // The pass just run took `seconds` of wall time, pipelined or not (outside a trial the time is
+  // not looked at: any value).
   void record(bool pipelined, double seconds) {
     const std::uint64_t k = pass_ % kRetrialPasses;
     if (k < kTrialPasses) {

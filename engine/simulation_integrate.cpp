@@ -491,7 +491,8 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
   const bool timed = config_.pipeline == Pipeline::timed && can_pipeline;
   const bool pipelined =
       can_pipeline && (config_.pipeline == Pipeline::always || (timed && pipeline_trial_.next()));
-  const auto t_pass = Clock::now();
+  const bool trial = timed && pipeline_trial_.trialling();  // (the clock read for trials only)
+  const auto t_pass = trial ? Clock::now() : Clock::time_point{};
   if (pipelined) {
     for_blocks_pipelined(store_.size(), config_.particle_block, config_.threads, kernel_block,
                          gather);
@@ -500,7 +501,7 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
     for_blocks(store_.size(), pairs_.block(), kernel_block);
     for_blocks(store_.size(), config_.particle_block, gather);
   }
-  if (timed) pipeline_trial_.record(pipelined, seconds_since(t_pass));
+  if (timed) pipeline_trial_.record(pipelined, trial ? seconds_since(t_pass) : 0.0);
   // the phase rows: the blocks' summed times over the thread count (their share of wall time)
   double kernel_s = 0.0;
   for (const double t : block_kernel_seconds_) kernel_s += t;

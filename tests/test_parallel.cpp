@@ -85,12 +85,15 @@ TEST(PipelineTrial, AlternatesAtEachTrialThenKeepsTheFasterWay) {
     PipelineTrial trial;
     for (std::uint64_t k = 0; k < 2 * PipelineTrial::kRetrialPasses; ++k) {
       const std::uint64_t in_cycle = k % PipelineTrial::kRetrialPasses;
+      ASSERT_EQ(trial.trialling(), in_cycle < PipelineTrial::kTrialPasses) << "pass " << k;
       const bool way = trial.next();
       if (in_cycle < PipelineTrial::kTrialPasses)
         ASSERT_EQ(way, in_cycle % 2 == 0) << "pass " << k;
       else
         ASSERT_EQ(way, pipelined_faster) << "pass " << k;
-      trial.record(way, way == pipelined_faster ? 1.0e-3 : 1.1e-3);
+      // outside a trial the times are not looked at: the slower way's, to show it
+      const bool faster = in_cycle < PipelineTrial::kTrialPasses ? way == pipelined_faster : false;
+      trial.record(way, faster ? 1.0e-3 : 1.1e-3);
     }
     EXPECT_EQ(trial.chosen(), pipelined_faster);
   }
