@@ -171,9 +171,12 @@ int run_bench(const BenchOptions& o) {
   // pipelined
   const std::uint64_t pipelined = sim->pipelined_passes() - pipelined0;
   const double rss_mb = peak_rss_mb();  // before the digest's buffers
+  const std::optional<double> huge_mb = huge_pages_resident_mb();
   const std::uint64_t digest = state_digest(*sim);
   char steal_json[32] = "null";  // (JSON's null where /proc/stat cannot be read)
   if (steal) std::snprintf(steal_json, sizeof steal_json, "%.3f", *steal);
+  char huge_json[32] = "null";
+  if (huge_mb) std::snprintf(huge_json, sizeof huge_json, "%.1f", *huge_mb);
   if (o.json) {
     std::string phases;
     PhaseTimes::each(p, [&](const char* name, double t) {
@@ -191,7 +194,8 @@ int run_bench(const BenchOptions& o) {
         "\"kernel\": \"%s\", \"ordering\": \"%s\", \"sort_every\": %d, "
         "\"particles\": %zu, "
         "\"steps\": %d, \"rock\": %s, \"pairs\": %zu, \"peak_rss_mb\": %.1f, \"simd_width\": %zu, "
-        "\"phases_s\": {%s}, \"steal_share\": %s, \"huge_pages\": %s, \"state_digest\": "
+        "\"phases_s\": {%s}, \"steal_share\": %s, \"huge_pages\": %s, \"huge_pages_resident_mb\": "
+        "%s, \"state_digest\": "
         "\"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline.c_str(),
@@ -200,7 +204,7 @@ int run_bench(const BenchOptions& o) {
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
         rss_mb, simd_width(), phases.c_str(), steal_json,
-        huge_pages_asked(std::getenv("GLIBC_TUNABLES")) ? "true" : "false",
+        huge_pages_asked(std::getenv("GLIBC_TUNABLES")) ? "true" : "false", huge_json,
         (unsigned long long)digest);
     return 0;
   }

@@ -5,6 +5,9 @@
 // `dem` starts itself once more with it added (main.cpp). The pair kernel's and the gather's
 // scattered reads then miss the TLB less: ~4 % of the step at 77k grains, ~5 % at 1.2M
 // (docs/PERFORMANCE.md, "Huge pages"); the results are the same bit for bit.
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -28,6 +31,36 @@ inline std::optional<std::string> tunables_with_huge_pages(const char* tunables,
 inline bool huge_pages_asked(const char* tunables) {
   return tunables != nullptr &&
          std::string_view(tunables).find(kHugePageTunable) != std::string_view::npos;
+}
+
+// A field's value in kB from the text of /proc/PID/smaps_rollup ("AnonHugePages:   1583104 kB");
+// nullopt where the field is missing or unreadable.
+inline std::optional<long long> smaps_field_kb(std::string_view rollup, std::string_view field) {
+  std::size_t at = 0;
+  while ((at = rollup.find(field, at)) != std::string_view::npos) {
+    const bool line_start = at == 0 || rollup[at - 1] == '\n';
+    const std::size_t colon = at + field.size();
+    if (line_start && colon < rollup.size() && rollup[colon] == ':') {
+      const std::string rest(rollup.substr(colon + 1, 32));
+      char* end = nullptr;
+      const long long kb = std::strtoll(rest.c_str(), &end, 10);
+      if (end != rest.c_str() && kb >= 0) return kb;
+      return std::nullopt;
+    }
+    at = colon;
+  }
+  return std::nullopt;
+}
+
+// The heap actually in transparent huge pages now, in MB (asked for is not granted: the kernel
+// may have none free, or THP may be off); nullopt where /proc/self/smaps_rollup cannot be read.
+inline std::optional<double> huge_pages_resident_mb() {
+  std::ifstream in("/proc/self/smaps_rollup");
+  if (!in) return std::nullopt;
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto kb = smaps_field_kb(text, "AnonHugePages");
+  if (!kb) return std::nullopt;
+  return static_cast<double>(*kb) / 1024.0;
 }
 
 }  // namespace dem::app

@@ -311,6 +311,19 @@ TEST(HugePages, TheTunableIsAddedOnceAndOnlyWhereNothingChoseAlready) {
   EXPECT_FALSE(app::huge_pages_asked(nullptr));
 }
 
+TEST(HugePages, TheGrantedShareIsReadFromSmapsRollup) {
+  const std::string rollup =
+      "55d0c0000000-7ffd4a1f2000 ---p 00000000 00:00 0    [rollup]\n"
+      "Rss:             1642328 kB\n"
+      "ShmemPmdMapped:        0 kB\n"
+      "AnonHugePages:   1583104 kB\n";
+  EXPECT_EQ(app::smaps_field_kb(rollup, "AnonHugePages"), 1583104);
+  EXPECT_EQ(app::smaps_field_kb(rollup, "Rss"), 1642328);
+  EXPECT_EQ(app::smaps_field_kb(rollup, "PmdMapped"), std::nullopt);  // only a whole field name
+  EXPECT_EQ(app::smaps_field_kb(rollup, "Swap"), std::nullopt);
+  EXPECT_EQ(app::smaps_field_kb("AnonHugePages: n/a\n", "AnonHugePages"), std::nullopt);
+}
+
 // `dem bench` on a prepared bed (a checkpoint) with a rock pushed in: the JSON carries the keys
 // the issue names, and the rock made the lists rebuild.
 TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
@@ -337,6 +350,8 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "assert d['huge_pages']==" +
       std::string(expect_huge_pages() ? "True" : "False") +
       ", d; "
+      "assert d['huge_pages_resident_mb'] is None or "
+      "0<=d['huge_pages_resident_mb']<=d['peak_rss_mb'], d; "
       "assert d['phases_s']['partial_rebuild']<=d['phases_s']['rebuild'], d; "
       "assert all(k in d['phases_s'] for k in "
       "('rebuild','sand_sand','walls','bodies','integrate')) "

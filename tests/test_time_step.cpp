@@ -167,24 +167,29 @@ namespace dem {
 namespace {
 
 TEST(Instability, ForcedOversizedStepStopsWithAMessageNotNaNs) {
-  SimulationConfig c;
-  c.domain = {{0, 0, 0}, {1, 1, 1}};
-  c.gravity = {0, 0, 0};
-  c.time_step = 3e-3;  // ~8x the critical estimate (3.8e-4 s), forced
-  c.allow_unstable_time_step = true;
-  Simulation sim(c);
-  sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
-  sim.add_box_walls(c.domain, false);
-  for (int k = 0; k < 20; ++k)  // a row of overlapping spheres
-    sim.add_sphere({{0.1 + 0.04 * k, 0.5, 0.5}, {}, {}, 0.03, 2600, 0});
-  try {
-    for (int s = 0; s < 5000; ++s) sim.step();
-    FAIL() << "an unstable run was not stopped";
-  } catch (const Error& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
-    EXPECT_NE(m.find("particle id"), std::string::npos) << m;
-    EXPECT_NE(m.find("time step"), std::string::npos) << m;
+  // Under the default guard (1.0) and under the paper's cases' (1.5, raised for the deep but
+  // stable contacts of repeated 50 m impacts) a run that diverges is stopped at its first step.
+  for (const double guard : {1.0, 1.5}) {
+    SimulationConfig c;
+    c.domain = {{0, 0, 0}, {1, 1, 1}};
+    c.gravity = {0, 0, 0};
+    c.time_step = 3e-3;  // ~8x the critical estimate (3.8e-4 s), forced
+    c.allow_unstable_time_step = true;
+    c.max_overlap_fraction = guard;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
+    sim.add_box_walls(c.domain, false);
+    for (int k = 0; k < 20; ++k)  // a row of overlapping spheres
+      sim.add_sphere({{0.1 + 0.04 * k, 0.5, 0.5}, {}, {}, 0.03, 2600, 0});
+    try {
+      for (int s = 0; s < 5000; ++s) sim.step();
+      FAIL() << "an unstable run was not stopped under the guard " << guard;
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
+      EXPECT_NE(m.find("particle id"), std::string::npos) << m;
+      EXPECT_NE(m.find("time step"), std::string::npos) << m;
+    }
   }
 }
 
