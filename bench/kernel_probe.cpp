@@ -1,15 +1,10 @@
 // A probe of the pair kernels' speed per pair outside the engine, for comparing how the kernel
 // objects were compiled (docs/PERFORMANCE.md, "The pair kernels' build": the sanitizers' cost).
-// Not built by CMake: it links the kernel objects of whichever build is being compared.
 // 4,000 random spheres in a 1.2 m cube (radii 0.03-0.06 m), every pair within 0.01 m of touching
 // (18,320 pairs), the paper's law (deformability rule) on a uniform table, 200 calls over all.
-//   release:  c++ -I. -O3 -DNDEBUG -ffp-contract=off -march=native -std=c++20
-//               bench/kernel_probe.cpp build/kernels/libdem_kernels.a -o /tmp/probe && /tmp/probe
-//   ASan + UBSan, the kernels as the asan preset builds them (K: its two pair-kernel objects,
-//   build-asan/kernels/CMakeFiles/dem_kernels.dir/pair_kernels{,_other_laws}.cpp.o):
-//             c++ -I. -O2 -g -DNDEBUG -fsanitize=address,undefined -fno-sanitize=vptr
-//               -fno-omit-frame-pointer -ffp-contract=off -march=native -std=c++20
-//               bench/kernel_probe.cpp $K -o /tmp/probe_asan && /tmp/probe_asan
+// Built by CMake with the tree's flags: build/bench/kernel_probe (release); for the sanitizers'
+// cost, `cmake --preset asan -DDEM_BUILD_BENCH=ON` (the preset leaves bench out) gives
+// build-asan/bench/kernel_probe, the kernels as the asan preset builds them.
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -63,6 +58,6 @@ int main() {
     const auto t0 = std::chrono::steady_clock::now();
     for (int it = 0; it < 200; ++it) pair_forces(kind, s, p, t, 2e-5, 0, np);
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("%s: %zu pairs, %.1f ns/pair\n", to_string(kind), np, sec / 200 / np * 1e9);
+    std::printf("%s: %zu pairs, %.1f ns/pair\n", to_string(kind), np, sec / 200 / static_cast<double>(np) * 1e9);
   }
 }
