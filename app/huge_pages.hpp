@@ -34,8 +34,9 @@ inline bool huge_pages_asked(const char* tunables) {
 }
 
 // A field's value in kB from the text of /proc/PID/smaps_rollup ("AnonHugePages:   1583104 kB");
-// nullopt where the field is missing or unreadable.
+// nullopt where the field is absent (an older kernel) or its value unreadable.
 inline std::optional<long long> smaps_field_kb(std::string_view rollup, std::string_view field) {
+  if (field.empty()) return std::nullopt;
   std::size_t at = 0;
   while ((at = rollup.find(field, at)) != std::string_view::npos) {
     const bool line_start = at == 0 || rollup[at - 1] == '\n';
@@ -52,8 +53,10 @@ inline std::optional<long long> smaps_field_kb(std::string_view rollup, std::str
   return std::nullopt;
 }
 
-// The heap actually in transparent huge pages now, in MB (asked for is not granted: the kernel
-// may have none free, or THP may be off); nullopt where /proc/self/smaps_rollup cannot be read.
+// The process's anonymous memory in transparent huge pages now, in MB (AnonHugePages: the heap's
+// huge pages and any other anonymous mapping's; asking is not being granted: the kernel may have
+// none free, or THP may be off; under THP `enabled=always` there are some without the tunable);
+// nullopt where /proc/self/smaps_rollup cannot be read or has no such field.
 inline std::optional<double> huge_pages_resident_mb() {
   std::ifstream in("/proc/self/smaps_rollup");
   if (!in) return std::nullopt;

@@ -37,8 +37,9 @@ struct SimulationConfig {
   // radius (every kind: sand-sand, sand-wall, sand-body), or a grain leaves the domain through
   // its floor or sides (the top is open). 1: a grain's centre has reached its partner's surface
   // (two equal grains half into each other, a grain half through a wall or into the rock): no
-  // linear contact law is meant to go there, and the paper's own contacts stay below 0.8
-  // (docs/VALIDATION.md). A model whose soft contacts go deeper by design says so in its case.
+  // linear contact law is meant to go there. A model whose soft contacts go deeper under load
+  // says so in its case (the paper's cases set 1.5: their repeated 50 m impacts reach 1.04,
+  // docs/VALIDATION.md).
   double max_overlap_fraction = 1.0;
   bool stop_outside_domain = true;  // false: grains beyond the floor or sides are allowed (clamped)
   int threads = 1;

@@ -322,6 +322,7 @@ TEST(HugePages, TheGrantedShareIsReadFromSmapsRollup) {
   EXPECT_EQ(app::smaps_field_kb(rollup, "PmdMapped"), std::nullopt);  // only a whole field name
   EXPECT_EQ(app::smaps_field_kb(rollup, "Swap"), std::nullopt);
   EXPECT_EQ(app::smaps_field_kb("AnonHugePages: n/a\n", "AnonHugePages"), std::nullopt);
+  EXPECT_EQ(app::smaps_field_kb(rollup, ""), std::nullopt);
 }
 
 // `dem bench` on a prepared bed (a checkpoint) with a rock pushed in: the JSON carries the keys
@@ -350,7 +351,7 @@ TEST(CaseLayer, BenchRunsOnAPreparedBedWithTheRock) {
       "assert d['huge_pages']==" +
       std::string(expect_huge_pages() ? "True" : "False") +
       ", d; "
-      "assert d['huge_pages_resident_mb'] is None or "
+      "assert d['huge_pages_resident_mb'] is not None and "
       "0<=d['huge_pages_resident_mb']<=d['peak_rss_mb'], d; "
       "assert d['phases_s']['partial_rebuild']<=d['phases_s']['rebuild'], d; "
       "assert all(k in d['phases_s'] for k in "

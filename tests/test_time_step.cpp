@@ -167,30 +167,105 @@ namespace dem {
 namespace {
 
 TEST(Instability, ForcedOversizedStepStopsWithAMessageNotNaNs) {
-  // Under the default guard (1.0) and under the paper's cases' (1.5, raised for the deep but
-  // stable contacts of repeated 50 m impacts) a run that diverges is stopped at its first step.
-  for (const double guard : {1.0, 1.5}) {
-    SimulationConfig c;
-    c.domain = {{0, 0, 0}, {1, 1, 1}};
-    c.gravity = {0, 0, 0};
-    c.time_step = 3e-3;  // ~8x the critical estimate (3.8e-4 s), forced
-    c.allow_unstable_time_step = true;
-    c.max_overlap_fraction = guard;
-    Simulation sim(c);
-    sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
-    sim.add_box_walls(c.domain, false);
-    for (int k = 0; k < 20; ++k)  // a row of overlapping spheres
-      sim.add_sphere({{0.1 + 0.04 * k, 0.5, 0.5}, {}, {}, 0.03, 2600, 0});
-    try {
-      for (int s = 0; s < 5000; ++s) sim.step();
-      FAIL() << "an unstable run was not stopped under the guard " << guard;
-    } catch (const Error& e) {
-      const std::string m = e.what();
-      EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
-      EXPECT_NE(m.find("particle id"), std::string::npos) << m;
-      EXPECT_NE(m.find("time step"), std::string::npos) << m;
+  SimulationConfig c;
+  c.domain = {{0, 0, 0}, {1, 1, 1}};
+  c.gravity = {0, 0, 0};
+  c.time_step = 3e-3;  // ~8x the critical estimate (3.8e-4 s), forced
+  c.allow_unstable_time_step = true;
+  Simulation sim(c);
+  sim.set_contact(0, 0, PairParams::given(2e6, 2e5, 0.5));
+  sim.add_box_walls(c.domain, false);
+  for (int k = 0; k < 20; ++k)  // a row of overlapping spheres
+    sim.add_sphere({{0.1 + 0.04 * k, 0.5, 0.5}, {}, {}, 0.03, 2600, 0});
+  try {
+    for (int s = 0; s < 5000; ++s) sim.step();
+    FAIL() << "an unstable run was not stopped";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("unstable: at step"), std::string::npos) << m;
+    EXPECT_NE(m.find("particle id"), std::string::npos) << m;
+    EXPECT_NE(m.find("time step"), std::string::npos) << m;
+  }
+}
+
+// What the guard's value decides. A grain resting on a soft wall (kn = 222.6 N/m: its weight
+// holds it 1.2 r deep) is a deep but stable contact, which the paper's cases' 1.5 lets run and
+// the default 1.0 stops. A grain squeezed 0.5 r deep between two such walls, nudged 1e-6 r off
+// centre, at 1.5x the critical step: its offset grows ~4x at every step, and the overlap guard
+// stops it under 1.0 (step 9) and under 1.5 (step 10): a divergence passes any guard within a
+// step or two. No domain guard here: the overlap guard alone.
+constexpr double kGrainRadius = 0.05, kGrainMass = 2600 * 4.18879020478639 * 0.05 * 0.05 * 0.05;
+constexpr double kWallStiffness = kGrainMass * 9.81 / (1.2 * kGrainRadius);  // 1.2 r at rest
+
+SimulationConfig soft_wall_config(double guard, double dt, Vec3d gravity) {
+  SimulationConfig c;
+  c.domain = {{-1, -1, -1}, {1, 1, 1}};
+  c.gravity = gravity;
+  c.time_step = dt;
+  c.allow_unstable_time_step = true;  // (only the divergent run's is above the estimate)
+  c.stop_outside_domain = false;
+  c.local_damping = 0.7;  // PFC's default: the stable grain comes to rest
+  c.materials = 2;
+  c.max_overlap_fraction = guard;
+  return c;
+}
+
+void add_soft_floor(Simulation& sim) {
+  const PairParams soft = PairParams::given(kWallStiffness, 0.1 * kWallStiffness, 0.5);
+  sim.set_contact(0, 0, soft), sim.set_contact(0, 1, soft), sim.set_contact(1, 1, soft);
+  sim.add_plane({{0, 0, 0}, {0, 0, 1}, 1});
+}
+
+std::string stop_of(Simulation& sim, int steps) {
+  try {
+    sim.step(steps);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+int stop_step(const std::string& m) {  // "unstable: at step N ..."
+  const auto at = m.find("at step ");
+  return at == std::string::npos ? -1 : std::stoi(m.substr(at + 8));
+}
+
+TEST(Instability, ADeepStableContactRunsUnderTheRaisedGuardOnly) {
+  const double critical = std::sqrt(kGrainMass / kWallStiffness);  // 0.078 s
+  for (const double guard : {1.5, 1.0}) {                          // from 1.1 r deep, at rest
+    Simulation sim(soft_wall_config(guard, 0.25 * critical, {0, 0, -9.81}));
+    add_soft_floor(sim);
+    sim.add_sphere({{0, 0, -0.1 * kGrainRadius}, {}, {}, kGrainRadius, 2600, 0});
+    const std::string m = stop_of(sim, 4000);
+    if (guard == 1.5) {  // it sinks to 1.2 r and rests there
+      EXPECT_EQ(m, "");
+      EXPECT_NEAR((kGrainRadius - sim.particles().z[0]) / kGrainRadius, 1.2, 0.01);
+      EXPECT_LT(std::abs(sim.particles().vz[0]), 1e-3);
+    } else {  // stopped, the contact named with the limit
+      EXPECT_NE(m.find("overlaps wall 0 by 1.1"), std::string::npos) << m;
+      EXPECT_NE(m.find("(limit 1)"), std::string::npos) << m;
     }
   }
+}
+
+TEST(Instability, ADivergingContactIsStoppedUnderEitherGuard) {
+  const double critical = std::sqrt(kGrainMass / kWallStiffness);
+  int steps[2] = {};
+  for (int k = 0; k < 2; ++k) {
+    const double guard = k == 0 ? 1.0 : 1.5;
+    Simulation sim(soft_wall_config(guard, 1.5 * critical, {0, 0, 0}));
+    add_soft_floor(sim);
+    sim.add_plane({{0, 0, 1.0 * kGrainRadius}, {0, 0, -1}, 1});  // the lid: 0.5 r deep on both
+    sim.add_sphere(
+        {{0, 0, 0.5 * kGrainRadius + 1e-6 * kGrainRadius}, {}, {}, kGrainRadius, 2600, 0});
+    const std::string m = stop_of(sim, 200);
+    EXPECT_NE(m.find("overlaps wall"), std::string::npos) << m;
+    EXPECT_NE(m.find(k == 0 ? "(limit 1)" : "(limit 1.5)"), std::string::npos) << m;
+    steps[k] = stop_step(m);
+  }
+  EXPECT_GT(steps[0], 5) << steps[1];  // a growth over steps, not one jump
+  EXPECT_LE(steps[1] - steps[0], 2);   // geometric: the raised guard buys a step or two
+  EXPECT_GE(steps[1], steps[0]);
 }
 
 }  // namespace
