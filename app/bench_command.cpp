@@ -52,6 +52,10 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "block, then the gather), or 'timed' (both timed now and then, the faster kept)")
       ->check(CLI::IsMember({"timed", "always", "never"}));
   cmd.add_flag("--no-pipeline", o.no_pipeline, "the same as --pipeline never");
+  cmd.add_option("--slot-stores", o.slot_stores,
+                 "the kernel's records for the pairs that cross blocks: 'stream' (streaming "
+                 "stores, the default) or 'cached' (plain stores); the same state either way")
+      ->check(CLI::IsMember({"stream", "cached"}));
   cmd.add_option("--model", o.model,
                  "contact model: peers (the peers' timing model), paper (the paper's literal "
                  "model at its time step rule), lammps-validation (the LAMMPS cross-check's)")
@@ -146,6 +150,7 @@ int run_bench(const BenchOptions& o) {
   sim->set_pipeline(pipeline == "always"  ? Pipeline::always
                     : pipeline == "never" ? Pipeline::never
                                           : Pipeline::timed);
+  sim->set_stream_slot_records(o.slot_stores == "stream");
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock)
     cases::push_rock(*sim, o.rock_speed, o.rock_radius,
@@ -187,7 +192,9 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
-        "\"partial_share\": %g, \"inner_renewal\": %g, \"pipeline\": \"%s\", \"pipelined_steps\": "
+        "\"partial_share\": %g, \"inner_renewal\": %g, \"slot_stores\": \"%s\", \"pipeline\": "
+        "\"%s\", "
+        "\"pipelined_steps\": "
         "%llu, "
         "\"body_list_rebuilds\": %llu, \"prunes\": %llu, \"candidates\": %zu, \"threads\": %d, "
         "\"model\": \"%s\", \"dt_s\": %.6g, "
@@ -198,8 +205,8 @@ int run_bench(const BenchOptions& o) {
         "%s, \"state_digest\": "
         "\"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
-        (unsigned long long)relisted, o.partial_share, o.inner_renewal, pipeline.c_str(),
-        (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
+        (unsigned long long)relisted, o.partial_share, o.inner_renewal, o.slot_stores.c_str(),
+        pipeline.c_str(), (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),

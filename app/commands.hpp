@@ -23,10 +23,11 @@ struct BenchOptions {
   double rock_speed = 31.3;
   double rock_radius = 0.5;
   int sort_every = 1;
-  double partial_share = 0.1;      // SimulationConfig::partial_share
-  double inner_renewal = 0.1;      // SimulationConfig::inner_renewal
-  std::string pipeline = "timed";  // SimulationConfig::pipeline: timed, always, never
-  bool no_pipeline = false;        // = --pipeline never
+  double partial_share = 0.1;          // SimulationConfig::partial_share
+  double inner_renewal = 0.1;          // SimulationConfig::inner_renewal
+  std::string slot_stores = "stream";  // SimulationConfig::stream_slot_records: stream | cached
+  std::string pipeline = "timed";      // SimulationConfig::pipeline: timed, always, never
+  bool no_pipeline = false;            // = --pipeline never
   int tile = 1;
   double crop = 0.0;
   double inner_skin = 0.0;      // 0: the engine's default (skin/20)

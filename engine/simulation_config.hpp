@@ -75,6 +75,12 @@ struct SimulationConfig {
   // both are timed at the first steps and again now and then, and the faster is kept. Not in
   // checkpoints (`dem bench --pipeline`).
   Pipeline pipeline = Pipeline::timed;
+  // The kernel writes the records of the pairs whose j is in another block (one 64-byte line
+  // each, scattered) to their slots by streaming stores: no read for ownership of lines that the
+  // gather reads once, later. The same values (the same state bitwise); 4 % faster at 1.2M
+  // grains and no slower at 77k on the AMD EPYC (docs/PERFORMANCE.md). Not in checkpoints
+  // (`dem bench --slot-stores`).
+  bool stream_slot_records = true;
 };
 
 }  // namespace dem

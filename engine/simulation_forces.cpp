@@ -36,7 +36,9 @@ ParamTable Simulation::param_table() const {
 }
 
 Simulation::SandKernel Simulation::sand_kernel(double dt) {
-  return {sphere_arrays(), pairs_.arrays(), param_table(), config_.kernel, dt, &pairs_};
+  PairArrays pairs = pairs_.arrays();
+  pairs.stream_out = config_.stream_slot_records;
+  return {sphere_arrays(), pairs, param_table(), config_.kernel, dt, &pairs_};
 }
 
 // One task per particle block: it owns the sums of its particles (views.hpp: route).

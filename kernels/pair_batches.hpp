@@ -102,6 +102,8 @@ inline void deliver_j(const PairArrays& p, std::uint32_t route, std::uint32_t j,
     simd::add_record(p.sums + kOutStride * ii[l], for_i[l]);
     if (route[l] == kLocal)  // (a branch-free form, masked load from the slot, was slower)
       simd::add_record(p.sums + kOutStride * jj[l], for_j[l]);
+    else if (p.stream_out)
+      _mm512_stream_pd(p.out + kOutStride * route[l], for_j[l]);
     else
       _mm512_store_pd(p.out + kOutStride * route[l], for_j[l]);
   }

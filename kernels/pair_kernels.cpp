@@ -83,6 +83,7 @@ void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamT
           __builtin_prefetch(row + 8);
         }
       });
+  if (p.stream_out) _mm_sfence();  // the streamed records visible before the gather reads them
 #else
   pair_forces_simd(s, p, t, dt, begin, end);
 #endif

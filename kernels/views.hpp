@@ -35,6 +35,9 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   // The rolling springs on i (N m), where the table resists rolling (ParamTable::rolling); else
   // null.
   double *roll_x = nullptr, *roll_y = nullptr, *roll_z = nullptr;
+  // j's records written to out by streaming stores (full lines, no read for ownership; the
+  // kernel ends with a store fence): SimulationConfig::stream_slot_records.
+  bool stream_out = false;
 };
 inline constexpr std::uint32_t kLocal = 0xFFFFFFFFu;
 

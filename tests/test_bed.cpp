@@ -374,6 +374,26 @@ TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
   EXPECT_EQ(fresh.pipelined_passes(), 8u);
 }
 
+TEST(Determinism, StreamedSlotRecordsChangeNothingBitwise) {
+  // The records of the pairs that cross blocks written to their slots by streaming stores (the
+  // default) or plain ones: the same values, so the same state bit for bit, pipelined or not,
+  // for any thread count.
+  const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
+  std::uint64_t full = 0, partial = 0, pipelined = 0;
+  SimulationConfig c = bed_config(2);
+  c.pipeline = Pipeline::never;
+  c.stream_slot_records = false;
+  const auto cached = rock_into_bed(c, &full, &partial, &pipelined);
+  EXPECT_GT(partial, 0u);
+  c.stream_slot_records = true;
+  for (const Pipeline way : {Pipeline::never, Pipeline::always})
+    for (const int threads : {1, 2, 3}) {
+      c.pipeline = way, c.threads = threads;
+      EXPECT_EQ(cached, rock_into_bed(c, &full, &partial, &pipelined))
+          << threads << " threads, pipelined " << (way == Pipeline::always);
+    }
+}
+
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {
   // No gravity, grains at rest away from the walls, and the one nearest each of five walls
   // thrown at it: only partial rebuilds list them against the walls (the grains thrown are few),
