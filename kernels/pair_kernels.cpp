@@ -30,6 +30,12 @@ std::size_t simd_width() {
   return simd::kWidth;
 }
 
+void fence_streamed_records() {
+#if XSIMD_WITH_AVX512F
+  _mm_sfence();
+#endif
+}
+
 void pair_forces_scalar(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end) {
   using namespace pair_batches;
@@ -83,7 +89,6 @@ void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamT
           __builtin_prefetch(row + 8);
         }
       });
-  if (p.stream_out) _mm_sfence();  // the streamed records visible before the gather reads them
 #else
   pair_forces_simd(s, p, t, dt, begin, end);
 #endif

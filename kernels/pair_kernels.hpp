@@ -18,6 +18,8 @@ void pair_forces_simd(const SphereArrays& s, const PairArrays& p, const ParamTab
 void pair_forces_packed(const SphereArrays& s, const PairArrays& p, const ParamTable& t, double dt,
                         std::size_t begin, std::size_t end);
 
+void fence_streamed_records();  // a store fence (sfence) where the kernels stream
+
 inline void pair_forces(KernelKind k, const SphereArrays& s, const PairArrays& p,
                         const ParamTable& t, double dt, std::size_t begin, std::size_t end) {
   if (k == KernelKind::packed && s.packed != nullptr)
@@ -26,6 +28,9 @@ inline void pair_forces(KernelKind k, const SphereArrays& s, const PairArrays& p
     pair_forces_scalar(s, p, t, dt, begin, end);
   else
     pair_forces_simd(s, p, t, dt, begin, end);
+  // streaming stores are weakly ordered: fenced before whoever reads the slots is told the
+  // block is done (every kernel and law path that delivers through pair_batches::deliver)
+  if (p.stream_out) fence_streamed_records();
 }
 
 std::size_t simd_width();

@@ -392,6 +392,9 @@ TEST(Determinism, StreamedSlotRecordsChangeNothingBitwise) {
       EXPECT_EQ(cached, rock_into_bed(c, &full, &partial, &pipelined))
           << threads << " threads, pipelined " << (way == Pipeline::always);
     }
+  // the gathering kernel streams through the same delivery (and the same fence)
+  c.kernel = KernelKind::simd, c.threads = 2, c.pipeline = Pipeline::always;
+  EXPECT_EQ(cached, rock_into_bed(c, &full, &partial, &pipelined)) << "simd kernel";
 }
 
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {
