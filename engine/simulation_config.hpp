@@ -77,8 +77,8 @@ struct SimulationConfig {
   Pipeline pipeline = Pipeline::timed;
   // The kernel writes the records of the pairs whose j is in another block (one 64-byte line
   // each, scattered) to their slots by streaming stores: no read for ownership of lines that the
-  // gather reads once, later. The same values (the same state bitwise); 4 % faster at 1.2M
-  // grains and no slower at 77k on the AMD EPYC (docs/PERFORMANCE.md). Not in checkpoints
+  // gather reads once, later. The same values (the same state bitwise); 5.6 % faster at 1.2M
+  // grains and 3.9 % at 77k on the AMD EPYC (docs/PERFORMANCE.md). Not in checkpoints
   // (`dem bench --slot-stores`).
   bool stream_slot_records = true;
 };

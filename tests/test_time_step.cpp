@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 
 #include "engine/simulation.hpp"
 #include "support.hpp"
@@ -194,7 +195,8 @@ TEST(Instability, ForcedOversizedStepStopsWithAMessageNotNaNs) {
 // centre, at 1.5x the critical step: its offset grows ~4x at every step, and the overlap guard
 // stops it under 1.0 (step 9) and under 1.5 (step 10): a divergence passes any guard within a
 // step or two. No domain guard here: the overlap guard alone.
-constexpr double kGrainRadius = 0.05, kGrainMass = 2600 * 4.18879020478639 * 0.05 * 0.05 * 0.05;
+constexpr double kGrainRadius = 0.05, kGrainMass = 2600 * 4.0 / 3.0 * std::numbers::pi *
+                                                   kGrainRadius * kGrainRadius * kGrainRadius;
 constexpr double kWallStiffness = kGrainMass * 9.81 / (1.2 * kGrainRadius);  // 1.2 r at rest
 
 SimulationConfig soft_wall_config(double guard, double dt, Vec3d gravity) {
@@ -294,12 +296,7 @@ std::string stop_message(bool into_body) {
     sim.add_plane({{0, 0, -0.1}, {0, 0, 1}, 1});
   sim.add_sphere({{0.6, 0.6, 0.6}, {}, {}, 0.05, 2600, 0});  // a bystander
   sim.add_sphere({{0, 0, -0.04}, {0, 0, -5}, {}, 0.05, 2600, 0});
-  try {
-    sim.step(2000);  // the grain would stop at an overlap of 0.18 m, 3.7 r
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "not stopped";
+  return stop_of(sim, 2000);  // the grain would stop at an overlap of 0.18 m, 3.7 r
 }
 
 TEST(Instability, AGrainThroughAWallIsStopped) {
