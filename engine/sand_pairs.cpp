@@ -214,35 +214,41 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   const auto& order = grid.order();
   // 1. The moved particles searched again: each pair once, as (row, column) = (min, max); a
-  // pair of two moved particles is taken by the search of the smaller index.
-  if (block_found_.size() < nb) block_found_.resize(nb);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    auto& found = block_found_[b];
+  // pair of two moved particles is taken by the search of the smaller index. They cluster
+  // where the bed is disturbed (a few blocks), so they are searched in chunks of their own.
+  moved_list_.clear();
+  for (std::size_t p = 0; p < n; ++p)
+    if (moved[p] != 0) moved_list_.push_back(std::uint32_t(p));
+  constexpr std::size_t kChunk = 32;
+  const std::size_t chunks = block_count(moved_list_.size(), kChunk);
+  if (chunk_found_.size() < chunks) chunk_found_.resize(chunks);
+  for_blocks(moved_list_.size(), kChunk, [&](std::size_t c, std::size_t m0, std::size_t m1) {
+    auto& found = chunk_found_[c];
     found.clear();
-    for (std::size_t p = p0; p < p1; ++p) {
-      if (moved[p] == 0) continue;
+    for (std::size_t m = m0; m < m1; ++m) {
+      const std::uint32_t p = moved_list_[m];
       const double xp = at.x[p], yp = at.y[p], zp = at.z[p], rp = at.radius[p] + skin;
       grid.for_each_neighbour_cell(grid.coords(xp, yp, zp), [&](std::uint32_t r) {
-        for (std::uint32_t m = grid.begin(r); m < grid.end(r); ++m) {
-          const std::uint32_t q = order[m];
+        for (std::uint32_t g = grid.begin(r); g < grid.end(r); ++g) {
+          const std::uint32_t q = order[g];
           if (q == p || (moved[q] != 0 && q < p)) continue;
           const double dx = at.x[q] - xp, dy = at.y[q] - yp, dz = at.z[q] - zp;
           const double reach = rp + at.radius[q];
           if (dx * dx + dy * dy + dz * dz < reach * reach)
-            found.emplace_back(std::min(std::uint32_t(p), q), std::max(std::uint32_t(p), q));
+            found.emplace_back(std::min(p, q), std::max(p, q));
         }
       });
     }
   });
   // 2. The found pairs by row (a counting sort in block order; each row sorted by j below).
   added_row_.assign(n + 1, 0);
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const auto& [row, col] : block_found_[b]) ++added_row_[row + 1];
+  for (std::size_t c = 0; c < chunks; ++c)
+    for (const auto& [row, col] : chunk_found_[c]) ++added_row_[row + 1];
   std::partial_sum(added_row_.begin(), added_row_.end(), added_row_.begin());
   added_j_.resize(added_row_[n]);
   fill_.assign(added_row_.begin(), added_row_.end() - 1);
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const auto& [row, col] : block_found_[b]) added_j_[fill_[row]++] = col;
+  for (std::size_t c = 0; c < chunks; ++c)
+    for (const auto& [row, col] : chunk_found_[c]) added_j_[fill_[row]++] = col;
   // 3. The rows that change: a moved particle's, one that found a pair, one that lists a moved
   // partner. Their new rows (the pairs kept, of no moved partner, merged with those found) are
   // made in the block's scratch; the others are taken over as they are. The rows to select
@@ -321,8 +327,7 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
     partner_flags_.assign(n, 0);
     return marked;
   }
-  // the flags each particle gives the rows that list it; then every pair's partner looked up,
-  // sixteen at a time, the row found only on a hit (hits are rare)
+  // the flags each particle gives the rows that list it
   carried_flags_.resize(n);
   partner_flags_.resize(n);
   for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
@@ -332,24 +337,28 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
       partner_flags_[p] = r ? kRenewedPartner : 0;
     }
   });
+  // each row takes the flags of the partners it lists, without a loop per row (rows of 0 to
+  // ~20 partners mispredict its exit once a row): per block, one flat pass counts each flag
+  // over the pairs before each pair, and a row has a flag where its end's count passes its
+  // start's (a row's counts stay below 2^16: one 32-bit word holds both)
+  static_assert(kMovedPartner == 1 && kRenewedPartner == 2);
   const std::uint8_t* carried = carried_flags_.data();
+  flag_counts_.resize(outer_j_.size());
   for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
     const std::size_t k0 = outer_row_[p0], k1 = outer_row_[p1];
-    auto mark = [&](std::size_t k, std::uint8_t f) {
-      const auto row = std::upper_bound(outer_row_.begin() + std::ptrdiff_t(p0),
-                                        outer_row_.begin() + std::ptrdiff_t(p1 + 1), k);
-      partner_flags_[std::size_t(row - outer_row_.begin()) - 1] |= f;
-    };
-    std::size_t k = k0;
-    for (; k + 16 <= k1; k += 16) {
-      std::uint8_t any = 0;
-      for (std::size_t l = 0; l < 16; ++l) any |= carried[outer_j_[k + l]];
-      if (any == 0) continue;
-      for (std::size_t l = 0; l < 16; ++l)
-        if (carried[outer_j_[k + l]] != 0) mark(k + l, carried[outer_j_[k + l]]);
+    std::uint32_t* before = flag_counts_.data();
+    std::uint32_t total = 0;
+    for (std::size_t k = k0; k < k1; ++k) {
+      const std::uint32_t f = carried[outer_j_[k]];
+      before[k] = total;
+      total += (f & 1u) | ((f & 2u) << 15);
     }
-    for (; k < k1; ++k)
-      if (carried[outer_j_[k]] != 0) mark(k, carried[outer_j_[k]]);
+    auto count = [&](std::size_t k) { return k == k1 ? total : before[k]; };
+    for (std::size_t p = p0; p < p1; ++p) {
+      const std::uint32_t d = count(outer_row_[p + 1]) - count(outer_row_[p]);
+      partner_flags_[p] |= std::uint8_t(((d & 0xFFFFu) != 0 ? kMovedPartner : 0) |
+                                        ((d >> 16) != 0 ? kRenewedPartner : 0));
+    }
   });
   return marked;
 }
@@ -520,16 +529,60 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
   });
 }
 
-// The slots, over the crossing pairs only (in pair order: block by block).
+// The slots, over the crossing pairs only: particle q's slots are [slot_[q], slot_[q + 1]), in
+// pair order. Each block's crossing pairs are grouped by the block of their j (a counting sort,
+// in pair order within a group); then each target block counts and fills its particles' slots
+// from the groups of the blocks before it, in block order. The result is the one serial pass
+// in pair order gives, made in parallel and within a block's particles.
 void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
-  slot_.assign(n + 1, 0);
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
-  std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
-  fill_.assign(slot_.begin(), slot_.end() - 1);
-  slot_owner_.resize(slot_.back());
-  for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
+  const std::size_t block = block_, stride = nb + 1;
+  group_end_.resize(nb * stride);  // group_end_[b * stride + t]: the end of b's group for t
+  if (block_grouped_.size() < nb) block_grouped_.resize(nb);
+  auto group = [&](std::size_t b, std::size_t t) {  // b's crossing pairs into block t
+    const std::uint32_t* end = group_end_.data() + b * stride;
+    return std::pair{block_grouped_[b].data() + (t == 0 ? 0 : end[t - 1]),
+                     block_grouped_[b].data() + end[t]};
+  };
+  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
+    std::uint32_t* end = group_end_.data() + b * stride;
+    std::fill(end, end + stride, 0u);
+    for (const std::uint32_t k : block_cross_[b]) ++end[j[k] / block + 1];
+    std::partial_sum(end, end + stride, end);  // end[t]: the group's start, until the scatter
+    auto& grouped = block_grouped_[b];
+    grouped.resize(block_cross_[b].size());
+    for (const std::uint32_t k : block_cross_[b]) grouped[end[j[k] / block]++] = k;
+  });
+  block_slots_.assign(nb + 1, 0);  // the slots of the blocks before t
+  for (std::size_t t = 0; t < nb; ++t) {
+    std::size_t count = 0;
+    for (std::size_t b = 0; b < t; ++b) {
+      const auto [first, last] = group(b, t);
+      count += std::size_t(last - first);
+    }
+    block_slots_[t + 1] = block_slots_[t] + count;
+  }
+  slot_.resize(n + 1);
+  slot_[0] = 0;
+  fill_.resize(n);
+  const std::size_t slots = block_slots_[nb];
+  prefault(slot_owner_, slots + slots / 8);  // a list that grows by a few pairs: no fresh pages
+  prefault(out, kOutStride * (slots + slots / 8));
+  slot_owner_.resize(slots);
+  for_blocks(n, block, [&](std::size_t t, std::size_t q0, std::size_t q1) {
+    std::uint32_t* end = slot_.data() + 1;  // end[q]: q's slot count, then its end
+    std::fill(end + q0, end + q1, 0u);
+    for (std::size_t b = 0; b < t; ++b) {
+      const auto [first, last] = group(b, t);
+      for (const std::uint32_t* k = first; k != last; ++k) ++end[j[*k]];
+    }
+    auto at = std::uint32_t(block_slots_[t]);
+    for (std::size_t q = q0; q < q1; ++q) fill_[q] = at, at += end[q], end[q] = at;
+    for (std::size_t b = 0; b < t; ++b) {
+      const auto [first, last] = group(b, t);
+      for (const std::uint32_t* k = first; k != last; ++k)
+        slot_owner_[route_[*k] = fill_[j[*k]]++] = j[*k];
+    }
+  });
   sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
 }

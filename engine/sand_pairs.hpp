@@ -135,6 +135,7 @@ class SandPairs {
   bool flag_partners(const InnerSelection& sel, const std::uint8_t* moved);
   static constexpr std::uint8_t kMovedPartner = 1, kRenewedPartner = 2;
   std::vector<std::uint8_t> partner_flags_, carried_flags_;
+  ScratchVector<std::uint32_t> flag_counts_;         // flag_partners: per pair, the flags before it
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
@@ -143,10 +144,16 @@ class SandPairs {
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
   std::vector<std::vector<std::uint32_t>> block_cross_before_;  // ... before a re-selection
+  // assign_slots: each block's crossing pairs grouped by the block of j, the groups' ends; the
+  // slots of the blocks before each block
+  std::vector<std::vector<std::uint32_t>> block_grouped_;
+  std::vector<std::uint32_t> group_end_;
+  std::vector<std::size_t> block_slots_;
   std::vector<std::size_t> offset_;
-  // partial rebuild scratch: the pairs found per block, as (row, column); their CSR by row; the
-  // new outer list before it replaces the old
-  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> block_found_;
+  // partial rebuild scratch: the moved particles; the pairs found per chunk of them, as (row,
+  // column); their CSR by row; the new outer list before it replaces the old
+  std::vector<std::uint32_t> moved_list_;
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> chunk_found_;
   std::vector<std::uint32_t> added_row_, added_j_, fresh_row_, inner_row_;
   std::vector<ScratchVector<std::uint32_t>> block_outer_;  // a block's new outer rows
   AlignedVector<std::uint32_t> fresh_j_, spare_i_, spare_j_;
