@@ -21,6 +21,7 @@ Simulation::Simulation(const SimulationConfig& config) : config_(config), table_
   if (!(config_.inner_skin > 0.0 && config_.inner_skin <= config_.skin))
     throw Error("simulation: inner_skin must be in (0, skin] (0 picks skin/20)");
   set_inner_renewal(config_.inner_renewal);
+  set_fast_grain_steps(config_.fast_grain_steps);
   if (!(config_.body_skin > 0.0)) throw Error("simulation: body_skin must be positive");
   if (!(config_.time_step > 0.0)) throw Error("simulation: time step must be positive");
   if (config_.threads < 1) throw Error("simulation: threads must be at least 1");

@@ -153,6 +153,7 @@ class Simulation {
   void set_sort_every(int n) { sort_every_ = n; }
   void set_partial_share(double share);                    // see SimulationConfig::partial_share
   void set_inner_renewal(double share);                    // see SimulationConfig::inner_renewal
+  void set_fast_grain_steps(double steps);                 // see SimulationConfig::fast_grain_steps
   void set_pipeline(Pipeline p) { config_.pipeline = p; }  // see SimulationConfig::pipeline
   void set_stream_slot_records(bool on) { config_.stream_slot_records = on; }  // (likewise)
   void set_allow_unstable_time_step(bool allow) {
@@ -370,13 +371,14 @@ class Simulation {
   // inner skin asks for (counted also while pruning is off) switches it: off below 4 steps,
   // back on at 16 or more. Depends on the state only, so on no thread count.
   bool pruning_active_ = true;
-  // Particles that keep all their Verlet pairs in the inner list: fast ones (|v| dt 16 steps >
-  // inner_skin / 2) and those in a large body's candidate list. Pairs of two others are pruned
-  // and only those others are watched for the inner skin: exact, and pruning stays useful while
-  // a few grains fly.
+  // Particles that keep all their Verlet pairs in the inner list: fast ones
+  // (SimulationConfig::fast_grain_steps) and those in a large body's candidate list. Pairs of two
+  // others are pruned and only those others are watched for the inner skin: exact, and pruning
+  // stays useful while a few grains fly.
   AlignedVector<std::uint8_t> keep_all_, keep_all_before_;  // now; at the last selection
   AlignedVector<std::uint8_t> renewed_;
-  void flag_fast_particles();  // keep_all_ anew (the old flags into keep_all_before_)
+  void flag_fast_particles();            // keep_all_ anew (the old flags into keep_all_before_)
+  std::vector<std::size_t> block_fast_;  // flag_fast_particles: per block, grains above the limit
   std::uint64_t steps_since_selection_ = 0;
   // rebuild scratch, kept across rebuilds: fresh pages cost ~14 us each on the target VMs
   std::vector<std::uint32_t> new_of_old_, old_of_new_;

@@ -62,6 +62,15 @@ struct SimulationConfig {
   // in the inner list either way). 0.1 over 0.25: the renewal at a partial rebuild then also
   // spares most re-selections for the inner skin (measured: docs/PERFORMANCE.md).
   double inner_renewal = 0.1;
+  // Fast grains keep every Verlet pair of theirs in the inner list and are not watched for the
+  // inner skin (their rows need no re-selection): those that would use half the inner skin
+  // within fast_grain_steps steps at their speed, while they are at most 2 % of the grains;
+  // where more are (a disturbed bed, the rock ploughing in: flagging them all would grow the
+  // list more than the re-selections spared), those that would within 16 steps. 64 over 16:
+  // the paper's creeping bed re-selects every ~50 steps instead of every ~17 for 0.4 % more
+  // pairs (docs/PERFORMANCE.md). Physics unchanged (every contact is in the inner list either
+  // way). A measurement knob (`dem bench --fast-grain-steps`); not in checkpoints.
+  double fast_grain_steps = 64.0;
   int materials = 1;
   // Particles per task, for every per-particle pass and the pair kernel (a block's task owns
   // its particles' force sums: the summation order, and so the results to round-off, depend on

@@ -84,12 +84,25 @@ void Simulation::save_inner_reference() {
 
 void Simulation::flag_fast_particles() {
   const ParticleStore& s = store_;
+  const std::size_t n = s.size(), block = config_.particle_block;
   keep_all_before_.swap(keep_all_);
-  keep_all_.assign(s.size(), 0);
-  const double limit = 0.5 * config_.inner_skin / (16.0 * config_.time_step);  // speed, m/s
-  for_blocks(s.size(), config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t i = p0; i < p1; ++i)
-      keep_all_[i] = s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i] > limit * limit;
+  keep_all_.assign(n, 0);
+  // the speed that uses half the inner skin within `steps` steps
+  auto speed = [&](double steps) { return 0.5 * config_.inner_skin / (steps * config_.time_step); };
+  auto speed2 = [&](std::size_t i) {
+    return s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i];
+  };
+  const double slow = speed(config_.fast_grain_steps);
+  block_fast_.assign(block_count(n, block), 0);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t count = 0;
+    for (std::size_t i = p0; i < p1; ++i) count += speed2(i) > slow * slow;
+    block_fast_[b] = count;
+  });
+  const std::size_t fast = std::accumulate(block_fast_.begin(), block_fast_.end(), std::size_t(0));
+  const double limit = fast <= n / 50 ? slow : std::max(slow, speed(16.0));  // (see the config)
+  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+    for (std::size_t i = p0; i < p1; ++i) keep_all_[i] = speed2(i) > limit * limit;
   });
   for (const std::uint32_t p : body_contacts_.sand) keep_all_[p] = 1;
 }
@@ -283,6 +296,12 @@ void Simulation::set_inner_renewal(double share) {
   if (!(share >= 0.0 && share <= 0.5))
     throw Error("simulation: inner_renewal must be in [0, 0.5] (a share of the inner skin)");
   config_.inner_renewal = share;
+}
+
+void Simulation::set_fast_grain_steps(double steps) {
+  if (!(steps >= 1.0 && steps <= 1e6))
+    throw Error("simulation: fast_grain_steps must be in [1, 1e6] (steps)");
+  config_.fast_grain_steps = steps;
 }
 
 void Simulation::set_partial_share(double share) {

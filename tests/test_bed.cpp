@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <random>
 
 #include "cases/lib/bed.hpp"
 #include "engine/simulation.hpp"
@@ -294,9 +295,10 @@ namespace {
 // A piled bed with a large sphere dropped into it: contacts of every kind, with shear history,
 // and many partial rebuilds (partial_share 1: partial whenever the grains searched again since
 // the last full rebuild are fewer than all). Returns the state and the body's, and the rebuilds
-// while the body falls.
+// (and inner-list re-selections) while the body falls.
 std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial,
-                                  std::uint64_t* pipelined = nullptr) {
+                                  std::uint64_t* pipelined = nullptr,
+                                  std::uint64_t* prunes = nullptr) {
   Simulation sim(c);
   fill_bed(sim, 1200, 5);
   sim.set_local_damping(0.5);
@@ -308,10 +310,11 @@ std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::
   const BodyId rock = sim.add_large_sphere(
       {{0.2, 0.2, top + 0.065}, {0.2, 0.0, -1.0}, {}, 0.06, 0.5, 0, false, 0.0});
   const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds(),
-                      pipelined0 = sim.pipelined_passes();
+                      pipelined0 = sim.pipelined_passes(), prunes0 = sim.prunes();
   sim.step(1500);
   *full = sim.rebuilds() - full0, *partial = sim.partial_rebuilds() - partial0;
   if (pipelined != nullptr) *pipelined = sim.pipelined_passes() - pipelined0;
+  if (prunes != nullptr) *prunes = sim.prunes() - prunes0;
   std::vector<double> state = test::state_by_id(sim);
   const LargeBody& b = sim.body(rock);
   for (const Vec3d& q : {b.position, b.velocity, b.spin})
@@ -395,6 +398,55 @@ TEST(Determinism, StreamedSlotRecordsChangeNothingBitwise) {
   // the gathering kernel streams through the same delivery (and the same fence)
   c.kernel = KernelKind::simd, c.threads = 2, c.pipeline = Pipeline::always;
   EXPECT_EQ(cached, rock_into_bed(c, &full, &partial, &pipelined)) << "simd kernel";
+}
+
+TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
+  // Which grains count as fast (they keep every Verlet pair in the inner list and are not
+  // watched for the inner skin) changes the inner list and how often it is re-selected, never a
+  // contact: the same state bit for bit, for any thread count. No gravity, 1,000 grains in a
+  // cubic pack between walls, each pressed on its neighbours, and five more (0.5 %) thrown at it
+  // at 0.1 m/s: while they bounce off it, fast by the 64-step rule (above 0.031 m/s, and at
+  // most 2 % of the grains), not by the 16-step one (0.125 m/s).
+  const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
+  auto run = [](double steps, int threads, std::uint64_t* prunes) {
+    SimulationConfig c = bed_config(threads);
+    c.gravity = {0.0, 0.0, 0.0};
+    c.domain = {{0.09, 0.09, 0.09}, {0.29, 0.29, 0.40}};  // the pack's walls, room above
+    c.fast_grain_steps = steps;
+    Simulation sim(c);
+    sim.set_contact(0, 0, PairParams::given(2e4, 2e3, 0.5, 0.2, 0.2));
+    sim.add_box_walls(c.domain, true);
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> radius(0.010001, 0.010003);
+    for (int k = 0; k < 1000; ++k) {  // pitch 0.02 m: each grain overlaps six others by ~4 um
+      SphereSpec g;
+      g.radius = radius(rng), g.density = 2650.0;
+      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * (k / 10 % 10), 0.1 + 0.02 * (k / 100)};
+      sim.add_sphere(g);
+    }
+    for (int k = 0; k < 5; ++k) {  // thrown at the pack from 2 mm above it: they bounce back
+      SphereSpec g;
+      g.radius = 0.01, g.density = 2650.0;
+      g.position = {0.12 + 0.03 * k, 0.2, 0.302}, g.velocity = {0.01 * k, 0.0, -0.1};
+      sim.add_sphere(g);
+    }
+    sim.step(1500);
+    *prunes = sim.prunes();
+    EXPECT_GT(sim.sand_contacts(), 1000u);
+    return test::state_by_id(sim);
+  };
+  std::uint64_t at16 = 0, prunes = 0;
+  const auto reference = run(16.0, 2, &at16);
+  for (const int threads : {1, 2, 3}) {
+    EXPECT_EQ(reference, run(64.0, threads, &prunes)) << threads << " threads";
+    EXPECT_LT(prunes, at16) << "the thrown grains flagged: fewer re-selections";
+  }
+  std::printf("re-selections: %llu at 16 steps, %llu at 64\n", (unsigned long long)at16,
+              (unsigned long long)prunes);
+  EXPECT_EQ(reference, run(1.0, 2, &prunes)) << "no grain flagged";
+  SimulationConfig bad = bed_config(1);
+  bad.fast_grain_steps = 0.0;  // a speed limit of infinity / 0: refused, named
+  EXPECT_THROW(Simulation{bad}, Error);
 }
 
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {
