@@ -49,7 +49,7 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_option("--fast-grain-steps", o.fast_grain_steps,
                  "grains that would use half the inner skin within this many steps keep all "
                  "their Verlet pairs in the inner list (while at most 2 % of the grains; else "
-                 "16 steps); the same state either way")
+                 "16 steps, or this many if fewer); the same state either way")
       ->check(CLI::Range(1.0, 1e6));
   cmd.add_option("--pipeline", o.pipeline,
                  "the pair kernel and the gather: 'always' pipelined (each block gathered as soon "

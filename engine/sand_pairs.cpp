@@ -195,7 +195,7 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   // what a partial rebuild's outer rows are written into too (per block, then the whole list)
   const std::size_t room = offset_[nb] + offset_[nb] / 8;
-  prefault(outer_j_, room), prefault(fresh_j_, room);
+  prefault(outer_j_, room), prefault(fresh_j_, room), prefault(flag_counts_, room);
   const std::size_t blocks = block_count(n, block);
   for (auto* v : {&fresh_row_, &inner_row_, &added_row_}) prefault(*v, n + 1);
   if (block_outer_.size() < blocks) block_outer_.resize(blocks);
@@ -240,7 +240,7 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
       });
     }
   });
-  // 2. The found pairs by row (a counting sort in block order; each row sorted by j below).
+  // 2. The found pairs by row (a counting sort in chunk order; each row sorted by j below).
   added_row_.assign(n + 1, 0);
   for (std::size_t c = 0; c < chunks; ++c)
     for (const auto& [row, col] : chunk_found_[c]) ++added_row_[row + 1];
@@ -340,7 +340,9 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
   // each row takes the flags of the partners it lists, without a loop per row (rows of 0 to
   // ~20 partners mispredict its exit once a row): per block, one flat pass counts each flag
   // over the pairs before each pair, and a row has a flag where its end's count passes its
-  // start's (a row's counts stay below 2^16: one 32-bit word holds both)
+  // start's. One 32-bit word holds both counts: the moved one in the low half (it may carry
+  // into the high half over a block, but a row's difference, mod 2^32, is its own counts), the
+  // renewed one in the high half; a row's own counts stay below 2^16 (its length, ~20).
   static_assert(kMovedPartner == 1 && kRenewedPartner == 2);
   const std::uint8_t* carried = carried_flags_.data();
   flag_counts_.resize(outer_j_.size());
@@ -533,8 +535,14 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
 // pair order. Each block's crossing pairs are grouped by the block of their j (a counting sort,
 // in pair order within a group); then each target block counts and fills its particles' slots
 // from the groups of the blocks before it, in block order. The result is the one serial pass
-// in pair order gives, made in parallel and within a block's particles.
+// in pair order gives (assign_slots_serially), made in parallel and within a block's
+// particles. The groups' table is nb x (nb + 1): past kGroupedBlocks blocks (small blocks in a
+// large bed) the serial pass does it.
 void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
+  if (nb > kGroupedBlocks) {
+    assign_slots_serially(n, nb);
+    return;
+  }
   const std::size_t block = block_, stride = nb + 1;
   group_end_.resize(nb * stride);  // group_end_[b * stride + t]: the end of b's group for t
   if (block_grouped_.size() < nb) block_grouped_.resize(nb);
@@ -585,6 +593,22 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
   });
   sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
+}
+
+void SandPairs::assign_slots_serially(std::size_t n, std::size_t nb) {
+  slot_.assign(n + 1, 0);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
+  std::partial_sum(slot_.begin(), slot_.end(), slot_.begin());
+  fill_.assign(slot_.begin(), slot_.end() - 1);
+  const std::size_t slots = slot_.back();
+  prefault(slot_owner_, slots + slots / 8);
+  prefault(out, kOutStride * (slots + slots / 8));
+  slot_owner_.resize(slots);
+  for (std::size_t b = 0; b < nb; ++b)
+    for (const std::uint32_t k : block_cross_[b]) slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
+  sums.resize(kOutStride * n);
+  out.resize(kOutStride * slots);
 }
 
 void SandPairs::clear_sums(std::size_t p0, std::size_t p1) {

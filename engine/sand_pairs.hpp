@@ -118,6 +118,8 @@ class SandPairs {
  private:
   void resize(std::size_t n);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
+  void assign_slots_serially(std::size_t n, std::size_t nb);  // the same, one pass in pair order
+  static constexpr std::size_t kGroupedBlocks = 1024;         // assign_slots' table: at most 4 MB
   // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew;
   // marked: partner_flags_ tell the rows with a renewed partner (false: every row selected)
   void select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,

@@ -66,10 +66,12 @@ struct SimulationConfig {
   // inner skin (their rows need no re-selection): those that would use half the inner skin
   // within fast_grain_steps steps at their speed, while they are at most 2 % of the grains;
   // where more are (a disturbed bed, the rock ploughing in: flagging them all would grow the
-  // list more than the re-selections spared), those that would within 16 steps. 64 over 16:
-  // the paper's creeping bed re-selects every ~50 steps instead of every ~17 for 0.4 % more
-  // pairs (docs/PERFORMANCE.md). Physics unchanged (every contact is in the inner list either
-  // way). A measurement knob (`dem bench --fast-grain-steps`); not in checkpoints.
+  // list more than the re-selections spared), those that would within 16 steps (or
+  // fast_grain_steps, if fewer). 64 over 16: the paper's creeping bed is re-selected every ~27
+  // steps instead of every ~18 (11 against 17 times in 300 steps) for 0.6 % more pairs, -5 %
+  // a step (docs/PERFORMANCE.md, "Fast grains by a 64-step rule"). Physics unchanged (every
+  // contact is in the inner list either way). A measurement knob (`dem bench
+  // --fast-grain-steps`); not in checkpoints (a restored run takes the default: the same state).
   double fast_grain_steps = 64.0;
   int materials = 1;
   // Particles per task, for every per-particle pass and the pair kernel (a block's task owns

@@ -92,15 +92,16 @@ void Simulation::flag_fast_particles() {
   auto speed2 = [&](std::size_t i) {
     return s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i];
   };
-  const double slow = speed(config_.fast_grain_steps);
+  const double horizon = speed(config_.fast_grain_steps);
   block_fast_.assign(block_count(n, block), 0);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     std::size_t count = 0;
-    for (std::size_t i = p0; i < p1; ++i) count += speed2(i) > slow * slow;
+    for (std::size_t i = p0; i < p1; ++i) count += speed2(i) > horizon * horizon;
     block_fast_[b] = count;
   });
   const std::size_t fast = std::accumulate(block_fast_.begin(), block_fast_.end(), std::size_t(0));
-  const double limit = fast <= n / 50 ? slow : std::max(slow, speed(16.0));  // (see the config)
+  // (see the config; a horizon under 16 steps is its own fallback)
+  const double limit = fast <= n / 50 ? horizon : std::max(horizon, speed(16.0));
   for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
     for (std::size_t i = p0; i < p1; ++i) keep_all_[i] = speed2(i) > limit * limit;
   });

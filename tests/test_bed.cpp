@@ -295,10 +295,9 @@ namespace {
 // A piled bed with a large sphere dropped into it: contacts of every kind, with shear history,
 // and many partial rebuilds (partial_share 1: partial whenever the grains searched again since
 // the last full rebuild are fewer than all). Returns the state and the body's, and the rebuilds
-// (and inner-list re-selections) while the body falls.
+// while the body falls.
 std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial,
-                                  std::uint64_t* pipelined = nullptr,
-                                  std::uint64_t* prunes = nullptr) {
+                                  std::uint64_t* pipelined = nullptr) {
   Simulation sim(c);
   fill_bed(sim, 1200, 5);
   sim.set_local_damping(0.5);
@@ -310,11 +309,10 @@ std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::
   const BodyId rock = sim.add_large_sphere(
       {{0.2, 0.2, top + 0.065}, {0.2, 0.0, -1.0}, {}, 0.06, 0.5, 0, false, 0.0});
   const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds(),
-                      pipelined0 = sim.pipelined_passes(), prunes0 = sim.prunes();
+                      pipelined0 = sim.pipelined_passes();
   sim.step(1500);
   *full = sim.rebuilds() - full0, *partial = sim.partial_rebuilds() - partial0;
   if (pipelined != nullptr) *pipelined = sim.pipelined_passes() - pipelined0;
-  if (prunes != nullptr) *prunes = sim.prunes() - prunes0;
   std::vector<double> state = test::state_by_id(sim);
   const LargeBody& b = sim.body(rock);
   for (const Vec3d& q : {b.position, b.velocity, b.spin})
@@ -404,11 +402,12 @@ TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
   // Which grains count as fast (they keep every Verlet pair in the inner list and are not
   // watched for the inner skin) changes the inner list and how often it is re-selected, never a
   // contact: the same state bit for bit, for any thread count. No gravity, 1,000 grains in a
-  // cubic pack between walls, each pressed on its neighbours, and five more (0.5 %) thrown at it
-  // at 0.1 m/s: while they bounce off it, fast by the 64-step rule (above 0.031 m/s, and at
-  // most 2 % of the grains), not by the 16-step one (0.125 m/s).
+  // cubic pack between walls, each pressed on its neighbours, and a few more thrown at it at
+  // 0.1 m/s: while they bounce off it (they stay above 0.05 m/s), fast by the 64-step rule
+  // (above 0.031 m/s) as long as they are at most 2 % of the grains, never by the 16-step one
+  // (0.125 m/s).
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
-  auto run = [](double steps, int threads, std::uint64_t* prunes) {
+  auto run = [](double steps, int threads, int thrown, std::uint64_t* prunes) {
     SimulationConfig c = bed_config(threads);
     c.gravity = {0.0, 0.0, 0.0};
     c.domain = {{0.09, 0.09, 0.09}, {0.29, 0.29, 0.40}};  // the pack's walls, room above
@@ -424,10 +423,11 @@ TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
       g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * (k / 10 % 10), 0.1 + 0.02 * (k / 100)};
       sim.add_sphere(g);
     }
-    for (int k = 0; k < 5; ++k) {  // thrown at the pack from 2 mm above it: they bounce back
+    for (int k = 0; k < thrown; ++k) {  // thrown at the pack from 2 mm above it: they bounce back
       SphereSpec g;
-      g.radius = 0.01, g.density = 2650.0;
-      g.position = {0.12 + 0.03 * k, 0.2, 0.302}, g.velocity = {0.01 * k, 0.0, -0.1};
+      g.radius = 0.0095, g.density = 2650.0;
+      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * (k / 10), 0.302};
+      g.velocity = {0.001 * (k % 3), 0.0, -0.1};
       sim.add_sphere(g);
     }
     sim.step(1500);
@@ -436,17 +436,28 @@ TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
     return test::state_by_id(sim);
   };
   std::uint64_t at16 = 0, prunes = 0;
-  const auto reference = run(16.0, 2, &at16);
+  const auto reference = run(16.0, 2, 5, &at16);  // five thrown: 0.5 % of the grains
   for (const int threads : {1, 2, 3}) {
-    EXPECT_EQ(reference, run(64.0, threads, &prunes)) << threads << " threads";
+    EXPECT_EQ(reference, run(64.0, threads, 5, &prunes)) << threads << " threads";
     EXPECT_LT(prunes, at16) << "the thrown grains flagged: fewer re-selections";
   }
-  std::printf("re-selections: %llu at 16 steps, %llu at 64\n", (unsigned long long)at16,
+  std::printf("five thrown: %llu re-selections at 16 steps, %llu at 64\n", (unsigned long long)at16,
               (unsigned long long)prunes);
-  EXPECT_EQ(reference, run(1.0, 2, &prunes)) << "no grain flagged";
+  EXPECT_EQ(reference, run(1.0, 2, 5, &prunes)) << "no grain flagged";
+  // thirty thrown (3 %): too many for the 64-step rule, which falls back to the 16-step one
+  std::uint64_t many16 = 0;
+  const auto many = run(16.0, 2, 30, &many16);
+  EXPECT_EQ(many, run(64.0, 2, 30, &prunes));
+  EXPECT_EQ(prunes, many16) << "the same flags, so the same re-selections";
+  EXPECT_GT(many16, 0u);
   SimulationConfig bad = bed_config(1);
-  bad.fast_grain_steps = 0.0;  // a speed limit of infinity / 0: refused, named
-  EXPECT_THROW(Simulation{bad}, Error);
+  bad.fast_grain_steps = 0.0;  // a speed limit of infinity: refused, named
+  try {
+    Simulation refused(bad);
+    ADD_FAILURE() << "fast_grain_steps = 0 accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("fast_grain_steps"), std::string::npos) << e.what();
+  }
 }
 
 TEST(PartialRebuild, GrainsThrownAtTheWallsBounceAsWithFullRebuilds) {

@@ -150,5 +150,45 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
   EXPECT_GT(taken_over, 8 * n / 2);
 }
 
+// The slots against one serial pass in pair order: each block's pairs whose j lies beyond the
+// block counted per j, then given j's slots in pair order. Block sizes giving one block, a last
+// partial block, single-particle blocks, and more blocks than the grouped pass takes (its
+// serial fallback).
+TEST(Slots, AreThoseOfOneSerialPassInPairOrder) {
+  std::mt19937_64 rng(5);
+  const Grains g = random_grains(3000, rng);
+  const std::size_t n = g.size();
+  for (const std::size_t block : {4096, 64, 100, 7, 1, 2}) {
+    InnerSelection sel = g.selection(false);
+    sel.block = block;
+    SandPairs pairs;
+    pairs.build(g.grid, g.s, kSkin, sel, {});
+    std::vector<std::uint32_t> begin(n + 1, 0);
+    std::vector<std::uint32_t> route(pairs.size(), kLocal);
+    auto crossing = [&](auto&& f) {  // the pairs whose j is beyond i's block, in pair order
+      for (std::size_t p0 = 0; p0 < n; p0 += block) {
+        const std::size_t p1 = std::min(n, p0 + block);
+        for (std::size_t k = pairs.row_begin(p0); k < pairs.row_begin(p1); ++k)
+          if (pairs.j[k] >= p1) f(k);
+      }
+    };
+    crossing([&](std::size_t k) { ++begin[pairs.j[k] + 1]; });
+    for (std::size_t p = 0; p < n; ++p) begin[p + 1] += begin[p];
+    std::vector<std::uint32_t> fill(begin.begin(), begin.end() - 1);
+    crossing([&](std::size_t k) { route[k] = fill[pairs.j[k]]++; });
+    if (block < n) {  // (one block: no pair crosses)
+      ASSERT_GT(begin[n], 0u) << "block " << block;
+    }
+    for (std::size_t p = 0; p <= n; ++p)
+      ASSERT_EQ(pairs.slot_begin(p), begin[p]) << "block " << block << ", particle " << p;
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+      ASSERT_EQ(pairs.route(k), route[k]) << "block " << block << ", pair " << k;
+      if (route[k] != kLocal) {
+        ASSERT_EQ(pairs.slot_owner(route[k]), pairs.j[k]);
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace dem
