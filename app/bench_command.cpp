@@ -59,8 +59,9 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
   cmd.add_flag("--no-pipeline", o.no_pipeline, "the same as --pipeline never");
   cmd.add_option("--slot-stores", o.slot_stores,
                  "the kernel's records for the pairs that cross blocks: 'stream' (streaming "
-                 "stores, the default) or 'cached' (plain stores); the same state either way")
-      ->check(CLI::IsMember({"stream", "cached"}));
+                 "stores), 'cached' (plain stores) or 'auto' (streamed on two threads or more, "
+                 "the default); the same state every way; the JSON gives the way used")
+      ->check(CLI::IsMember({"auto", "stream", "cached"}));
   cmd.add_option("--model", o.model,
                  "contact model: peers (the peers' timing model), paper (the paper's literal "
                  "model at its time step rule), lammps-validation (the LAMMPS cross-check's)")
@@ -156,7 +157,9 @@ int run_bench(const BenchOptions& o) {
   sim->set_pipeline(pipeline == "always"  ? Pipeline::always
                     : pipeline == "never" ? Pipeline::never
                                           : Pipeline::timed);
-  sim->set_stream_slot_records(o.slot_stores == "stream");
+  sim->set_slot_stores(o.slot_stores == "stream"   ? SlotStores::stream
+                       : o.slot_stores == "cached" ? SlotStores::cached
+                                                   : SlotStores::automatic);
   if (o.ordering == "shuffled") cases::shuffle_order(*sim);  // a random memory order, then kept
   if (o.rock)
     cases::push_rock(*sim, o.rock_speed, o.rock_radius,
@@ -213,12 +216,13 @@ int run_bench(const BenchOptions& o) {
         "\"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
         (unsigned long long)relisted, o.partial_share, o.inner_renewal, o.fast_grain_steps,
-        o.slot_stores.c_str(), pipeline.c_str(), (unsigned long long)pipelined,
-        (unsigned long long)body_rebuilds, (unsigned long long)(sim->prunes() - prunes0),
-        sim->candidate_count(), o.threads, o.model.c_str(), sim->config().time_step,
-        o.kernel.c_str(), o.ordering.c_str(), o.sort_every, sim->particle_count(), o.steps,
-        o.rock ? "true" : "false", sim->pair_count(), rss_mb, simd_width(), phases.c_str(),
-        steal_json, huge_pages_asked(std::getenv("GLIBC_TUNABLES")) ? "true" : "false", huge_json,
+        sim->config().streams_slot_records() ? "stream" : "cached", pipeline.c_str(),
+        (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
+        (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
+        o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
+        o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),
+        rss_mb, simd_width(), phases.c_str(), steal_json,
+        huge_pages_asked(std::getenv("GLIBC_TUNABLES")) ? "true" : "false", huge_json,
         (unsigned long long)digest);
     return 0;
   }

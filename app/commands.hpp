@@ -23,12 +23,12 @@ struct BenchOptions {
   double rock_speed = 31.3;
   double rock_radius = 0.5;
   int sort_every = 1;
-  double partial_share = 0.1;          // SimulationConfig::partial_share
-  double inner_renewal = 0.1;          // SimulationConfig::inner_renewal
-  double fast_grain_steps = 64.0;      // SimulationConfig::fast_grain_steps
-  std::string slot_stores = "stream";  // SimulationConfig::stream_slot_records: stream | cached
-  std::string pipeline = "timed";      // SimulationConfig::pipeline: timed, always, never
-  bool no_pipeline = false;            // = --pipeline never
+  double partial_share = 0.1;        // SimulationConfig::partial_share
+  double inner_renewal = 0.1;        // SimulationConfig::inner_renewal
+  double fast_grain_steps = 64.0;    // SimulationConfig::fast_grain_steps
+  std::string slot_stores = "auto";  // SimulationConfig::slot_stores: auto | stream | cached
+  std::string pipeline = "timed";    // SimulationConfig::pipeline: timed, always, never
+  bool no_pipeline = false;          // = --pipeline never
   int tile = 1;
   double crop = 0.0;
   double inner_skin = 0.0;      // 0: the engine's default (skin/20)

@@ -155,7 +155,7 @@ class Simulation {
   void set_inner_renewal(double share);                    // see SimulationConfig::inner_renewal
   void set_fast_grain_steps(double steps);                 // see SimulationConfig::fast_grain_steps
   void set_pipeline(Pipeline p) { config_.pipeline = p; }  // see SimulationConfig::pipeline
-  void set_stream_slot_records(bool on) { config_.stream_slot_records = on; }  // (likewise)
+  void set_slot_stores(SlotStores s) { config_.slot_stores = s; }  // (likewise)
   void set_allow_unstable_time_step(bool allow) {
     config_.allow_unstable_time_step = allow;
     step_checked_ = false;

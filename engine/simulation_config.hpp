@@ -17,6 +17,14 @@ inline constexpr double kGravity = 9.8;  // m/s^2: the spec's g (the study's v0 
 inline constexpr double kTimeStepSafety = 0.3;
 
 // How the pair kernel and the gather share a step (SimulationConfig::pipeline).
+// How the kernel writes the records of the pairs whose j is in another block (SimulationConfig::
+// slot_stores).
+enum class SlotStores : std::uint8_t {
+  automatic,  // streamed on two threads or more, plain stores on one
+  stream,     // streaming stores (AVX-512 builds; plain stores elsewhere)
+  cached,     // plain stores
+};
+
 enum class Pipeline : std::uint8_t {
   timed,   // both ways timed, alternated (PipelineTrial: 16 passes at the start and every 4,096)
   always,  // pipelined over the blocks
@@ -88,10 +96,16 @@ struct SimulationConfig {
   Pipeline pipeline = Pipeline::timed;
   // The kernel writes the records of the pairs whose j is in another block (one 64-byte line
   // each, scattered) to their slots by streaming stores: no read for ownership of lines that the
-  // gather reads once, later. The same values (the same state bitwise); 5.6 % faster at 1.2M
-  // grains and 3.9 % at 77k on the AMD EPYC (docs/PERFORMANCE.md). Not in checkpoints
-  // (`dem bench --slot-stores`).
-  bool stream_slot_records = true;
+  // gather reads once, later. The same values (the same state bitwise). On two threads 5.6 %
+  // faster at 1.2M grains and 3.9 % at 77k on the AMD EPYC; on one thread no faster (77k: 5-7 %
+  // slower in one run of three rounds, within +-2 % in another; the records would still be in
+  // the core's cache when its gather reads them), so `automatic` streams on two threads or more
+  // only (docs/PERFORMANCE.md). Not in checkpoints (`dem bench --slot-stores`).
+  SlotStores slot_stores = SlotStores::automatic;
+  bool streams_slot_records() const {
+    return slot_stores == SlotStores::stream ||
+           (slot_stores == SlotStores::automatic && threads > 1);
+  }
 };
 
 }  // namespace dem

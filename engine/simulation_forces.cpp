@@ -37,7 +37,7 @@ ParamTable Simulation::param_table() const {
 
 Simulation::SandKernel Simulation::sand_kernel(double dt) {
   PairArrays pairs = pairs_.arrays();
-  pairs.stream_out = config_.stream_slot_records;
+  pairs.stream_out = config_.streams_slot_records();
   return {sphere_arrays(), pairs, param_table(), config_.kernel, dt, &pairs_};
 }
 

@@ -36,7 +36,7 @@ struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD l
   // null.
   double *roll_x = nullptr, *roll_y = nullptr, *roll_z = nullptr;
   // j's records written to out by streaming stores (full lines, no read for ownership; the
-  // kernel ends with a store fence): SimulationConfig::stream_slot_records.
+  // kernel ends with a store fence): SimulationConfig::slot_stores.
   bool stream_out = false;
 };
 inline constexpr std::uint32_t kLocal = 0xFFFFFFFFu;

@@ -383,10 +383,10 @@ TEST(Determinism, StreamedSlotRecordsChangeNothingBitwise) {
   std::uint64_t full = 0, partial = 0, pipelined = 0;
   SimulationConfig c = bed_config(2);
   c.pipeline = Pipeline::never;
-  c.stream_slot_records = false;
+  c.slot_stores = SlotStores::cached;
   const auto cached = rock_into_bed(c, &full, &partial, &pipelined);
   EXPECT_GT(partial, 0u);
-  c.stream_slot_records = true;
+  c.slot_stores = SlotStores::stream;
   for (const Pipeline way : {Pipeline::never, Pipeline::always})
     for (const int threads : {1, 2, 3}) {
       c.pipeline = way, c.threads = threads;
@@ -396,6 +396,20 @@ TEST(Determinism, StreamedSlotRecordsChangeNothingBitwise) {
   // the gathering kernel streams through the same delivery (and the same fence)
   c.kernel = KernelKind::simd, c.threads = 2, c.pipeline = Pipeline::always;
   EXPECT_EQ(cached, rock_into_bed(c, &full, &partial, &pipelined)) << "simd kernel";
+}
+
+TEST(SlotStores, AutomaticStreamsOnTwoThreadsOrMore) {
+  // (on one thread the records are still in the core's cache when its gather reads them)
+  SimulationConfig c;
+  for (const int threads : {1, 2, 3}) {
+    c.threads = threads;
+    c.slot_stores = SlotStores::automatic;
+    EXPECT_EQ(c.streams_slot_records(), threads > 1) << threads << " threads";
+    c.slot_stores = SlotStores::stream;
+    EXPECT_TRUE(c.streams_slot_records()) << threads << " threads";
+    c.slot_stores = SlotStores::cached;
+    EXPECT_FALSE(c.streams_slot_records()) << threads << " threads";
+  }
 }
 
 TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
