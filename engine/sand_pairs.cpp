@@ -532,70 +532,9 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
 }
 
 // The slots, over the crossing pairs only: particle q's slots are [slot_[q], slot_[q + 1]), in
-// pair order. Each block's crossing pairs are grouped by the block of their j (a counting sort,
-// in pair order within a group); then each target block counts and fills its particles' slots
-// from the groups of the blocks before it, in block order. The result is the one serial pass
-// in pair order gives (assign_slots_serially), made in parallel and within a block's
-// particles. The groups' table is nb x (nb + 1): past kGroupedBlocks blocks (small blocks in a
-// large bed) the serial pass does it.
+// pair order (block by block). The buffers take a list that grows by a few pairs without
+// fresh pages.
 void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
-  if (nb > kGroupedBlocks) {
-    assign_slots_serially(n, nb);
-    return;
-  }
-  const std::size_t block = block_, stride = nb + 1;
-  group_end_.resize(nb * stride);  // group_end_[b * stride + t]: the end of b's group for t
-  if (block_grouped_.size() < nb) block_grouped_.resize(nb);
-  auto group = [&](std::size_t b, std::size_t t) {  // b's crossing pairs into block t
-    const std::uint32_t* end = group_end_.data() + b * stride;
-    return std::pair{block_grouped_[b].data() + (t == 0 ? 0 : end[t - 1]),
-                     block_grouped_[b].data() + end[t]};
-  };
-  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
-    std::uint32_t* end = group_end_.data() + b * stride;
-    std::fill(end, end + stride, 0u);
-    for (const std::uint32_t k : block_cross_[b]) ++end[j[k] / block + 1];
-    std::partial_sum(end, end + stride, end);  // end[t]: the group's start, until the scatter
-    auto& grouped = block_grouped_[b];
-    grouped.resize(block_cross_[b].size());
-    for (const std::uint32_t k : block_cross_[b]) grouped[end[j[k] / block]++] = k;
-  });
-  block_slots_.assign(nb + 1, 0);  // the slots of the blocks before t
-  for (std::size_t t = 0; t < nb; ++t) {
-    std::size_t count = 0;
-    for (std::size_t b = 0; b < t; ++b) {
-      const auto [first, last] = group(b, t);
-      count += std::size_t(last - first);
-    }
-    block_slots_[t + 1] = block_slots_[t] + count;
-  }
-  slot_.resize(n + 1);
-  slot_[0] = 0;
-  fill_.resize(n);
-  const std::size_t slots = block_slots_[nb];
-  prefault(slot_owner_, slots + slots / 8);  // a list that grows by a few pairs: no fresh pages
-  prefault(out, kOutStride * (slots + slots / 8));
-  slot_owner_.resize(slots);
-  for_blocks(n, block, [&](std::size_t t, std::size_t q0, std::size_t q1) {
-    std::uint32_t* end = slot_.data() + 1;  // end[q]: q's slot count, then its end
-    std::fill(end + q0, end + q1, 0u);
-    for (std::size_t b = 0; b < t; ++b) {
-      const auto [first, last] = group(b, t);
-      for (const std::uint32_t* k = first; k != last; ++k) ++end[j[*k]];
-    }
-    auto at = std::uint32_t(block_slots_[t]);
-    for (std::size_t q = q0; q < q1; ++q) fill_[q] = at, at += end[q], end[q] = at;
-    for (std::size_t b = 0; b < t; ++b) {
-      const auto [first, last] = group(b, t);
-      for (const std::uint32_t* k = first; k != last; ++k)
-        slot_owner_[route_[*k] = fill_[j[*k]]++] = j[*k];
-    }
-  });
-  sums.resize(kOutStride * n);        // no zero fill: each block's run clears its own sums
-  out.resize(kOutStride * slot_[n]);  // no zero fill: the kernel writes every slot it routes to
-}
-
-void SandPairs::assign_slots_serially(std::size_t n, std::size_t nb) {
   slot_.assign(n + 1, 0);
   for (std::size_t b = 0; b < nb; ++b)
     for (const std::uint32_t k : block_cross_[b]) ++slot_[j[k] + 1];
@@ -607,8 +546,8 @@ void SandPairs::assign_slots_serially(std::size_t n, std::size_t nb) {
   slot_owner_.resize(slots);
   for (std::size_t b = 0; b < nb; ++b)
     for (const std::uint32_t k : block_cross_[b]) slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
-  sums.resize(kOutStride * n);
-  out.resize(kOutStride * slots);
+  sums.resize(kOutStride * n);     // no zero fill: each block's run clears its own sums
+  out.resize(kOutStride * slots);  // no zero fill: the kernel writes every slot it routes to
 }
 
 void SandPairs::clear_sums(std::size_t p0, std::size_t p1) {

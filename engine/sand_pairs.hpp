@@ -118,8 +118,6 @@ class SandPairs {
  private:
   void resize(std::size_t n);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
-  void assign_slots_serially(std::size_t n, std::size_t nb);  // the same, one pass in pair order
-  static constexpr std::size_t kGroupedBlocks = 1024;         // assign_slots' table: at most 4 MB
   // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew;
   // marked: partner_flags_ tell the rows with a renewed partner (false: every row selected)
   void select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,
@@ -146,11 +144,6 @@ class SandPairs {
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
   std::vector<std::vector<std::uint32_t>> block_cross_before_;  // ... before a re-selection
-  // assign_slots: each block's crossing pairs grouped by the block of j, the groups' ends; the
-  // slots of the blocks before each block
-  std::vector<std::vector<std::uint32_t>> block_grouped_;
-  std::vector<std::uint32_t> group_end_;
-  std::vector<std::size_t> block_slots_;
   std::vector<std::size_t> offset_;
   // partial rebuild scratch: the moved particles; the pairs found per chunk of them, as (row,
   // column); their CSR by row; the new outer list before it replaces the old

@@ -16,7 +16,6 @@ inline constexpr double kGravity = 9.8;  // m/s^2: the spec's g (the study's v0 
 // The largest time step allowed, as a fraction of the critical estimate (contact_table.hpp).
 inline constexpr double kTimeStepSafety = 0.3;
 
-// How the pair kernel and the gather share a step (SimulationConfig::pipeline).
 // How the kernel writes the records of the pairs whose j is in another block (SimulationConfig::
 // slot_stores).
 enum class SlotStores : std::uint8_t {
@@ -25,6 +24,7 @@ enum class SlotStores : std::uint8_t {
   cached,     // plain stores
 };
 
+// How the pair kernel and the gather share a step (SimulationConfig::pipeline).
 enum class Pipeline : std::uint8_t {
   timed,   // both ways timed, alternated (PipelineTrial: 16 passes at the start and every 4,096)
   always,  // pipelined over the blocks

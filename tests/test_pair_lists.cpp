@@ -151,9 +151,9 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
 }
 
 // The slots against one serial pass in pair order: each block's pairs whose j lies beyond the
-// block counted per j, then given j's slots in pair order. Block sizes giving one block, a last
-// partial block, single-particle blocks, and more blocks than the grouped pass takes (its
-// serial fallback).
+// block counted per j, then given j's slots in pair order; the lists' own slots, made by the
+// builder and kept through its re-selections, must be these. Block sizes giving one block, a
+// last partial block and single-particle blocks.
 TEST(Slots, AreThoseOfOneSerialPassInPairOrder) {
   std::mt19937_64 rng(5);
   const Grains g = random_grains(3000, rng);
