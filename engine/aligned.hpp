@@ -36,7 +36,7 @@ using AlignedVector = std::vector<T, AlignedAllocator<T>>;
 
 // A std::allocator whose resize() leaves new elements uninitialised (default-initialised): for
 // scratch buffers grown to an upper bound and then written, where zero filling would cost as
-// much as the work (the list builders: docs/PERFORMANCE.md).
+// much as the work (the list builders: docs/performance/HISTORY.md).
 template <class T>
 struct UninitAllocator : std::allocator<T> {
   using value_type = T;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
@@ -209,6 +210,24 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
   select(sel, history);
 }
 
+namespace {
+// The indices of the flagged bytes of flags[0, n), in order: eight bytes read at a time, so the
+// few flagged among many (a partial rebuild's moved grains) cost a pass of n / 8 word tests.
+void list_flagged(const std::uint8_t* flags, std::size_t n, std::vector<std::uint32_t>& list) {
+  list.clear();
+  std::size_t p = 0;
+  for (; p + 8 <= n; p += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, flags + p, sizeof word);
+    if (word == 0) continue;
+    for (std::size_t q = p; q < p + 8; ++q)
+      if (flags[q] != 0) list.push_back(std::uint32_t(q));
+  }
+  for (; p < n; ++p)
+    if (flags[p] != 0) list.push_back(std::uint32_t(p));
+}
+}  // namespace
+
 void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
                         double skin, const InnerSelection& sel) {
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
@@ -216,9 +235,7 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   // 1. The moved particles searched again: each pair once, as (row, column) = (min, max); a
   // pair of two moved particles is taken by the search of the smaller index. They cluster
   // where the bed is disturbed (a few blocks), so they are searched in chunks of their own.
-  moved_list_.clear();
-  for (std::size_t p = 0; p < n; ++p)
-    if (moved[p] != 0) moved_list_.push_back(std::uint32_t(p));
+  list_flagged(moved, n, moved_list_);
   constexpr std::size_t kChunk = 32;
   const std::size_t chunks = block_count(moved_list_.size(), kChunk);
   if (chunk_found_.size() < chunks) chunk_found_.resize(chunks);
@@ -544,8 +561,14 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
   prefault(slot_owner_, slots + slots / 8);
   prefault(out, kOutStride * (slots + slots / 8));
   slot_owner_.resize(slots);
+  reach_.resize(nb);
+  for (std::size_t b = 0; b < nb; ++b) reach_[b] = std::uint32_t(b);
   for (std::size_t b = 0; b < nb; ++b)
-    for (const std::uint32_t k : block_cross_[b]) slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
+    for (const std::uint32_t k : block_cross_[b]) {
+      slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
+      std::uint32_t& reach = reach_[j[k] / block_];
+      reach = std::min(reach, std::uint32_t(b));
+    }
   sums.resize(kOutStride * n);     // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slots);  // no zero fill: the kernel writes every slot it routes to
 }

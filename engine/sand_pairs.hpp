@@ -102,10 +102,13 @@ class SandPairs {
   void clear_sums(std::size_t p0, std::size_t p1);
   // Adds the slots of particles [p0, p1) into their sums, each particle's in order (one flat
   // pass over the slots, no loop per particle): after it, sum_record(p) is everything p's pairs
-  // did to it. Run once per evaluation, after the kernel has run on every block up to p1's
-  // (a pair's j is above its i: no later block writes these slots).
+  // did to it. Run once per evaluation, after the kernel has run on the blocks that reach
+  // [p0, p1) (block_reach; a pair's j is above its i: no later block writes these slots).
   void fold_slots(std::size_t p0, std::size_t p1);
   std::uint32_t slot_owner(std::size_t slot) const { return slot_owner_[slot]; }
+  // Per block b (of block()), the lowest block with a pair whose j is in b (b itself where none
+  // is below): the kernel runs whose results b's sums need, and that read b's particles.
+  const std::uint32_t* block_reach() const { return reach_.data(); }
   // Pairs in contact (g > 0) at the particles' current positions.
   std::size_t contacts(const ParticleStore& s) const;
 
@@ -137,6 +140,7 @@ class SandPairs {
   std::vector<std::uint8_t> partner_flags_, carried_flags_;
   ScratchVector<std::uint32_t> flag_counts_;         // flag_partners: per pair, the flags before it
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
+  std::vector<std::uint32_t> reach_;                 // block_reach()
   std::size_t block_ = 1;
   std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
   AlignedVector<std::uint32_t> outer_j_;

@@ -301,7 +301,7 @@ class Simulation {
   SandKernel sand_kernel(double dt);
   void body_contacts(double dt);
   // The bodies' second half kick (and, kicking, the step counted and the watcher asked), then
-  // the sand-sand kernel and the gather, pipelined over the blocks or one after the other
+  // the sand-sand kernel and the gather, pipelined over the blocks or the kernel's pass first
   // (config_.pipeline); drift_next: each block then does the next step's kick and drift
   // (step() fuses them when nothing looks at the state in between).
   void sand_forces_and_kick(bool kick, double dt, bool drift_next);

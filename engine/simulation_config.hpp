@@ -28,7 +28,7 @@ enum class SlotStores : std::uint8_t {
 enum class Pipeline : std::uint8_t {
   timed,   // both ways timed, alternated (PipelineTrial: 16 passes at the start and every 4,096)
   always,  // pipelined over the blocks
-  never,   // the kernel on every block, then the gather
+  never,   // the kernel on every block, then the gather (the first pass's tail overlapped)
 };
 struct SimulationConfig {
   Box domain{{0, 0, 0}, {1, 1, 1}};  // the sand grid covers it; particles outside are clamped in
@@ -68,7 +68,7 @@ struct SimulationConfig {
   // those relisted, or whose keep-all flag changed) are selected again, with the rows that
   // list them; the other rows are taken over as they are. Physics unchanged (every contact is
   // in the inner list either way). 0.1 over 0.25: the renewal at a partial rebuild then also
-  // spares most re-selections for the inner skin (measured: docs/PERFORMANCE.md).
+  // spares most re-selections for the inner skin (measured: docs/performance/HISTORY.md).
   double inner_renewal = 0.1;
   // Fast grains keep every Verlet pair of theirs in the inner list and are not watched for the
   // inner skin (their rows need no re-selection): those that would use half the inner skin
@@ -86,13 +86,15 @@ struct SimulationConfig {
   // its particles' force sums: the summation order, and so the results to round-off, depend on
   // it, never on the thread count).
   std::size_t particle_block = 2048;
-  // The pair kernel and the gather pipelined over the particle blocks: block b is gathered as
-  // soon as the kernel has run on the blocks up to it (the only ones whose pairs reach its
-  // particles), its records still in cache; or the kernel on every block, then the gather.
-  // The same operations on the same values either way (the same state bitwise). Which is faster
-  // depends on the machine and its load (docs/PERFORMANCE.md: 0.85x to 1.39x), so by default
-  // both are timed at the first steps and again now and then, and the faster is kept. Not in
-  // checkpoints (`dem bench --pipeline`).
+  // The pair kernel and the gather pipelined over the particle blocks: each worker gathers its
+  // blocks between its kernel blocks, block b as soon as the kernel has run on the blocks with
+  // pairs into it (SandPairs::block_reach), its records still in that core's cache; or the
+  // kernel on every block, then the gather (a worker with no kernel block left gathering its
+  // own ready blocks, so that it does not wait for another's last). engine/parallel.hpp,
+  // regions and overlapped. The same operations on the same
+  // values either way (the same state bitwise). Which is faster depends on the machine and its load
+  // (docs/performance/HISTORY.md: 0.85x to 1.39x), so by default both are timed at the first steps
+  // and again now and then, and the faster is kept. Not in checkpoints (`dem bench --pipeline`).
   Pipeline pipeline = Pipeline::timed;
   // The kernel writes the records of the pairs whose j is in another block (one 64-byte line
   // each, scattered) to their slots by streaming stores: no read for ownership of lines that the

@@ -484,19 +484,21 @@ void Simulation::sand_forces_and_kick(bool kick, double dt, bool drift_next) {
     kernel(p0, p1);
     block_kernel_seconds_[blk] = seconds_since(t0);
   };
-  // Block b's particles are reached only by the pairs of blocks up to b (a pair's j > i), so it
-  // is gathered once the kernel has run on those; that needs the routes made for the gather's
-  // blocks (they are: simulation_lists.cpp), else the kernel runs on every block first.
+  // Block b's particles are reached only by the pairs of blocks [reach(b), b] (a pair's j > i;
+  // SandPairs::block_reach), so it is gathered once the kernel has run on those; that needs the
+  // routes made for the gather's blocks (they are: simulation_lists.cpp), else the kernel runs
+  // on every block first.
   const bool can_pipeline = pairs_.block() == config_.particle_block;
   const bool timed = config_.pipeline == Pipeline::timed && can_pipeline;
   const bool pipelined =
       can_pipeline && (config_.pipeline == Pipeline::always || (timed && pipeline_trial_.next()));
   const bool trial = timed && pipeline_trial_.trialling();  // (the clock read for trials only)
   const auto t_pass = trial ? Clock::now() : Clock::time_point{};
-  if (pipelined) {
-    for_blocks_pipelined(store_.size(), config_.particle_block, config_.threads, kernel_block,
-                         gather);
-    ++pipelined_passes_;
+  if (can_pipeline) {  // (pipelined: each worker gathers its blocks as their kernels are done)
+    for_blocks_two_passes(store_.size(), config_.particle_block, config_.threads,
+                          pipelined ? TwoPassOrder::regions : TwoPassOrder::overlapped,
+                          kernel_block, gather, pairs_.block_reach());
+    pipelined_passes_ += pipelined;
   } else {
     for_blocks(store_.size(), pairs_.block(), kernel_block);
     for_blocks(store_.size(), config_.particle_block, gather);

@@ -36,7 +36,7 @@ inline std::size_t append_within_reach(const Candidates& c, std::uint32_t p, con
     const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ) &
                          _mm256_cmpgt_epu32_mask(q, pidx);
     // compress in a register, then store all 8 lanes (room: k + 8 <= c.count); the
-    // compress-to-memory form is slower (measured: docs/PERFORMANCE.md)
+    // compress-to-memory form is slower (measured: docs/performance/HISTORY.md)
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + count),
                         _mm256_maskz_compress_epi32(hit, q));
     count += std::size_t(__builtin_popcount(hit));

@@ -347,16 +347,22 @@ TEST(PartialRebuild, ChangesNothingBitwiseInTheSameOrder) {
 
 TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
   // The kernel and the gather pipelined over the blocks (each block gathered once the kernel has
-  // run on the blocks up to it) against the kernel on every block, then the gather: the same
-  // operations on the same values, so the same state bit for bit, for any thread count (a rock
-  // into a piled bed: every contact kind, full and partial rebuilds).
+  // run on the blocks with pairs into it) and overlapped (the kernel's pass first, its tail
+  // beside the first gathers) against the plain passes on one thread, every kernel block before
+  // any gather: the same operations on the same values, so the same state bit for bit, for any
+  // thread count (a rock into a piled bed: every contact kind, full and partial rebuilds).
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
   std::uint64_t full = 0, partial = 0, pipelined = 0;
-  SimulationConfig c = bed_config(2);
+  SimulationConfig c = bed_config(1);
   c.pipeline = Pipeline::never;
   const auto phase_by_phase = rock_into_bed(c, &full, &partial, &pipelined);
   EXPECT_GT(partial, 0u);
   EXPECT_EQ(pipelined, 0u);
+  for (const int threads : {2, 3}) {  // overlapped
+    c.threads = threads;
+    EXPECT_EQ(phase_by_phase, rock_into_bed(c, &full, &partial, &pipelined))
+        << threads << " threads, the kernel's pass first";
+  }
   // (the 1,500 steps and the one force pass the rock's arrival asks for before them)
   c.pipeline = Pipeline::always;
   for (const int threads : {1, 2, 3}) {
@@ -434,13 +440,15 @@ TEST(Determinism, FastGrainFlagsChangeNothingBitwise) {
     for (int k = 0; k < 1000; ++k) {  // pitch 0.02 m: each grain overlaps six others by ~4 um
       SphereSpec g;
       g.radius = radius(rng), g.density = 2650.0;
-      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * (k / 10 % 10), 0.1 + 0.02 * (k / 100)};
+      const int row = k / 10 % 10, layer = k / 100;  // (a 10 x 10 x 10 lattice)
+      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * row, 0.1 + 0.02 * layer};
       sim.add_sphere(g);
     }
     for (int k = 0; k < thrown; ++k) {  // thrown at the pack from 2 mm above it: they bounce back
       SphereSpec g;
       g.radius = 0.0095, g.density = 2650.0;
-      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * (k / 10), 0.302};
+      const int row = k / 10;
+      g.position = {0.1 + 0.02 * (k % 10), 0.1 + 0.02 * row, 0.302};
       g.velocity = {0.001 * (k % 3), 0.0, -0.1};
       sim.add_sphere(g);
     }

@@ -5,6 +5,7 @@
 // spring, route for route.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -68,6 +69,26 @@ void expect_same_lists(const SandPairs& a, const SandPairs& b, std::size_t n, in
   }
 }
 
+// Each block's reach (the lowest block with a pair whose j is in it) against the pairs: the
+// gather of a block waits for the kernel on those blocks only (engine/parallel.hpp).
+void expect_reach_of_pairs(const SandPairs& pairs, std::size_t n, const char* when) {
+  const std::size_t block = pairs.block(), nb = (n + block - 1) / block;
+  std::vector<std::uint32_t> want(nb);
+  for (std::size_t b = 0; b < nb; ++b) want[b] = std::uint32_t(b);
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    std::uint32_t& reach = want[pairs.j[k] / block];
+    reach = std::min(reach, std::uint32_t(pairs.i[k] / block));
+  }
+  bool below = false;  // (some block reached from below: the test can tell a wrong reach)
+  for (std::size_t b = 0; b < nb; ++b) {
+    ASSERT_EQ(pairs.block_reach()[b], want[b]) << when << ", block " << b << " of " << block;
+    below = below || want[b] < b;
+  }
+  if (nb > 1) {
+    EXPECT_TRUE(below) << when;
+  }
+}
+
 // The lists of grains just listed, every row selected.
 SandPairs built_lists(const Grains& g) {
   SandPairs pairs;
@@ -107,6 +128,7 @@ TEST(InnerSelection, RenewedReferencesGiveTheListOfAFullSelection) {
     every_row.reselect(g.selection(false));
     pairs.reselect(g.selection(true));
     expect_same_lists(pairs, every_row, n, round);
+    expect_reach_of_pairs(pairs, n, "a re-selection");
     taken_over += pairs.rows_taken_over();
   }
   EXPECT_GT(taken_over, 8 * n / 2);  // most rows were taken over, not selected again
@@ -139,6 +161,7 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
     every_row.refresh(g.grid, g.listed(), g.moved.data(), kSkin, g.selection(false));
     pairs.refresh(g.grid, g.listed(), g.moved.data(), kSkin, g.selection(true));
     expect_same_lists(pairs, every_row, n, round);
+    expect_reach_of_pairs(pairs, n, "a partial refresh");
     taken_over += pairs.rows_taken_over();
     // and the outer list is the one a search of every grain at the listed centres finds
     const SandPairs searched = built_lists(g);
@@ -181,6 +204,7 @@ TEST(Slots, AreThoseOfOneSerialPassInPairOrder) {
     }
     for (std::size_t p = 0; p <= n; ++p)
       ASSERT_EQ(pairs.slot_begin(p), begin[p]) << "block " << block << ", particle " << p;
+    expect_reach_of_pairs(pairs, n, "a build");
     for (std::size_t k = 0; k < pairs.size(); ++k) {
       ASSERT_EQ(pairs.route(k), route[k]) << "block " << block << ", pair " << k;
       if (route[k] != kLocal) {

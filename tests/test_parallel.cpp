@@ -5,7 +5,11 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstdint>
+#include <random>
 #include <stdexcept>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/parallel.hpp"
@@ -14,68 +18,129 @@
 namespace dem {
 namespace {
 
-// Each block's first and then counted, and each then checked against the firsts done when it
-// starts: every block up to its own must be done (the gather reads what their kernels wrote).
+// Each block's first and then counted, and each then checked against what the firsts it needs
+// wrote: every block up to its own (the gather reads what their kernels wrote), or with a reach,
+// every block from its reach up to its own. The firsts write plain (not atomic) values, so a
+// then that the loop does not order after them reads a stale value (and is a data race a
+// thread sanitizer reports).
 struct PipelineLog {
-  explicit PipelineLog(std::size_t nb) : first(nb), then(nb), early(nb) {}
+  explicit PipelineLog(std::size_t nb) : first(nb), then(nb), wrote(nb, 0), early(nb) {}
   std::vector<std::atomic<int>> first, then;
+  std::vector<int> wrote;                // first(b) sets wrote[b] = b + 1
   std::vector<std::atomic<bool>> early;  // a then that started before a first it needs
 };
 
-void run_pipeline(std::size_t n, std::size_t block, int workers, PipelineLog& log) {
-  for_blocks_pipelined(
-      n, block, workers,
+void run_pipeline(std::size_t n, std::size_t block, int workers, TwoPassOrder order,
+                  PipelineLog& log, const std::vector<std::uint32_t>* reach = nullptr) {
+  for_blocks_two_passes(
+      n, block, workers, order,
       [&](std::size_t b, std::size_t p0, std::size_t p1) {
         EXPECT_EQ(p0, b * block);
         EXPECT_EQ(p1, std::min(n, p0 + block));
         volatile double spin = 0.0;  // blocks of uneven cost, so that the workers interleave
         for (std::size_t k = 0; k < 2000 * (1 + b % 5); ++k) spin = spin + 1.0;
-        log.first[b].fetch_add(1);
+        log.wrote[b] = int(b) + 1;
+        log.first[b].fetch_add(1, std::memory_order_relaxed);
       },
       [&](std::size_t b, std::size_t, std::size_t) {
-        for (std::size_t a = 0; a <= b; ++a)
-          if (log.first[a].load() != 1) log.early[b] = true;
-        log.then[b].fetch_add(1);
-      });
+        for (std::size_t a = reach ? (*reach)[b] : 0; a <= b; ++a)
+          if (log.wrote[a] != int(a) + 1) log.early[b] = true;
+        log.then[b].fetch_add(1, std::memory_order_relaxed);
+      },
+      reach ? reach->data() : nullptr);
 }
 
-TEST(Pipeline, EveryBlockOnceAndEachThenAfterTheFirstsUpToIt) {
+const char* order_name(TwoPassOrder order) {
+  return order == TwoPassOrder::regions ? "regions" : "overlapped";
+}
+
+TEST(Pipeline, EveryBlockOnceAndEachThenAfterTheFirstsItNeeds) {
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
-  for (const int workers : {1, 2, 3, 7}) {
-    tbb::task_arena arena(workers);
-    for (const std::size_t n : {std::size_t(1), std::size_t(64), std::size_t(1000)}) {
-      const std::size_t block = 16, nb = block_count(n, block);
-      PipelineLog log(nb);
-      arena.execute([&] { run_pipeline(n, block, workers, log); });
-      for (std::size_t b = 0; b < nb; ++b) {
-        EXPECT_EQ(log.first[b].load(), 1) << workers << " workers, block " << b;
-        EXPECT_EQ(log.then[b].load(), 1) << workers << " workers, block " << b;
-        EXPECT_FALSE(log.early[b].load()) << workers << " workers, block " << b;
+  for (const TwoPassOrder order : {TwoPassOrder::regions, TwoPassOrder::overlapped})
+    for (const int workers : {1, 2, 3, 7}) {
+      tbb::task_arena arena(workers);
+      for (const std::size_t n : {std::size_t(1), std::size_t(64), std::size_t(1000)}) {
+        const std::size_t block = 16, nb = block_count(n, block);
+        // uneven reaches: every block below, none, or a few (as the engine's lists give)
+        std::vector<std::uint32_t> reach(nb);
+        std::mt19937 rng(std::uint32_t(n + 7 * std::size_t(workers)));
+        for (std::size_t b = 0; b < nb; ++b) {
+          const std::size_t kind = b % 3, below = std::uniform_int_distribution<std::size_t>(
+                                              0, std::min<std::size_t>(b, 4))(rng);
+          reach[b] = std::uint32_t(kind == 0 ? 0 : kind == 1 ? b : b - below);
+        }
+        for (const bool with_reach : {false, true}) {
+          PipelineLog log(nb);
+          arena.execute(
+              [&] { run_pipeline(n, block, workers, order, log, with_reach ? &reach : nullptr); });
+          for (std::size_t b = 0; b < nb; ++b) {
+            SCOPED_TRACE(std::string(order_name(order)) + ", " + std::to_string(workers) +
+                         " workers, block " + std::to_string(b) + (with_reach ? ", reach" : ""));
+            EXPECT_EQ(log.first[b].load(), 1);
+            EXPECT_EQ(log.then[b].load(), 1);
+            EXPECT_FALSE(log.early[b].load());
+          }
+        }
       }
     }
+}
+
+TEST(Pipeline, OneWorkerRunsThePlainPassesInBlockOrder) {
+  // overlapped: every first, then every then; regions: each block's first and then; ascending.
+  tbb::task_arena arena(1);
+  using Calls = std::vector<std::pair<char, std::size_t>>;
+  for (const TwoPassOrder order : {TwoPassOrder::overlapped, TwoPassOrder::regions}) {
+    Calls calls;
+    arena.execute([&] {
+      for_blocks_two_passes(
+          50, 16, 1, order,
+          [&](std::size_t b, std::size_t, std::size_t) { calls.emplace_back('f', b); },
+          [&](std::size_t b, std::size_t, std::size_t) { calls.emplace_back('t', b); });
+    });
+    const Calls want =
+        order == TwoPassOrder::overlapped
+            ? Calls{{'f', 0}, {'f', 1}, {'f', 2}, {'f', 3}, {'t', 0}, {'t', 1}, {'t', 2}, {'t', 3}}
+            : Calls{{'f', 0}, {'t', 0}, {'f', 1}, {'t', 1}, {'f', 2}, {'t', 2}, {'f', 3}, {'t', 3}};
+    EXPECT_EQ(calls, want) << order_name(order);
   }
 }
 
 TEST(Pipeline, AFailingBlockStopsTheOthersAndIsRethrown) {
-  // A worker waiting for a first that will never be done must not wait forever.
+  // A worker waiting for a first that will never be done must not wait forever; no then runs
+  // that needs the failed block's first (without a reach: none past it; with each block's then
+  // needing the block below and its own, neither 3's nor 4's).
   const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
-  for (const int workers : {1, 2, 4}) {
-    tbb::task_arena arena(workers);
-    std::atomic<int> thens{0};
-    auto failing = [&] {
-      for_blocks_pipelined(
-          640, 16, workers,
-          [&](std::size_t b, std::size_t, std::size_t) {
-            if (b == 3) throw std::runtime_error("block 3 failed");
-          },
-          [&](std::size_t b, std::size_t, std::size_t) {
-            EXPECT_LT(b, 3u);  // none past the failed block
-            thens.fetch_add(1);
-          });
-    };
-    EXPECT_THROW(arena.execute(failing), std::runtime_error) << workers << " workers";
-    EXPECT_LE(thens.load(), 3) << workers << " workers";
-  }
+  constexpr std::size_t kBlocks = 40;
+  std::vector<std::uint32_t> reach(kBlocks);
+  for (std::size_t b = 0; b < kBlocks; ++b) reach[b] = std::uint32_t(b == 0 ? 0 : b - 1);
+  for (const TwoPassOrder order : {TwoPassOrder::regions, TwoPassOrder::overlapped})
+    for (const bool with_reach : {false, true})
+      for (const int workers : {1, 2, 4}) {
+        SCOPED_TRACE(std::string(order_name(order)) + ", " + std::to_string(workers) + " workers" +
+                     (with_reach ? ", reach" : ""));
+        tbb::task_arena arena(workers);
+        std::atomic<int> thens{0};
+        auto failing = [&] {
+          for_blocks_two_passes(
+              16 * kBlocks, 16, workers, order,
+              [&](std::size_t b, std::size_t, std::size_t) {
+                if (b == 3) throw std::runtime_error("block 3 failed");
+              },
+              [&](std::size_t b, std::size_t, std::size_t) {
+                if (with_reach) {
+                  EXPECT_TRUE(b != 3 && b != 4) << "then " << b;
+                } else {
+                  EXPECT_LT(b, 3u) << "then " << b;
+                }
+                thens.fetch_add(1);
+              },
+              with_reach ? reach.data() : nullptr);
+        };
+        EXPECT_THROW(arena.execute(failing), std::runtime_error);
+        if (!with_reach) {
+          EXPECT_LE(thens.load(), 3);
+        }
+      }
 }
 
 TEST(PipelineTrial, AlternatesAtEachTrialThenKeepsTheFasterWay) {
