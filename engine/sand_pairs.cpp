@@ -32,25 +32,24 @@ void over_runs(std::size_t p0, std::size_t p1, Kept&& kept, TakeOver&& take_over
 
 void SandPairs::carry_history(const std::vector<std::uint32_t>& new_of_old,
                               std::vector<CarriedShear>& carried) const {
-  // In pair order, in parallel: count the springs of each fixed block, then fill each block's
-  // slice (the same list as a serial pass, for any thread count).
-  constexpr std::size_t kBlock = 16384;
-  const std::size_t np = size(), nb = block_count(np, kBlock);
+  // In pair order, in parallel: count the springs of each particle block's pairs, then fill
+  // each block's slice (the same list as a serial pass, for any thread count).
+  const std::size_t nb = room_.empty() ? 0 : room_.size() - 1;
   auto open = [&](std::size_t k) {
     return shear_x[k] == 0.0 && shear_y[k] == 0.0 && shear_z[k] == 0.0 &&
            (!rolling_ || (roll_x[k] == 0.0 && roll_y[k] == 0.0 && roll_z[k] == 0.0));
   };
   std::vector<std::size_t> offset(nb + 1, 0);
-  for_blocks(np, kBlock, [&](std::size_t b, std::size_t k0, std::size_t k1) {
+  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
     std::size_t c = 0;
-    for (std::size_t k = k0; k < k1; ++k) c += !open(k);
+    for (std::size_t k = room_[b]; k < end_[b]; ++k) c += !open(k);
     offset[b + 1] = c;
   });
   std::partial_sum(offset.begin(), offset.end(), offset.begin());
   carried.resize(offset[nb]);  // the vector is reused: only growth is initialised
-  for_blocks(np, kBlock, [&](std::size_t b, std::size_t k0, std::size_t k1) {
+  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
     std::size_t at = offset[b];
-    for (std::size_t k = k0; k < k1; ++k) {
+    for (std::size_t k = room_[b]; k < end_[b]; ++k) {
       if (open(k)) continue;
       const std::uint32_t a = new_of_old.empty() ? i[k] : new_of_old[i[k]];
       const std::uint32_t c = new_of_old.empty() ? j[k] : new_of_old[j[k]];
@@ -82,12 +81,12 @@ void SandPairs::set_rolling(bool on) {
     a->shrink_to_fit();
   }
   if (on)
-    for (auto* a : {&roll_x, &roll_y, &roll_z}) a->assign(size(), 0.0);
+    for (auto* a : {&roll_x, &roll_y, &roll_z}) a->assign(storage(), 0.0);
 }
 
 void SandPairs::resize(std::size_t n) {
   // headroom (the list breathes by a few percent per rebuild), touched here: the re-selections
-  // swap these arrays with the spare ones they write into
+  // that lay the rooms out again swap these arrays with the spare ones they write into
   const std::size_t room = n + n / 8;
   for (auto* a : {&i, &j, &route_, &spare_i_, &spare_j_}) prefault(*a, room);
   for (std::size_t c = 0; c < history_columns(); ++c)
@@ -386,24 +385,32 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
 // outer pairs with d < ri + rj + inner_skin at the reference centres, and every outer pair of a
 // particle in keep_all. A row that would be selected as it is (row_kept_[p]: an unchanged
 // outer row, neither p nor a partner renewed) is not tested and not written to the scratch.
+// block_used_[b]: the pairs of block b's new rows; block_dirty_[b]: one of its rows is selected.
 void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,
                             std::vector<std::uint32_t>& lengths) {
   const std::size_t n = sel.n, nb = block_count(n, sel.block);
   const ListedCentres& s = sel.at;
   const std::uint8_t* keep_all = sel.keep_all;
+  marked = marked && block_ == sel.block && room_.size() == nb + 1;  // (kept rows: same blocks)
   lengths.assign(n + 1, 0);
   row_kept_.resize(n);
+  block_used_.resize(nb);
+  block_dirty_.resize(nb);
   if (block_j_.size() < nb) block_j_.resize(nb);
   for_blocks(n, sel.block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
     lj.clear();
+    std::size_t used = 0;
+    bool dirty = false;
     for (std::size_t p = p0; p < p1; ++p) {
       row_kept_[p] = marked && (partner_flags_[p] & kRenewedPartner) == 0 &&
                      (changed == nullptr || changed[p] == 0);
       if (row_kept_[p] != 0) {
-        lengths[p + 1] = row_[p + 1] - row_[p];
+        lengths[p + 1] = (p + 1 < p1 ? row_[p + 1] : end_[b]) - row_[p];
+        used += lengths[p + 1];
         continue;
       }
+      dirty = true;
       const std::uint32_t *first = outer_j_.data() + outer_row_[p],
                           *last = outer_j_.data() + outer_row_[p + 1];
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + sel.inner_skin;
@@ -420,125 +427,292 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
       }
       lj.resize(count);
       lengths[p + 1] = std::uint32_t(count - start);
+      used += count - start;
     }
+    block_used_[b] = std::uint32_t(used);
+    block_dirty_[b] = dirty;
   });
+}
+
+std::size_t SandPairs::lay_out_rooms(const std::vector<std::uint32_t>& used) {
+  const std::size_t nb = used.size();
+  std::size_t at = 0, live = 0;
+  room_.resize(nb + 1);
+  end_.resize(nb);
+  for (std::size_t b = 0; b < nb; ++b) {
+    // the slack: an eighth, and a few lines of pairs, whole lines of the double columns
+    const std::size_t room = (used[b] + used[b] / 8 + 32 + 15) / 16 * 16;
+    if (at + room >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
+    room_[b] = std::uint32_t(at), end_[b] = std::uint32_t(at + used[b]);
+    at += room, live += used[b];
+  }
+  room_[nb] = std::uint32_t(at);
+  live_ = live;
+  return at;
+}
+
+// Rows [pa, pb) of a block written anew from `begin` on (row_, the pairs and their springs): a
+// kept row copied from the old one (old.j and its springs, [old.begin, old.end) relative to
+// them), a selected row from the block's scratch at `from` (block_j_) with the springs of the
+// pairs that stay (the old row is sorted by j too, so one walk along it finds them; a pair that
+// leaves is open: its spring is zero). Returns the end. The old rows must not lie where the new
+// ones are written, but for a row written over itself (the same place, the same length).
+struct SandPairs::OldBlock {
+  const std::uint32_t *begin, *end;  // row pa + r's old row: [begin[r], end[r]) of j, sx, ...
+  const std::uint32_t* j;
+  const double *sx, *sy, *sz, *rx, *ry, *rz;
+};
+std::size_t SandPairs::write_rows(std::size_t pa, std::size_t pb, const OldBlock& old,
+                                  const std::uint32_t*& from, std::size_t begin, Columns to) {
+  std::size_t k = begin;
+  for (std::size_t p = pa; p < pb; ++p) {
+    row_[p] = std::uint32_t(k);
+    const std::size_t o0 = old.begin[p - pa], o1 = old.end[p - pa];
+    if (row_kept_[p] != 0) {
+      const std::size_t len = o1 - o0;
+      std::fill(to.i + k, to.i + k + len, std::uint32_t(p));
+      std::copy(old.j + o0, old.j + o1, to.j + k);
+      std::copy(old.sx + o0, old.sx + o1, to.sx + k);
+      std::copy(old.sy + o0, old.sy + o1, to.sy + k);
+      std::copy(old.sz + o0, old.sz + o1, to.sz + k);
+      if (rolling_) {
+        std::copy(old.rx + o0, old.rx + o1, to.rx + k);
+        std::copy(old.ry + o0, old.ry + o1, to.ry + k);
+        std::copy(old.rz + o0, old.rz + o1, to.rz + k);
+      }
+      k += len;
+      continue;
+    }
+    std::size_t o = o0;
+    const std::size_t row_end = k + inner_row_[p + 1];
+    for (; k < row_end; ++k) {
+      const std::uint32_t q = *from++;
+      while (o < o1 && old.j[o] < q) ++o;
+      const bool kept = o < o1 && old.j[o] == q;
+      const double sx = kept ? old.sx[o] : 0.0, sy = kept ? old.sy[o] : 0.0,
+                   sz = kept ? old.sz[o] : 0.0;
+      if (rolling_) {
+        const double rx = kept ? old.rx[o] : 0.0, ry = kept ? old.ry[o] : 0.0,
+                     rz = kept ? old.rz[o] : 0.0;
+        to.rx[k] = rx, to.ry[k] = ry, to.rz[k] = rz;
+      }
+      to.i[k] = std::uint32_t(p), to.j[k] = q, to.sx[k] = sx, to.sy[k] = sy, to.sz[k] = sz;
+    }
+  }
+  return k;
+}
+
+// A block's pairs [k0, k1) written anew: their routes local until assign_slots, its crossing
+// pairs (j beyond the block) listed again.
+void SandPairs::finish_block(std::size_t b, std::size_t p1, std::size_t k0, std::size_t k1) {
+  std::fill(route_.begin() + std::ptrdiff_t(k0), route_.begin() + std::ptrdiff_t(k1), kLocal);
+  auto& cross = block_cross_[b];
+  cross.clear();
+  for (std::size_t a = k0; a < k1; ++a)
+    if (j[a] >= p1) cross.push_back(std::uint32_t(a));
+}
+
+SandPairs::Columns SandPairs::columns() {
+  Columns c{i.data(), j.data(), shear_x.data(), shear_y.data(), shear_z.data()};
+  if (rolling_) c.rx = roll_x.data(), c.ry = roll_y.data(), c.rz = roll_z.data();
+  return c;
+}
+SandPairs::Columns SandPairs::spare_columns() {
+  Columns c{spare_i_.data(), spare_j_.data(), spare_x_.data(), spare_y_.data(), spare_z_.data()};
+  if (rolling_) c.rx = spare_rx_.data(), c.ry = spare_ry_.data(), c.rz = spare_rz_.data();
+  return c;
+}
+
+// Block b's new rows in its own room. A row selected as it was (the same pairs: ~99 % of the
+// rows re-selected in a creeping bed) is kept like a row not selected; the kept rows move in
+// runs (between two rows written anew, all shifted alike), each run once per column; the rows
+// written anew are taken aside first and written last. A run shifted right is moved before the
+// runs left of it, one shifted left after those left of it (the new places are in the old order:
+// no run is written over one not yet moved).
+void SandPairs::rewrite_in_place(std::size_t b, std::size_t p0, std::size_t p1) {
+  const std::size_t rows = p1 - p0, k1 = end_[b];
+  thread_local ScratchVector<std::uint32_t> new_begin, made_from, old_begin, old_end, old_j;
+  thread_local ScratchVector<std::uint8_t> anew;
+  thread_local ScratchVector<double> old_s[6];
+  new_begin.resize(rows + 1), made_from.resize(rows), anew.resize(rows);
+  auto old_end_of = [&](std::size_t p) -> std::size_t { return p + 1 < p1 ? row_[p + 1] : k1; };
+  // 1. which rows are written anew (a selected row with other pairs), the new places
+  const std::uint32_t* const scratch = block_j_[b].data();
+  std::size_t from = 0, at = room_[b], taken = 0;
+  for (std::size_t p = p0; p < p1; ++p) {
+    const std::size_t r = p - p0, o0 = row_[p], o1 = old_end_of(p), len = inner_row_[p + 1];
+    new_begin[r] = std::uint32_t(at);
+    bool fresh = false;
+    if (row_kept_[p] == 0) {
+      made_from[r] = std::uint32_t(from);
+      fresh = len != o1 - o0 ||
+              !std::equal(scratch + from, scratch + from + len, j.begin() + std::ptrdiff_t(o0));
+      from += len;
+    }
+    anew[r] = fresh;
+    taken += fresh ? o1 - o0 : 0;
+    at += len;
+  }
+  new_begin[rows] = std::uint32_t(at);
+  // 2. the old rows of those aside
+  old_begin.resize(rows), old_end.resize(rows), old_j.resize(taken);
+  for (std::size_t c = 0; c < history_columns(); ++c) old_s[c].resize(taken);
+  taken = 0;
+  for (std::size_t p = p0; p < p1; ++p) {
+    const std::size_t r = p - p0;
+    if (anew[r] == 0) continue;
+    const std::size_t o0 = row_[p], o1 = old_end_of(p);
+    old_begin[r] = std::uint32_t(taken), old_end[r] = std::uint32_t(taken + o1 - o0);
+    std::copy(j.begin() + std::ptrdiff_t(o0), j.begin() + std::ptrdiff_t(o1),
+              old_j.begin() + std::ptrdiff_t(taken));
+    for (std::size_t c = 0; c < history_columns(); ++c)
+      std::copy(column(c)->begin() + std::ptrdiff_t(o0), column(c)->begin() + std::ptrdiff_t(o1),
+                old_s[c].begin() + std::ptrdiff_t(taken));
+    taken += o1 - o0;
+  }
+  // 3. the runs of kept rows, each moved once: right-shifted ones from the right, then
+  // left-shifted ones from the left
+  auto move_run = [&](std::size_t ra, std::size_t rb) {  // rows [ra, rb) of the block
+    const std::size_t src = row_[p0 + ra], len = old_end_of(p0 + rb - 1) - src, dst = new_begin[ra];
+    if (src == dst || len == 0) return;
+    std::memmove(i.data() + dst, i.data() + src, len * sizeof(std::uint32_t));
+    std::memmove(j.data() + dst, j.data() + src, len * sizeof(std::uint32_t));
+    for (std::size_t c = 0; c < history_columns(); ++c)
+      std::memmove(column(c)->data() + dst, column(c)->data() + src, len * sizeof(double));
+  };
+  auto for_runs = [&](auto&& f) {  // f(ra, rb) for each maximal run of kept rows
+    for (std::size_t r = 0; r < rows;) {
+      if (anew[r] != 0) {
+        ++r;
+        continue;
+      }
+      std::size_t e = r;
+      while (e < rows && anew[e] == 0) ++e;
+      f(r, e);
+      r = e;
+    }
+  };
+  thread_local std::vector<std::pair<std::uint32_t, std::uint32_t>> runs;
+  runs.clear();
+  for_runs([&](std::size_t ra, std::size_t rb) { runs.emplace_back(ra, rb); });
+  for (auto it = runs.rbegin(); it != runs.rend(); ++it)
+    if (new_begin[it->first] > row_[p0 + it->first]) move_run(it->first, it->second);
+  for (const auto& [ra, rb] : runs)
+    if (new_begin[ra] < row_[p0 + ra]) move_run(ra, rb);
+  // 4. the rows written anew, from their old rows aside
+  const Columns now = columns();
+  const OldBlock old{old_begin.data(), old_end.data(),  old_j.data(),
+                     old_s[0].data(),  old_s[1].data(), old_s[2].data(),
+                     old_s[3].data(),  old_s[4].data(), old_s[5].data()};
+  for (std::size_t p = p0; p < p1; ++p) {
+    const std::size_t r = p - p0;
+    if (anew[r] == 0) continue;
+    const std::uint32_t* f = scratch + made_from[r];
+    const OldBlock one{old.begin + r, old.end + r, old.j,  old.sx, old.sy,
+                       old.sz,        old.rx,      old.ry, old.rz};
+    write_rows(p, p + 1, one, f, new_begin[r], now);
+  }
+  for (std::size_t r = 0; r < rows; ++r) row_[p0 + r] = new_begin[r];
+  end_[b] = new_begin[rows];
+  finish_block(b, p1, room_[b], end_[b]);
 }
 
 void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* changed, bool marked) {
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
-  std::vector<std::uint32_t>& new_row = inner_row_;
-  select_rows(sel, changed, marked, new_row);
-  std::partial_sum(new_row.begin(), new_row.end(), new_row.begin());
-  const std::size_t np = new_row[n];
-  if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
-  for (auto* a : {&spare_i_, &spare_j_, &route_}) prefault(*a, np + np / 8);
-  for (std::size_t c = 0; c < history_columns(); ++c) prefault(*spare_column(c), np + np / 8);
-  spare_i_.resize(np), spare_j_.resize(np), route_.resize(np);
-  for (std::size_t c = 0; c < history_columns(); ++c) spare_column(c)->resize(np);
-  const bool same_blocks = block_ == block;  // the old crossing pairs are this block's too
-  block_ = block;
+  select_rows(sel, changed, marked, inner_row_);
+  const bool same_blocks = block_ == block && room_.size() == nb + 1;
+  bool fits = same_blocks;
+  for (std::size_t b = 0; fits && b < nb; ++b) fits = block_used_[b] <= room_[b + 1] - room_[b];
   if (block_cross_.size() < nb) block_cross_.resize(nb);
-  if (block_cross_before_.size() < nb) block_cross_before_.resize(nb);
-  // Each new row written with its springs: the old row is sorted by j too, so one walk along
-  // it finds every pair that stays (a pair that leaves is open: its spring is zero).
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    auto& cross = block_cross_[b];
-    auto& cross_before = block_cross_before_[b];
-    cross_before.swap(cross);
-    cross.clear();
-    std::size_t from = 0, seen = 0;  // in the block's scratch; in cross_before
-    auto take_over = [&](std::size_t pa, std::size_t pb) {  // kept rows [pa, pb), as they are
-      const auto o0 = std::ptrdiff_t(row_[pa]), o1 = std::ptrdiff_t(row_[pb]);
-      const auto k0 = std::ptrdiff_t(new_row[pa]);
-      std::copy(i.begin() + o0, i.begin() + o1, spare_i_.begin() + k0);
-      std::copy(j.begin() + o0, j.begin() + o1, spare_j_.begin() + k0);
-      std::copy(shear_x.begin() + o0, shear_x.begin() + o1, spare_x_.begin() + k0);
-      std::copy(shear_y.begin() + o0, shear_y.begin() + o1, spare_y_.begin() + k0);
-      std::copy(shear_z.begin() + o0, shear_z.begin() + o1, spare_z_.begin() + k0);
-      if (rolling_) {
-        std::copy(roll_x.begin() + o0, roll_x.begin() + o1, spare_rx_.begin() + k0);
-        std::copy(roll_y.begin() + o0, roll_y.begin() + o1, spare_ry_.begin() + k0);
-        std::copy(roll_z.begin() + o0, roll_z.begin() + o1, spare_rz_.begin() + k0);
-      }
-      std::fill(route_.begin() + k0, route_.begin() + k0 + (o1 - o0), kLocal);
-      if (same_blocks) {  // their crossing pairs, moved along with them
-        while (seen < cross_before.size() && cross_before[seen] < o0) ++seen;
-        for (; seen < cross_before.size() && cross_before[seen] < o1; ++seen)
-          cross.push_back(std::uint32_t(cross_before[seen] - o0 + k0));
-      } else {
-        for (std::size_t k = std::size_t(k0); k < std::size_t(k0 + o1 - o0); ++k)
-          if (spare_j_[k] >= p1) cross.push_back(std::uint32_t(k));
-      }
-    };
-    auto make = [&](std::size_t p) {
-      std::size_t old = row_[p];
-      const std::size_t old_end = row_[p + 1];
-      for (std::size_t k = new_row[p]; k < new_row[p + 1]; ++k) {
-        const std::uint32_t q = block_j_[b][from++];
-        while (old < old_end && j[old] < q) ++old;
-        const bool kept = old < old_end && j[old] == q;
-        spare_i_[k] = std::uint32_t(p), spare_j_[k] = q;
-        spare_x_[k] = kept ? shear_x[old] : 0.0;
-        spare_y_[k] = kept ? shear_y[old] : 0.0;
-        spare_z_[k] = kept ? shear_z[old] : 0.0;
-        if (rolling_) {
-          spare_rx_[k] = kept ? roll_x[old] : 0.0;
-          spare_ry_[k] = kept ? roll_y[old] : 0.0;
-          spare_rz_[k] = kept ? roll_z[old] : 0.0;
+  const Columns now = columns();
+  if (fits) {
+    // In place: each block with a row selected again rewritten in its room (rewrite_in_place);
+    // the others stay where they are, their crossing pairs too.
+    for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+      if (block_dirty_[b] != 0) rewrite_in_place(b, p0, p1);
+    });
+    live_ = std::accumulate(block_used_.begin(), block_used_.end(), std::size_t(0));
+  } else {
+    // Every block laid out again, each with new slack, into the spare arrays: the old rooms
+    // are read from where they are.
+    const bool have_old = row_.size() == n + 1 && !end_.empty();
+    const std::vector<std::uint32_t> old_end_at = end_;
+    const std::size_t old_block = block_;
+    old_begin_.assign(row_.begin(), row_.end());
+    const std::size_t extent = lay_out_rooms(block_used_);
+    for (auto* a : {&spare_i_, &spare_j_, &route_}) prefault(*a, extent + extent / 8);
+    for (std::size_t c = 0; c < history_columns(); ++c)
+      prefault(*spare_column(c), extent + extent / 8);
+    spare_i_.resize(extent), spare_j_.resize(extent), route_.resize(extent);
+    for (std::size_t c = 0; c < history_columns(); ++c) spare_column(c)->resize(extent);
+    const Columns to = spare_columns();
+    for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+      // the old rows' bounds, in the old rooms (of blocks of old_block particles)
+      thread_local ScratchVector<std::uint32_t> old_begin, old_end;
+      old_begin.resize(p1 - p0), old_end.resize(p1 - p0);
+      std::size_t ob = p0 / old_block, last = std::min(n, (ob + 1) * old_block);
+      for (std::size_t p = p0; p < p1; ++p) {
+        if (!have_old) {
+          old_begin[p - p0] = old_end[p - p0] = 0;
+          continue;
         }
-        route_[k] = kLocal;
-        if (q >= p1) cross.push_back(std::uint32_t(k));
+        while (p >= last) ++ob, last = std::min(n, (ob + 1) * old_block);
+        old_begin[p - p0] = old_begin_[p];
+        old_end[p - p0] = p + 1 == last ? old_end_at[ob] : old_begin_[p + 1];
       }
-    };
-    over_runs(
-        p0, p1, [&](std::size_t p) { return row_kept_[p] != 0; }, take_over, make);
-  });
-  i.swap(spare_i_), j.swap(spare_j_);
-  for (std::size_t c = 0; c < history_columns(); ++c) column(c)->swap(*spare_column(c));
-  row_.swap(new_row);
+      const OldBlock old{old_begin.data(), old_end.data(), now.j,  now.sx, now.sy,
+                         now.sz,           now.rx,         now.ry, now.rz};
+      const std::uint32_t* from = block_j_[b].data();
+      write_rows(p0, p1, old, from, room_[b], to);
+    });
+    i.swap(spare_i_), j.swap(spare_j_);
+    for (std::size_t c = 0; c < history_columns(); ++c) column(c)->swap(*spare_column(c));
+    for_blocks(n, block, [&](std::size_t b, std::size_t, std::size_t p1) {
+      finish_block(b, p1, room_[b], end_[b]);
+    });
+  }
+  block_ = block;
+  row_.resize(n + 1);
+  row_[n] = room_[nb];
   assign_slots(n, nb);
 }
 
 void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear>& history) {
-  const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
-  select_rows(sel, nullptr, false, row_);  // every row (row_ is being made: none to keep)
-  offset_.assign(nb + 1, 0);
-  for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
-  resize(offset_[nb]);
-  for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
-    std::copy(block_j_[b].begin(),
-              block_j_[b].begin() + std::ptrdiff_t(offset_[b + 1] - offset_[b]),
-              j.begin() + std::ptrdiff_t(offset_[b]));
-  });
-  // Rows (pairs where p is i): the row lengths were recorded in row_ during the search.
+  const std::size_t n = sel.n, block = sel.block;
+  select_rows(sel, nullptr, false, inner_row_);  // every row (none to keep)
+  block_ = block;
+  resize(lay_out_rooms(block_used_));
+  row_.resize(n + 1);
   // Routes: what a pair does to j is added in the kernel when j is in i's block (the task that
   // owns i owns j; j > i, so j is in it when j < p1), else written to a slot of j's, each
   // particle's slots in pair order. The blocks here are those the kernel runs on.
-  const std::size_t np = size();
-  if (np >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
-  block_ = block;
-  std::partial_sum(row_.begin(), row_.end(), row_.begin());
+  const std::size_t nb = block_used_.size();
   if (block_cross_.size() < nb) block_cross_.resize(nb);
+  const Columns to = columns();
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::size_t k = room_[b];
+    for (std::size_t p = p0; p < p1; ++p) row_[p] = std::uint32_t(k), k += inner_row_[p + 1];
+    const std::uint32_t* from = block_j_[b].data();
+    std::copy(from, from + block_used_[b], to.j + room_[b]);
+    for (std::size_t p = p0; p < p1; ++p)
+      std::fill(to.i + row_[p], to.i + (p + 1 < p1 ? row_[p + 1] : end_[b]), std::uint32_t(p));
+    for (std::size_t c = 0; c < history_columns(); ++c)  // the carried springs are restored below
+      std::fill(column(c)->begin() + room_[b], column(c)->begin() + end_[b], 0.0);
+    std::fill(route_.begin() + room_[b], route_.begin() + end_[b], kLocal);
     auto& cross = block_cross_[b];
     cross.clear();
-    for (std::size_t p = p0; p < p1; ++p)
-      for (std::size_t k = row_[p]; k < row_[p + 1]; ++k) {
-        i[k] = std::uint32_t(p);
-        shear_x[k] = shear_y[k] = shear_z[k] = 0.0;  // the carried springs are restored below
-        if (rolling_) roll_x[k] = roll_y[k] = roll_z[k] = 0.0;
-        route_[k] = kLocal;
-        if (j[k] >= p1) cross.push_back(std::uint32_t(k));
-      }
+    for (std::size_t a = room_[b]; a < end_[b]; ++a)
+      if (to.j[a] >= p1) cross.push_back(std::uint32_t(a));
   });
+  row_[n] = room_[nb];
   assign_slots(n, nb);
 
   // Restore the carried shear springs: look each one up in its row.
   for_blocks(history.size(), 4096, [&](std::size_t, std::size_t h0, std::size_t h1) {
     for (std::size_t h = h0; h < h1; ++h) {
       const CarriedShear& c = history[h];
-      const auto first = j.begin() + std::ptrdiff_t(row_[c.a]);
-      const auto last = j.begin() + std::ptrdiff_t(row_[c.a + 1]);
+      const auto first = j.begin() + std::ptrdiff_t(row_begin(c.a));
+      const auto last = j.begin() + std::ptrdiff_t(row_end(c.a));
       const auto it = std::lower_bound(first, last, c.b);
       if (it == last || *it != c.b) continue;  // moved apart beyond the skin: contact is open
       const std::size_t k = std::size_t(it - j.begin());
@@ -593,11 +767,11 @@ void SandPairs::fold_slots(std::size_t p0, std::size_t p1) {
 
 std::size_t SandPairs::contacts(const ParticleStore& s) const {
   std::size_t c = 0;
-  for (std::size_t k = 0; k < size(); ++k) {  // g = ri + rj - d, as the kernels compute it
+  for_each_pair([&](std::size_t k) {  // g = ri + rj - d, as the kernels compute it
     const double dx = s.x[j[k]] - s.x[i[k]], dy = s.y[j[k]] - s.y[i[k]], dz = s.z[j[k]] - s.z[i[k]];
     const double d = std::max(std::sqrt(dx * dx + dy * dy + dz * dz), 1e-300);
     c += s.radius[i[k]] + s.radius[j[k]] - d > 0.0;
-  }
+  });
   return c;
 }
 

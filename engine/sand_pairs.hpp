@@ -9,7 +9,10 @@
 //   same references, same result). Every contact is in it, so the physics is that of the outer
 //   list, bitwise.
 // The inner list is flat (i < j, i ascending, so the pairs of each i form a row), with the shear
-// history and each pair's route: the kernel, run per particle block, adds what a pair does to i
+// history and each pair's route; each particle block's rows lie in a room of their own with
+// some slack at its end, so that a re-selection rewrites only the blocks whose rows change, in
+// place, and moves nothing else (all blocks are laid out again only when one outgrows its room);
+// a pair's route: the kernel, run per particle block, adds what a pair does to i
 // (always in the block) and to j into the particles' sums when j is in the same block, and
 // writes j's record to a slot of its own otherwise; the gather folds each particle's slots (in
 // pair order) into its sum. The order of every sum is fixed by the list and the block size, so
@@ -50,7 +53,16 @@ struct InnerSelection {
 
 class SandPairs {
  public:
-  std::size_t size() const { return i.size(); }
+  std::size_t size() const { return live_; }  // pairs in the list (the rooms' slack not counted)
+  // The arrays' extent, the slack included: the pairs are at the indices for_each_pair visits.
+  std::size_t storage() const { return i.size(); }
+  // f(k) for every pair k of the list, in pair order (block by block, each block's rows in
+  // order), the rooms' slack skipped.
+  template <class F>
+  void for_each_pair(F&& f) const {
+    for (std::size_t b = 0; b + 1 < room_.size(); ++b)
+      for (std::size_t k = room_[b]; k < end_[b]; ++k) f(k);
+  }
   // Whether the pairs carry rolling springs (roll_*): on where a pair resists rolling. Turned
   // on, every pair's is zero; off, they are dropped.
   void set_rolling(bool on);
@@ -86,11 +98,17 @@ class SandPairs {
   }
 
   PairArrays arrays();
+  // Particle p's row: pairs [row_begin(p), row_end(p)).
   std::size_t row_begin(std::size_t p) const { return row_[p]; }
-  std::size_t row_end(std::size_t p) const { return row_[p + 1]; }
+  std::size_t row_end(std::size_t p) const {
+    const std::size_t b = p / block_;
+    return p + 1 == std::min(row_.size() - 1, (b + 1) * block_) ? end_[b] : row_[p + 1];
+  }
   // The particle blocks the routes were made for (the kernel's task unit): block b's pairs are
-  // [row_begin(b * block()), row_begin(min(n, (b + 1) * block()))).
+  // [block_begin(b), block_end(b)), the rows of particles [b * block(), (b + 1) * block()).
   std::size_t block() const { return block_; }
+  std::size_t block_begin(std::size_t b) const { return room_[b]; }
+  std::size_t block_end(std::size_t b) const { return end_[b]; }
   // Pair k's record for j goes into j's sum (kLocal) or to slot route(k); particle p's slots
   // are [slot_begin(p), slot_begin(p + 1)), in pair order.
   std::uint32_t route(std::size_t k) const { return route_[k]; }
@@ -120,16 +138,37 @@ class SandPairs {
 
  private:
   void resize(std::size_t n);
+  // The rooms for blocks of used[b] pairs (each with its slack), into room_; end_ = the used
+  // ends. Returns the arrays' extent.
+  std::size_t lay_out_rooms(const std::vector<std::uint32_t>& used);
   void assign_slots(std::size_t n, std::size_t nb);  // routes_ of the crossing pairs, slot_
   // reselect() after the outer rows flagged in `changed` (may be null: none) were made anew;
   // marked: partner_flags_ tell the rows with a renewed partner (false: every row selected)
   void select_rows(const InnerSelection& sel, const std::uint8_t* changed, bool marked,
                    std::vector<std::uint32_t>& lengths);
   void reselect_from(const InnerSelection& sel, const std::uint8_t* changed, bool marked);
+  struct Columns {  // where a block's pairs are written
+    std::uint32_t *i, *j;
+    double *sx, *sy, *sz, *rx = nullptr, *ry = nullptr, *rz = nullptr;
+  };
+  Columns columns();
+  Columns spare_columns();
+  struct OldBlock;
+  std::size_t write_rows(std::size_t pa, std::size_t pb, const OldBlock& old,
+                         const std::uint32_t*& from, std::size_t begin, Columns to);
+  void finish_block(std::size_t b, std::size_t p1, std::size_t k0, std::size_t k1);
+  void rewrite_in_place(std::size_t b, std::size_t p0, std::size_t p1);
   std::size_t search_by_cell(const CellGrid& grid, const ParticleStore& s, double skin);
   std::size_t search_by_particle(const CellGrid& grid, const ParticleStore& s, double skin,
                                  std::size_t block);
-  std::vector<std::uint32_t> row_, slot_, fill_;  // CSR of the rows, of the slots; fill cursors
+  // row_[p]: where particle p's row begins (it ends where the next row of its block begins, or
+  // at its block's end_); slot_: CSR of the slots; fill cursors
+  std::vector<std::uint32_t> row_, slot_, fill_;
+  // block b's room: pairs [room_[b], room_[b + 1]), the used ones [room_[b], end_[b])
+  std::vector<std::uint32_t> room_, end_, block_used_;
+  std::vector<std::uint8_t> block_dirty_;  // select_rows: a row of the block is selected again
+  std::vector<std::uint32_t> old_begin_;   // a new layout's copy of the old row_
+  std::size_t live_ = 0;
   std::vector<std::uint8_t> row_kept_;     // select_rows: the row is the current one, as it is
   std::vector<std::uint8_t> row_changed_;  // refresh: the outer row was made anew
   // partner_flags_[p]: p's outer row lists a moved partner (moved may be null), a renewed one
@@ -147,7 +186,6 @@ class SandPairs {
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
-  std::vector<std::vector<std::uint32_t>> block_cross_before_;  // ... before a re-selection
   std::vector<std::size_t> offset_;
   // partial rebuild scratch: the moved particles; the pairs found per chunk of them, as (row,
   // column); their CSR by row; the new outer list before it replaces the old

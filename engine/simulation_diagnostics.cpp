@@ -44,7 +44,7 @@ Energies Simulation::energies() const {
   const auto pair_rolling = [&](std::size_t k) {
     return rolls ? Vec3d{pairs_.roll_x[k], pairs_.roll_y[k], pairs_.roll_z[k]} : Vec3d{};
   };
-  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+  pairs_.for_each_pair([&](std::size_t k) {
     const std::size_t i = pairs_.i[k], j = pairs_.j[k];
     const double ri = s.radius[i], rj = s.radius[j];
     const double g_ = ri + rj - std::sqrt(norm2(s.position(j) - s.position(i)));
@@ -54,7 +54,7 @@ Energies Simulation::energies() const {
     e.elastic +=
         spring_energy(kn, ks, g_, {pairs_.shear_x[k], pairs_.shear_y[k], pairs_.shear_z[k]},
                       ri * rj / (ri + rj), pair_rolling(k));
-  }
+  });
   for (std::size_t w = 0; w < wall_contacts_.size(); ++w) {
     const std::size_t i = wall_contacts_.particle[w];
     const Plane& pl = planes_[wall_contacts_.wall[w]];
@@ -114,12 +114,12 @@ double Simulation::unbalanced_force_ratio() const {
 OverlapSet Simulation::overlaps() const {
   OverlapSet o;
   const ParticleStore& s = store_;
-  for (std::size_t k = 0; k < pairs_.size(); ++k) {
+  pairs_.for_each_pair([&](std::size_t k) {
     const std::size_t i = pairs_.i[k], j = pairs_.j[k];
     const double reach = s.radius[i] + s.radius[j];
     if (norm2(s.position(j) - s.position(i)) < reach * reach)
       o.sand_sand.emplace_back(std::min(s.id[i], s.id[j]), std::max(s.id[i], s.id[j]));
-  }
+  });
   for (std::size_t q = 0; q < body_contacts_.size(); ++q) {
     const std::size_t i = body_contacts_.sand[q];
     const LargeBody& lb = bodies_[body_contacts_.body_of(q)];

@@ -44,7 +44,8 @@ Simulation::SandKernel Simulation::sand_kernel(double dt) {
 // One task per particle block: it owns the sums of its particles (views.hpp: route).
 void Simulation::SandKernel::operator()(std::size_t p0, std::size_t p1) const {
   pairs->clear_sums(p0, p1);
-  pair_forces(kind, spheres, list, table, dt, pairs->row_begin(p0), pairs->row_begin(p1));
+  const std::size_t b = p0 / pairs->block();
+  pair_forces(kind, spheres, list, table, dt, pairs->block_begin(b), pairs->block_end(b));
 }
 
 void Simulation::body_contacts(double dt) {

@@ -231,16 +231,16 @@ TEST(Gather, EveryPairReachesBothParticlesOnce) {
   std::vector<std::size_t> next(n);
   for (std::size_t p = 0; p < n; ++p) next[p] = P.slot_begin(p);
   std::size_t routed = 0;
-  for (std::size_t k = 0; k < P.size(); ++k) {
+  P.for_each_pair([&](std::size_t k) {
     const std::size_t i = P.i[k], j = P.j[k];
     if (i / block == j / block) {
       EXPECT_EQ(P.route(k), kLocal) << k;
-      continue;
+      return;
     }
     EXPECT_EQ(P.route(k), next[j]) << k;
     EXPECT_EQ(P.slot_owner(next[j]++), j) << k;
     ++routed;
-  }
+  });
   // The step's records (its sums, folded, and its slots) as the input of a fold of a copy.
   SandPairs folded = P;
   folded.fold_slots(0, n);

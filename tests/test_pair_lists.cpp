@@ -7,7 +7,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "engine/sand_pairs.hpp"
@@ -53,20 +55,35 @@ Grains random_grains(std::size_t n, std::mt19937_64& rng) {
   return g;
 }
 
+// The pairs of a list in pair order (where they lie in the arrays, the rooms' slack, may differ).
+std::vector<std::size_t> pair_order(const SandPairs& pairs) {
+  std::vector<std::size_t> order;
+  pairs.for_each_pair([&](std::size_t k) { order.push_back(k); });
+  return order;
+}
+
 void expect_same_lists(const SandPairs& a, const SandPairs& b, std::size_t n, int round) {
   ASSERT_EQ(a.size(), b.size()) << "round " << round;
-  for (std::size_t k = 0; k < a.size(); ++k) {
-    ASSERT_EQ(a.i[k], b.i[k]) << "round " << round << " pair " << k;
-    ASSERT_EQ(a.j[k], b.j[k]) << "round " << round << " pair " << k;
-    EXPECT_EQ(a.shear_x[k], b.shear_x[k]) << "round " << round << " pair " << k;
-    EXPECT_EQ(a.shear_y[k], b.shear_y[k]) << "round " << round << " pair " << k;
-    EXPECT_EQ(a.shear_z[k], b.shear_z[k]) << "round " << round << " pair " << k;
-    EXPECT_EQ(a.route(k), b.route(k)) << "round " << round << " pair " << k;
+  const std::vector<std::size_t> ka = pair_order(a), kb = pair_order(b);
+  ASSERT_EQ(ka.size(), a.size()) << "round " << round;
+  ASSERT_EQ(kb.size(), b.size()) << "round " << round;
+  for (std::size_t m = 0; m < ka.size(); ++m) {
+    const std::size_t x = ka[m], y = kb[m];
+    ASSERT_EQ(a.i[x], b.i[y]) << "round " << round << " pair " << m;
+    ASSERT_EQ(a.j[x], b.j[y]) << "round " << round << " pair " << m;
+    EXPECT_EQ(a.shear_x[x], b.shear_x[y]) << "round " << round << " pair " << m;
+    EXPECT_EQ(a.shear_y[x], b.shear_y[y]) << "round " << round << " pair " << m;
+    EXPECT_EQ(a.shear_z[x], b.shear_z[y]) << "round " << round << " pair " << m;
+    EXPECT_EQ(a.route(x), b.route(y)) << "round " << round << " pair " << m;
   }
-  for (std::size_t p = 0; p <= n; ++p) {
-    ASSERT_EQ(a.row_begin(p), b.row_begin(p)) << "round " << round << " row " << p;
+  for (std::size_t p = 0; p < n; ++p) {  // each row where the list says, and its pairs p's
+    ASSERT_EQ(a.row_end(p) - a.row_begin(p), b.row_end(p) - b.row_begin(p))
+        << "round " << round << " row " << p;
+    for (std::size_t k = a.row_begin(p); k < a.row_end(p); ++k)
+      ASSERT_EQ(a.i[k], p) << "round " << round << " row " << p;
+  }
+  for (std::size_t p = 0; p <= n; ++p)
     ASSERT_EQ(a.slot_begin(p), b.slot_begin(p)) << "round " << round << " row " << p;
-  }
 }
 
 // Each block's reach (the lowest block with a pair whose j is in it) against the pairs: the
@@ -75,10 +92,10 @@ void expect_reach_of_pairs(const SandPairs& pairs, std::size_t n, const char* wh
   const std::size_t block = pairs.block(), nb = (n + block - 1) / block;
   std::vector<std::uint32_t> want(nb);
   for (std::size_t b = 0; b < nb; ++b) want[b] = std::uint32_t(b);
-  for (std::size_t k = 0; k < pairs.size(); ++k) {
+  pairs.for_each_pair([&](std::size_t k) {
     std::uint32_t& reach = want[pairs.j[k] / block];
     reach = std::min(reach, std::uint32_t(pairs.i[k] / block));
-  }
+  });
   bool below = false;  // (some block reached from below: the test can tell a wrong reach)
   for (std::size_t b = 0; b < nb; ++b) {
     ASSERT_EQ(pairs.block_reach()[b], want[b]) << when << ", block " << b << " of " << block;
@@ -98,9 +115,12 @@ SandPairs built_lists(const Grains& g) {
 
 // Every pair a spring of its own, so that a spring carried to the wrong pair shows.
 void wind_springs(SandPairs& pairs, int round) {
-  for (std::size_t k = 0; k < pairs.size(); ++k)
-    pairs.shear_x[k] = 1.0 + double(k), pairs.shear_y[k] = -double(round),
-    pairs.shear_z[k] = 0.5 * double(k % 7);
+  std::size_t m = 0;  // (in pair order)
+  pairs.for_each_pair([&](std::size_t k) {
+    pairs.shear_x[k] = 1.0 + double(m), pairs.shear_y[k] = -double(round),
+    pairs.shear_z[k] = 0.5 * double(m % 7);
+    ++m;
+  });
 }
 
 TEST(InnerSelection, RenewedReferencesGiveTheListOfAFullSelection) {
@@ -167,10 +187,77 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
     const SandPairs searched = built_lists(g);
     ASSERT_EQ(pairs.candidate_count(), searched.candidate_count()) << "round " << round;
     ASSERT_EQ(pairs.size(), searched.size()) << "round " << round;
-    for (std::size_t k = 0; k < pairs.size(); ++k)
-      ASSERT_TRUE(pairs.i[k] == searched.i[k] && pairs.j[k] == searched.j[k]) << round << " " << k;
+    const std::vector<std::size_t> kp = pair_order(pairs), ks = pair_order(searched);
+    for (std::size_t m = 0; m < kp.size(); ++m)
+      ASSERT_TRUE(pairs.i[kp[m]] == searched.i[ks[m]] && pairs.j[kp[m]] == searched.j[ks[m]])
+          << round << " " << m;
   }
   EXPECT_GT(taken_over, 8 * n / 2);
+}
+
+// A list re-selected in place, its rows shifted within their blocks' rooms, or laid out again
+// where a block outgrows its room: it is the list a selection from scratch gives (pair for pair,
+// route for route) with every spring of a pair that stayed carried to it, and none to a new one.
+using Springs = std::map<std::pair<std::uint32_t, std::uint32_t>, double>;
+Springs springs_of(const SandPairs& pairs) {
+  Springs s;
+  pairs.for_each_pair([&](std::size_t k) { s[{pairs.i[k], pairs.j[k]}] = pairs.shear_x[k]; });
+  return s;
+}
+void expect_list_with_springs(const SandPairs& got, const SandPairs& fresh, const Springs& before,
+                              std::size_t n, const char* when) {
+  ASSERT_EQ(got.size(), fresh.size()) << when;
+  const std::vector<std::size_t> kg = pair_order(got), kf = pair_order(fresh);
+  std::size_t carried = 0;
+  for (std::size_t m = 0; m < kg.size(); ++m) {
+    const std::size_t x = kg[m], y = kf[m];
+    ASSERT_EQ(got.i[x], fresh.i[y]) << when << ", pair " << m;
+    ASSERT_EQ(got.j[x], fresh.j[y]) << when << ", pair " << m;
+    ASSERT_EQ(got.route(x), fresh.route(y)) << when << ", pair " << m;
+    const auto it = before.find({got.i[x], got.j[x]});
+    ASSERT_EQ(got.shear_x[x], it == before.end() ? 0.0 : it->second) << when << ", pair " << m;
+    carried += it != before.end();
+  }
+  EXPECT_GT(carried, got.size() / 2) << when;
+  for (std::size_t p = 0; p <= n; ++p) ASSERT_EQ(got.slot_begin(p), fresh.slot_begin(p)) << when;
+}
+
+TEST(InnerSelection, RowsShiftedInTheirRoomsOrLaidOutAgainKeepTheirSprings) {
+  std::mt19937_64 rng(23);
+  Grains g = random_grains(3000, rng);
+  const std::size_t n = g.size();
+  SandPairs pairs = built_lists(g);
+  // 1. A few rows of every block grow or shrink (references moved): shifted in place.
+  wind_springs(pairs, 1);
+  Springs before = springs_of(pairs);
+  const std::size_t later = pairs.block_begin(6);
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  std::uniform_real_distribution<double> step(-2 * kInnerSkin, 2 * kInnerSkin);
+  for (int c = 0; c < 150; ++c) {
+    const std::size_t p = pick(rng);
+    g.rx[p] += step(rng), g.ry[p] += step(rng), g.renewed[p] = 1;
+  }
+  pairs.reselect(g.selection(true));
+  EXPECT_EQ(pairs.block_begin(6), later);  // (in place: the rooms stay)
+  expect_list_with_springs(pairs, built_lists(g), before, n, "in place");
+  // 2. Every row of block 5 takes all its outer pairs: the block outgrows its room.
+  wind_springs(pairs, 2);
+  before = springs_of(pairs);
+  std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+  const std::size_t used = pairs.block_end(5) - pairs.block_begin(5);
+  for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = g.renewed[p] = 1;
+  pairs.reselect(g.selection(true));
+  ASSERT_GT(pairs.block_end(5) - pairs.block_begin(5), used + used / 8 + 32);  // (outgrown)
+  EXPECT_NE(pairs.block_begin(6), later);                                      // laid out again
+  expect_list_with_springs(pairs, built_lists(g), before, n, "laid out again");
+  // 3. And back: the block shrinks in its new room.
+  wind_springs(pairs, 3);
+  before = springs_of(pairs);
+  std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+  for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = 0, g.renewed[p] = 1;
+  pairs.reselect(g.selection(true));
+  expect_list_with_springs(pairs, built_lists(g), before, n, "shrunk back");
+  expect_reach_of_pairs(pairs, n, "after the re-selections in place");
 }
 
 // The slots against one serial pass in pair order: each block's pairs whose j lies beyond the
@@ -187,11 +274,13 @@ TEST(Slots, AreThoseOfOneSerialPassInPairOrder) {
     SandPairs pairs;
     pairs.build(g.grid, g.s, kSkin, sel, {});
     std::vector<std::uint32_t> begin(n + 1, 0);
-    std::vector<std::uint32_t> route(pairs.size(), kLocal);
+    std::vector<std::uint32_t> route(pairs.storage(), kLocal);
     auto crossing = [&](auto&& f) {  // the pairs whose j is beyond i's block, in pair order
       for (std::size_t p0 = 0; p0 < n; p0 += block) {
-        const std::size_t p1 = std::min(n, p0 + block);
-        for (std::size_t k = pairs.row_begin(p0); k < pairs.row_begin(p1); ++k)
+        const std::size_t p1 = std::min(n, p0 + block), b = p0 / block;
+        ASSERT_EQ(pairs.block_begin(b), pairs.row_begin(p0));
+        ASSERT_EQ(pairs.block_end(b), pairs.row_end(p1 - 1));
+        for (std::size_t k = pairs.block_begin(b); k < pairs.block_end(b); ++k)
           if (pairs.j[k] >= p1) f(k);
       }
     };
@@ -205,12 +294,12 @@ TEST(Slots, AreThoseOfOneSerialPassInPairOrder) {
     for (std::size_t p = 0; p <= n; ++p)
       ASSERT_EQ(pairs.slot_begin(p), begin[p]) << "block " << block << ", particle " << p;
     expect_reach_of_pairs(pairs, n, "a build");
-    for (std::size_t k = 0; k < pairs.size(); ++k) {
+    pairs.for_each_pair([&](std::size_t k) {
       ASSERT_EQ(pairs.route(k), route[k]) << "block " << block << ", pair " << k;
       if (route[k] != kLocal) {
         ASSERT_EQ(pairs.slot_owner(route[k]), pairs.j[k]);
       }
-    }
+    });
   }
 }
 
