@@ -507,9 +507,11 @@ std::size_t SandPairs::write_rows(std::size_t pa, std::size_t pb, const OldBlock
 void SandPairs::finish_block(std::size_t b, std::size_t p1, std::size_t k0, std::size_t k1) {
   std::fill(route_.begin() + std::ptrdiff_t(k0), route_.begin() + std::ptrdiff_t(k1), kLocal);
   auto& cross = block_cross_[b];
-  cross.clear();
-  for (std::size_t a = k0; a < k1; ++a)
-    if (j[a] >= p1) cross.push_back(std::uint32_t(a));
+  cross.resize(k1 - k0);
+  std::size_t c = 0;
+  for (std::size_t a = k0; a < k1; ++a)  // (branch-free append)
+    cross[c] = std::uint32_t(a), c += j[a] >= p1;
+  cross.resize(c);
 }
 
 SandPairs::Columns SandPairs::columns() {
