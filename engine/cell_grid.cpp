@@ -69,8 +69,68 @@ void CellGrid::bin(const double* x, const double* y, const double* z, std::size_
   for (std::size_t i = 0; i < n; ++i) order_[fill_[key_[i]]++] = std::uint32_t(i);
 }
 
+void CellGrid::rebin(const double* x, const double* y, const double* z, std::size_t n,
+                     const std::uint32_t* moved, std::size_t count) {
+  const std::size_t cells = rank_.size();
+  if (key_.size() != n || order_.size() != n) return bin(x, y, z, n);  // (nothing binned)
+  arrivals_.clear(), touched_.clear();
+  for (std::size_t m = 0; m < count; ++m) {
+    const std::uint32_t p = moved[m], k = rank_of(x[p], y[p], z[p]);
+    if (k == key_[p]) continue;
+    arrivals_.emplace_back(k, p);
+    touched_.push_back(k), touched_.push_back(key_[p]);
+  }
+  if (arrivals_.empty()) return;
+  delta_.resize(cells, 0), leaving_.resize(n, 0);
+  for (const auto& [k, p] : arrivals_) ++delta_[k], --delta_[key_[p]], leaving_[p] = 1;
+  std::sort(arrivals_.begin(), arrivals_.end());  // by cell, then by index
+  std::sort(touched_.begin(), touched_.end());
+  touched_.erase(std::unique(touched_.begin(), touched_.end()), touched_.end());
+  // the new cell starts: the old counts, shifted by each touched cell's difference
+  new_start_.resize(cells + 1);
+  new_start_[0] = 0;
+  std::int64_t shift = 0;
+  std::size_t from = 0;  // the cell where the run of untouched cells begins
+  for (const std::uint32_t t : touched_) {
+    for (std::size_t r = from; r <= t; ++r) new_start_[r] = std::uint32_t(start_[r] + shift);
+    shift += delta_[t];
+    from = t + 1;
+  }
+  for (std::size_t r = from; r <= cells; ++r) new_start_[r] = std::uint32_t(start_[r] + shift);
+  // the new order: each run of untouched cells copied as it is, each touched cell's stayers
+  // merged with its arrivals (both in index order)
+  new_order_.resize(n);
+  from = 0;
+  std::size_t a = 0;
+  for (const std::uint32_t t : touched_) {
+    std::copy(order_.begin() + start_[from], order_.begin() + start_[t],
+              new_order_.begin() + new_start_[from]);
+    std::size_t out = new_start_[t];
+    for (std::uint32_t g = start_[t]; g < start_[t + 1]; ++g) {
+      const std::uint32_t q = order_[g];
+      if (leaving_[q] != 0) continue;
+      for (; a < arrivals_.size() && arrivals_[a].first == t && arrivals_[a].second < q; ++a)
+        new_order_[out++] = arrivals_[a].second;
+      new_order_[out++] = q;
+    }
+    for (; a < arrivals_.size() && arrivals_[a].first == t; ++a)
+      new_order_[out++] = arrivals_[a].second;
+    from = t + 1;
+  }
+  std::copy(order_.begin() + start_[from], order_.end(), new_order_.begin() + new_start_[from]);
+  for (const auto& [k, p] : arrivals_)
+    leaving_[p] = 0, delta_[key_[p]] = 0, delta_[k] = 0, key_[p] = k;
+  order_.swap(new_order_);
+  start_.swap(new_start_);
+  sorted_ = false;
+}
+
 void CellGrid::mark_sorted() {
   std::iota(order_.begin(), order_.end(), 0u);
+  // the particles are now in cell order: each one's cell is where its index falls
+  key_.resize(order_.size());
+  for (std::size_t r = 0; r + 1 < start_.size(); ++r)
+    std::fill(key_.begin() + start_[r], key_.begin() + start_[r + 1], std::uint32_t(r));
   sorted_ = true;
 }
 

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "box.hpp"
@@ -30,6 +31,11 @@ class CellGrid {
   // Bins n particles: afterwards members(r) lists the particles of the cell of Morton rank r,
   // in increasing index order (a stable counting sort).
   void bin(const double* x, const double* y, const double* z, std::size_t n);
+  // The same as bin() where only the particles listed in moved[0, count) (ascending) may have
+  // changed cells since the last bin() or rebin() of these n particles: only those are placed
+  // again, the cells between them shifted as runs (the grid is as bin() would make it).
+  void rebin(const double* x, const double* y, const double* z, std::size_t n,
+             const std::uint32_t* moved, std::size_t count);
   const std::vector<std::uint32_t>& order() const { return order_; }  // particles by cell
   std::uint32_t begin(std::uint32_t r) const { return start_[r]; }
   std::uint32_t end(std::uint32_t r) const { return start_[r + 1]; }
@@ -65,7 +71,13 @@ class CellGrid {
   std::vector<std::uint32_t> cell_of_rank_;  // Morton rank -> linear cell
   std::vector<std::uint32_t> start_;         // by rank, size cells + 1
   std::vector<std::uint32_t> order_;
-  std::vector<std::uint32_t> key_, fill_;
+  std::vector<std::uint32_t> key_, fill_;  // key_[p]: p's cell rank, as binned
+  // rebin scratch: the particles that change cells (new rank, particle), sorted; the cells they
+  // leave or enter; the new tables before they replace the old
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> arrivals_;
+  std::vector<std::uint32_t> touched_, new_start_, new_order_;
+  std::vector<std::int32_t> delta_;    // per cell: arrivals - departures (zero between rebins)
+  std::vector<std::uint8_t> leaving_;  // per particle: changes cells (zero between rebins)
   bool sorted_ = false;
 };
 

@@ -8,6 +8,7 @@
 #include <xsimd/xsimd.hpp>  // XSIMD_WITH_AVX512F and the intrinsics
 
 #include "errors.hpp"
+#include "flags.hpp"
 #include "kernels/pair_search.hpp"
 #include "kernels/transpose.hpp"  // simd::add_record
 #include "parallel.hpp"
@@ -208,24 +209,6 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
   std::partial_sum(outer_row_.begin(), outer_row_.end(), outer_row_.begin());
   select(sel, history);
 }
-
-namespace {
-// The indices of the flagged bytes of flags[0, n), in order: eight bytes read at a time, so the
-// few flagged among many (a partial rebuild's moved grains) cost a pass of n / 8 word tests.
-void list_flagged(const std::uint8_t* flags, std::size_t n, std::vector<std::uint32_t>& list) {
-  list.clear();
-  std::size_t p = 0;
-  for (; p + 8 <= n; p += 8) {
-    std::uint64_t word;
-    std::memcpy(&word, flags + p, sizeof word);
-    if (word == 0) continue;
-    for (std::size_t q = p; q < p + 8; ++q)
-      if (flags[q] != 0) list.push_back(std::uint32_t(q));
-  }
-  for (; p < n; ++p)
-    if (flags[p] != 0) list.push_back(std::uint32_t(p));
-}
-}  // namespace
 
 void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
                         double skin, const InnerSelection& sel) {

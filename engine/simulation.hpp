@@ -391,6 +391,7 @@ class Simulation {
   // count per block and the largest drift of the others; grains searched again since the
   // last full rebuild
   AlignedVector<std::uint8_t> moved_;
+  std::vector<std::uint32_t> moved_list_;  // the moved grains, ascending (the grid's rebin)
   std::vector<std::size_t> block_moved_;
   std::vector<double> block_still2_;
   std::size_t searched_since_full_ = 0;

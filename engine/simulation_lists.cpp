@@ -6,6 +6,7 @@
 #include <numeric>
 #include <random>
 
+#include "flags.hpp"
 #include "parallel.hpp"
 #include "simulation.hpp"
 #include "simulation_internal.hpp"
@@ -254,7 +255,8 @@ bool Simulation::rebuild_partially() {
   });
   sand_drift_ = std::sqrt(*std::max_element(block_still2_.begin(), block_still2_.end()));
   const ListedCentres at = listed_centres();
-  grid_.bin(at.x, at.y, at.z, n);
+  list_flagged(moved_.data(), n, moved_list_);  // (the others are where the grid has them)
+  grid_.rebin(at.x, at.y, at.z, n, moved_list_.data(), moved_list_.size());
   list_bodies();  // before the fast flags: they include the bodies' candidates
   flag_fast_particles();
   // the inner rows: with pruning on, only those of the moved grains, of the others that

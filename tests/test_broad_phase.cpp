@@ -2,10 +2,13 @@
 // in random polydisperse boxes (radius ratio 2) with one sphere 20x the largest grain.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <random>
 #include <string>
+#include <vector>
 
+#include "engine/cell_grid.hpp"
 #include "engine/errors.hpp"
 #include "engine/simulation.hpp"
 
@@ -70,6 +73,44 @@ TEST_P(BroadPhase, EqualsBruteForceWhileParticlesMove) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, BroadPhase, ::testing::Values(1u, 2u, 3u, 4u));
+
+// A partial rebuild re-bins only the grains that moved: the grid must be the one a full bin
+// at the new positions makes (the same cells, each one's members in index order), through
+// rounds of grains moving across cells, some back and forth, some not leaving theirs.
+TEST(BroadPhase, RebinOfTheMovedGrainsIsTheFullBin) {
+  std::mt19937_64 rng(31);
+  const std::size_t n = 4000;
+  std::uniform_real_distribution<double> u(0.0, 1.0), jump(-0.15, 0.15);
+  std::vector<double> x(n), y(n), z(n);
+  for (std::size_t p = 0; p < n; ++p) x[p] = u(rng), y[p] = u(rng), z[p] = 0.5 * u(rng);
+  CellGrid grid, full;
+  const Box box{{0, 0, 0}, {1, 1, 0.5}};
+  grid.configure(box, 0.05, 1e6), full.configure(box, 0.05, 1e6);
+  grid.bin(x.data(), y.data(), z.data(), n);
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  std::size_t changed_cells = 0;
+  for (int round = 0; round < 12; ++round) {
+    std::vector<std::uint8_t> flag(n, 0);
+    for (int c = 0; c < 150; ++c) flag[pick(rng)] = 1;
+    std::vector<std::uint32_t> moved;
+    for (std::size_t p = 0; p < n; ++p) {
+      if (flag[p] == 0) continue;
+      moved.push_back(std::uint32_t(p));
+      const auto before = grid.rank_of(x[p], y[p], z[p]);
+      x[p] = std::clamp(x[p] + jump(rng), 0.0, 0.999),
+      y[p] = std::clamp(y[p] + jump(rng), 0.0, 0.999);
+      changed_cells += grid.rank_of(x[p], y[p], z[p]) != before;
+    }
+    grid.rebin(x.data(), y.data(), z.data(), n, moved.data(), moved.size());
+    full.bin(x.data(), y.data(), z.data(), n);
+    ASSERT_EQ(grid.order(), full.order()) << "round " << round;
+    for (std::uint32_t r = 0; r < full.cells(); ++r) {
+      ASSERT_EQ(grid.begin(r), full.begin(r)) << "round " << round << " cell " << r;
+    }
+    ASSERT_FALSE(grid.is_sorted());
+  }
+  EXPECT_GT(changed_cells, 12u * 100u);  // most moves cross cells
+}
 
 TEST(BroadPhase, DomainFarTooLargeForTheSandIsRefused) {
   // 100 grains of 1 cm in a 60 m box would need ~2.7e10 cells of 2.4 cm: refused when the run
