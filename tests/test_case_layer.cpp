@@ -168,6 +168,19 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
 
 // A block of pebbles (a clump) as the rock: the impact runs, measures the sand's force on all
 // pebbles and the penetration of the lowest pebble, and says what the rock was.
+// A cache directory that cannot take the bed is refused before the preparation is spent (a
+// bed of the study takes minutes to prepare), naming the directory.
+TEST(CaseLayer, ACacheThatCannotTakeTheBedIsRefusedBeforeThePreparation) {
+  const fs::path out = scratch("bad_cache");
+  const fs::path not_a_dir = out / "cache_file";
+  write_file_atomically(not_a_dir.string(), "a file where the cache directory should be\n");
+  std::string log;
+  EXPECT_NE(run("prepare " + kCases + "/tiny_bed.toml --cache " + not_a_dir.string(), &log), 0);
+  EXPECT_NE(log.find("cache directory '" + not_a_dir.string() + "'"), std::string::npos) << log;
+  EXPECT_NE(log.find("nothing was prepared"), std::string::npos) << log;
+  EXPECT_EQ(log.find("preparing bed"), std::string::npos) << log;  // (refused before)
+}
+
 TEST(CaseLayer, ABlockRockImpactsTheTinyBed) {
   const fs::path out = scratch("block");
   std::string log;

@@ -231,8 +231,22 @@ PreparedBed expanded_bed(const BedCase& bed, int threads, const ProgressFn& prog
 
 }  // namespace
 
+namespace {
+// The cache must be able to take the bed before the preparation (minutes) is spent, not after.
+void require_cache_dir(const std::filesystem::path& dir) {
+  if (dir.empty()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec || !std::filesystem::is_directory(dir))
+    throw Error("cache directory '" + dir.string() + "': cannot hold the prepared bed (" +
+                (ec ? ec.message() : std::string("not a directory")) +
+                "); nothing was prepared: give another one (--cache or $DEM_CACHE)");
+}
+}  // namespace
+
 PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& checkpoint_path,
                         const ProgressFn& progress) {
+  require_cache_dir(std::filesystem::path(checkpoint_path).parent_path());
   const auto w0 = Clock::now();
   PreparedBed out;
   if (bed.source == "data") {
@@ -297,6 +311,7 @@ PreparedBed prepare_bed(const BedCase& bed, int threads, const std::string& chec
 
 PreparedBed load_or_prepare_bed(const BedCase& bed, int threads, const std::string& cache_dir,
                                 const ProgressFn& progress) {
+  require_cache_dir(cache_dir);
   const std::string path = bed_checkpoint_path(cache_dir, bed);
   remove_stale_temporaries(cache_dir);  // left by a preparation that was killed while saving
   if (file_exists(path)) {
