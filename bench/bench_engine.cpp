@@ -36,7 +36,8 @@ void BM_PairKernel(benchmark::State& state) {
   tbb::task_arena arena(threads);
   auto block = [&](std::size_t, std::size_t p0, std::size_t p1) {
     pairs.clear_sums(p0, p1);
-    pair_forces(kind, a, p, t, 0.0, pairs.row_begin(p0), pairs.row_begin(p1));
+    const std::size_t b = p0 / pairs.block();  // (a block's pairs: its room's slack left out)
+    pair_forces(kind, a, p, t, 0.0, pairs.block_begin(b), pairs.block_end(b));
   };
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): benchmark idiom
     arena.execute([&] { for_blocks(s.size(), pairs.block(), block); });

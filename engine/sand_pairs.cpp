@@ -374,7 +374,8 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
   const std::size_t n = sel.n, nb = block_count(n, sel.block);
   const ListedCentres& s = sel.at;
   const std::uint8_t* keep_all = sel.keep_all;
-  marked = marked && block_ == sel.block && room_.size() == nb + 1;  // (kept rows: same blocks)
+  // (kept rows: the same blocks of the same particles)
+  marked = marked && block_ == sel.block && room_.size() == nb + 1 && row_.size() == n + 1;
   lengths.assign(n + 1, 0);
   row_kept_.resize(n);
   block_used_.resize(nb);
@@ -605,7 +606,7 @@ void SandPairs::rewrite_in_place(std::size_t b, std::size_t p0, std::size_t p1) 
 void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* changed, bool marked) {
   const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
   select_rows(sel, changed, marked, inner_row_);
-  const bool same_blocks = block_ == block && room_.size() == nb + 1;
+  const bool same_blocks = block_ == block && room_.size() == nb + 1 && row_.size() == n + 1;
   bool fits = same_blocks;
   for (std::size_t b = 0; fits && b < nb; ++b) fits = block_used_[b] <= room_[b + 1] - room_[b];
   if (block_cross_.size() < nb) block_cross_.resize(nb);
@@ -624,6 +625,7 @@ void SandPairs::reselect_from(const InnerSelection& sel, const std::uint8_t* cha
     const std::vector<std::uint32_t> old_end_at = end_;
     const std::size_t old_block = block_;
     old_begin_.assign(row_.begin(), row_.end());
+    row_.resize(n + 1);
     const std::size_t extent = lay_out_rooms(block_used_);
     for (auto* a : {&spare_i_, &spare_j_, &route_}) prefault(*a, extent + extent / 8);
     for (std::size_t c = 0; c < history_columns(); ++c)

@@ -18,8 +18,8 @@ struct SphereArrays {  // read-only slices of the particle store
 inline constexpr std::size_t kPackedStride = 12;
 inline constexpr std::size_t kOutStride = 8;
 
-struct PairArrays {  // one entry per candidate pair (i < j), aligned for SIMD loads
-  std::size_t count;
+struct PairArrays {   // one entry per candidate pair (i < j), aligned for SIMD loads
+  std::size_t count;  // the pairs in the list (the arrays may be longer: SandPairs' rooms)
   const std::uint32_t *i, *j;
   double *shear_x, *shear_y, *shear_z;  // shear spring on i (history), N
   // What a pair does to each of its particles is one 8-double record [force on it (N) x y z,

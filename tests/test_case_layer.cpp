@@ -166,8 +166,6 @@ TEST(CaseLayer, TinyBedThreeImpacts) {
   }
 }
 
-// A block of pebbles (a clump) as the rock: the impact runs, measures the sand's force on all
-// pebbles and the penetration of the lowest pebble, and says what the rock was.
 // A cache directory that cannot take the bed is refused before the preparation is spent (a
 // bed of the study takes minutes to prepare), naming the directory.
 TEST(CaseLayer, ACacheThatCannotTakeTheBedIsRefusedBeforeThePreparation) {
@@ -181,6 +179,8 @@ TEST(CaseLayer, ACacheThatCannotTakeTheBedIsRefusedBeforeThePreparation) {
   EXPECT_EQ(log.find("preparing bed"), std::string::npos) << log;  // (refused before)
 }
 
+// A block of pebbles (a clump) as the rock: the impact runs, measures the sand's force on all
+// pebbles and the penetration of the lowest pebble, and says what the rock was.
 TEST(CaseLayer, ABlockRockImpactsTheTinyBed) {
   const fs::path out = scratch("block");
   std::string log;

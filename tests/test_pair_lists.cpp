@@ -9,6 +9,7 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -196,16 +197,25 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
 }
 
 // A list re-selected in place, its rows shifted within their blocks' rooms, or laid out again
-// where a block outgrows its room: it is the list a selection from scratch gives (pair for pair,
-// route for route) with every spring of a pair that stayed carried to it, and none to a new one.
-using Springs = std::map<std::pair<std::uint32_t, std::uint32_t>, double>;
+// where a block outgrows its room or the blocks change size: it is the list a selection from
+// scratch gives (pair for pair, route for route) with every spring of a pair that stayed carried
+// to it (the shear spring's x and, with rolling resistance, the rolling spring's), none to a new
+// one.
+using Springs = std::map<std::pair<std::uint32_t, std::uint32_t>, std::pair<double, double>>;
 Springs springs_of(const SandPairs& pairs) {
   Springs s;
-  pairs.for_each_pair([&](std::size_t k) { s[{pairs.i[k], pairs.j[k]}] = pairs.shear_x[k]; });
+  pairs.for_each_pair([&](std::size_t k) {
+    s[{pairs.i[k], pairs.j[k]}] = {pairs.shear_x[k], pairs.rolling() ? pairs.roll_x[k] : 0.0};
+  });
   return s;
 }
+void wind_all_springs(SandPairs& pairs, int round) {
+  wind_springs(pairs, round);
+  if (pairs.rolling())
+    pairs.for_each_pair([&](std::size_t k) { pairs.roll_x[k] = 0.25 * pairs.shear_x[k] + 1.0; });
+}
 void expect_list_with_springs(const SandPairs& got, const SandPairs& fresh, const Springs& before,
-                              std::size_t n, const char* when) {
+                              std::size_t n, const std::string& when) {
   ASSERT_EQ(got.size(), fresh.size()) << when;
   const std::vector<std::size_t> kg = pair_order(got), kf = pair_order(fresh);
   std::size_t carried = 0;
@@ -215,7 +225,11 @@ void expect_list_with_springs(const SandPairs& got, const SandPairs& fresh, cons
     ASSERT_EQ(got.j[x], fresh.j[y]) << when << ", pair " << m;
     ASSERT_EQ(got.route(x), fresh.route(y)) << when << ", pair " << m;
     const auto it = before.find({got.i[x], got.j[x]});
-    ASSERT_EQ(got.shear_x[x], it == before.end() ? 0.0 : it->second) << when << ", pair " << m;
+    const std::pair<double, double> want = it == before.end() ? std::pair{0.0, 0.0} : it->second;
+    ASSERT_EQ(got.shear_x[x], want.first) << when << ", pair " << m;
+    if (got.rolling()) {
+      ASSERT_EQ(got.roll_x[x], want.second) << when << ", pair " << m;
+    }
     carried += it != before.end();
   }
   EXPECT_GT(carried, got.size() / 2) << when;
@@ -223,41 +237,63 @@ void expect_list_with_springs(const SandPairs& got, const SandPairs& fresh, cons
 }
 
 TEST(InnerSelection, RowsShiftedInTheirRoomsOrLaidOutAgainKeepTheirSprings) {
-  std::mt19937_64 rng(23);
-  Grains g = random_grains(3000, rng);
-  const std::size_t n = g.size();
-  SandPairs pairs = built_lists(g);
-  // 1. A few rows of every block grow or shrink (references moved): shifted in place.
-  wind_springs(pairs, 1);
-  Springs before = springs_of(pairs);
-  const std::size_t later = pairs.block_begin(6);
-  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
-  std::uniform_real_distribution<double> step(-2 * kInnerSkin, 2 * kInnerSkin);
-  for (int c = 0; c < 150; ++c) {
-    const std::size_t p = pick(rng);
-    g.rx[p] += step(rng), g.ry[p] += step(rng), g.renewed[p] = 1;
+  for (const bool rolling : {false, true}) {
+    const std::string with = rolling ? " (rolling springs)" : "";
+    std::mt19937_64 rng(23);
+    Grains g = random_grains(3000, rng);
+    const std::size_t n = g.size();
+    SandPairs pairs = built_lists(g);
+    pairs.set_rolling(rolling);
+    auto fresh = [&](std::size_t block) {
+      InnerSelection sel = g.selection(false);
+      sel.block = block;
+      SandPairs f;
+      f.build(g.grid, g.s, kSkin, sel, {});
+      return f;
+    };
+    // 1. A few rows of every block grow or shrink (references moved): shifted in place.
+    wind_all_springs(pairs, 1);
+    Springs before = springs_of(pairs);
+    const std::size_t later = pairs.block_begin(6);
+    std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+    std::uniform_real_distribution<double> step(-2 * kInnerSkin, 2 * kInnerSkin);
+    for (int c = 0; c < 150; ++c) {
+      const std::size_t p = pick(rng);
+      g.rx[p] += step(rng), g.ry[p] += step(rng), g.renewed[p] = 1;
+    }
+    pairs.reselect(g.selection(true));
+    EXPECT_EQ(pairs.block_begin(6), later) << with;  // (in place: the rooms stay)
+    expect_list_with_springs(pairs, fresh(kBlock), before, n, "in place" + with);
+    // 2. Every row of block 5 takes all its outer pairs: the block outgrows its room.
+    wind_all_springs(pairs, 2);
+    before = springs_of(pairs);
+    std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+    const std::size_t room = pairs.block_begin(6) - pairs.block_begin(5);
+    for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = g.renewed[p] = 1;
+    pairs.reselect(g.selection(true));
+    ASSERT_GT(pairs.block_end(5) - pairs.block_begin(5), room) << with;  // (outgrown)
+    EXPECT_NE(pairs.block_begin(6), later) << with;                      // laid out again
+    expect_list_with_springs(pairs, fresh(kBlock), before, n, "laid out again" + with);
+    // 3. And back: the block shrinks in its new room.
+    wind_all_springs(pairs, 3);
+    before = springs_of(pairs);
+    std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+    for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = 0, g.renewed[p] = 1;
+    pairs.reselect(g.selection(true));
+    expect_list_with_springs(pairs, fresh(kBlock), before, n, "shrunk back" + with);
+    expect_reach_of_pairs(pairs, n, "after the re-selections in place");
+    // 4. Blocks of another size (every row selected: the rooms are laid out for the new blocks).
+    for (const std::size_t block : {std::size_t(100), std::size_t(7)}) {
+      wind_all_springs(pairs, 4);
+      before = springs_of(pairs);
+      InnerSelection sel = g.selection(true);
+      sel.block = block;
+      pairs.reselect(sel);
+      ASSERT_EQ(pairs.block(), block) << with;
+      expect_list_with_springs(pairs, fresh(block), before, n,
+                               "blocks of " + std::to_string(block) + with);
+    }
   }
-  pairs.reselect(g.selection(true));
-  EXPECT_EQ(pairs.block_begin(6), later);  // (in place: the rooms stay)
-  expect_list_with_springs(pairs, built_lists(g), before, n, "in place");
-  // 2. Every row of block 5 takes all its outer pairs: the block outgrows its room.
-  wind_springs(pairs, 2);
-  before = springs_of(pairs);
-  std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
-  const std::size_t used = pairs.block_end(5) - pairs.block_begin(5);
-  for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = g.renewed[p] = 1;
-  pairs.reselect(g.selection(true));
-  ASSERT_GT(pairs.block_end(5) - pairs.block_begin(5), used + used / 8 + 32);  // (outgrown)
-  EXPECT_NE(pairs.block_begin(6), later);                                      // laid out again
-  expect_list_with_springs(pairs, built_lists(g), before, n, "laid out again");
-  // 3. And back: the block shrinks in its new room.
-  wind_springs(pairs, 3);
-  before = springs_of(pairs);
-  std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
-  for (std::size_t p = 5 * kBlock; p < 6 * kBlock; ++p) g.keep[p] = 0, g.renewed[p] = 1;
-  pairs.reselect(g.selection(true));
-  expect_list_with_springs(pairs, built_lists(g), before, n, "shrunk back");
-  expect_reach_of_pairs(pairs, n, "after the re-selections in place");
 }
 
 // The slots against one serial pass in pair order: each block's pairs whose j lies beyond the

@@ -82,9 +82,10 @@ struct ShearedBed {
 double largest_spring(const Simulation& sim) {
   const SandPairs& p = sim.pairs();
   double spring = 0;
-  for (std::size_t k = 0; k < p.size(); ++k)
+  p.for_each_pair([&](std::size_t k) {
     spring = std::max(spring, std::sqrt(p.shear_x[k] * p.shear_x[k] + p.shear_y[k] * p.shear_y[k] +
                                         p.shear_z[k] * p.shear_z[k]));
+  });
   return spring;
 }
 

@@ -232,7 +232,8 @@ PreparedBed expanded_bed(const BedCase& bed, int threads, const ProgressFn& prog
 }  // namespace
 
 namespace {
-// The cache must be able to take the bed before the preparation (minutes) is spent, not after.
+// The cache directory must exist (made if need be) before the preparation (minutes) is spent, not
+// after it. (A directory that exists but cannot be written still fails at the end.)
 void require_cache_dir(const std::filesystem::path& dir) {
   if (dir.empty()) return;
   std::error_code ec;
