@@ -685,11 +685,7 @@ void SandPairs::select(const InnerSelection& sel, const std::vector<CarriedShear
       std::fill(to.i + row_[p], to.i + (p + 1 < p1 ? row_[p + 1] : end_[b]), std::uint32_t(p));
     for (std::size_t c = 0; c < history_columns(); ++c)  // the carried springs are restored below
       std::fill(column(c)->begin() + room_[b], column(c)->begin() + end_[b], 0.0);
-    std::fill(route_.begin() + room_[b], route_.begin() + end_[b], kLocal);
-    auto& cross = block_cross_[b];
-    cross.clear();
-    for (std::size_t a = room_[b]; a < end_[b]; ++a)
-      if (to.j[a] >= p1) cross.push_back(std::uint32_t(a));
+    finish_block(b, p1, room_[b], end_[b]);
   });
   row_[n] = room_[nb];
   assign_slots(n, nb);
