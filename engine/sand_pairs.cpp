@@ -16,6 +16,17 @@
 namespace dem {
 
 namespace {
+// The block of particle p, blocks of `block` particles (a shift where it is a power of two: a
+// division per pair cost more than the rest of a pass over the pairs).
+struct BlockOf {
+  explicit BlockOf(std::size_t particles)
+      : block(particles),
+        shift((particles & (particles - 1)) == 0 ? __builtin_ctzll(particles) : -1) {}
+  std::size_t operator()(std::size_t p) const { return shift >= 0 ? p >> shift : p / block; }
+  std::size_t block;
+  int shift;
+};
+
 // Rows [p0, p1) in order: each maximal run [pa, pb) of rows taken over as they are (kept(p)),
 // possibly empty, to take_over(pa, pb), and each other row p to make(p).
 template <class Kept, class TakeOver, class Make>
@@ -196,23 +207,81 @@ void SandPairs::build(const CellGrid& grid, const ParticleStore& s, double skin,
   for (std::size_t b = 0; b < nb; ++b) offset_[b + 1] = offset_[b] + block_j_[b].size();
   // what a partial rebuild's outer rows are written into too (per block, then the whole list)
   const std::size_t room = offset_[nb] + offset_[nb] / 8;
-  prefault(outer_j_, room), prefault(fresh_j_, room), prefault(flag_counts_, room);
+  prefault(outer_j_, room + room / 4), prefault(fresh_j_, room + room / 4),
+      prefault(flag_counts_, room + room / 4);
   const std::size_t blocks = block_count(n, block);
   for (auto* v : {&fresh_row_, &inner_row_, &added_row_}) prefault(*v, n + 1);
   if (block_outer_.size() < blocks) block_outer_.resize(blocks);
   for (auto& row : block_outer_) prefault(row, 2 * room / blocks);
-  outer_j_.resize(offset_[nb]);
+  fresh_j_.resize(offset_[nb]);  // the rows in one piece, then laid out in rooms
   for_blocks(nb, 1, [&](std::size_t b, std::size_t, std::size_t) {
     std::copy(block_j_[b].begin(), block_j_[b].end(),
-              outer_j_.begin() + std::ptrdiff_t(offset_[b]));
+              fresh_j_.begin() + std::ptrdiff_t(offset_[b]));
   });
   std::partial_sum(outer_row_.begin(), outer_row_.end(), outer_row_.begin());
+  lay_out_outer(n, block);
   select(sel, history);
+}
+
+// The outer rows in one piece (outer_row_ its CSR, fresh_j_ its pairs) laid out in rooms of
+// blocks of `block` particles, each with slack (as the inner list's): a partial rebuild
+// rewrites only the blocks whose rows change.
+void SandPairs::lay_out_outer(std::size_t n, std::size_t block) {
+  const std::size_t nb = block_count(n, block);
+  outer_block_ = block;
+  outer_room_.resize(nb + 1), outer_end_.resize(nb);
+  std::size_t at = 0;
+  for (std::size_t b = 0; b < nb; ++b) {
+    const std::size_t p0 = b * block, p1 = std::min(n, p0 + block);
+    const std::size_t used = outer_row_[p1] - outer_row_[p0];
+    const std::size_t room = (used + used / 8 + 64 + 15) / 16 * 16;
+    if (at + room >= kLocal) throw Error("sand pairs: more than 2^32 - 1 outer pairs");
+    outer_room_[b] = std::uint32_t(at), outer_end_[b] = std::uint32_t(at + used);
+    at += room;
+  }
+  outer_room_[nb] = std::uint32_t(at);
+  outer_live_ = outer_row_[n];
+  prefault(outer_j_, at + at / 8);
+  outer_j_.resize(at);
+  partner_words_ = (nb + 63) / 64;
+  partner_blocks_.resize(nb * partner_words_);
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t) {
+    const std::size_t from = outer_row_[p0];
+    std::copy(fresh_j_.begin() + std::ptrdiff_t(from),
+              fresh_j_.begin() + std::ptrdiff_t(outer_end_[b] - outer_room_[b] + from),
+              outer_j_.begin() + std::ptrdiff_t(outer_room_[b]));
+  });
+  // the row starts moved with their blocks: block b's after every read of its first row's
+  for (std::size_t b = nb; b-- > 0;) {
+    const std::size_t p0 = b * block, p1 = std::min(n, p0 + block), from = outer_row_[p0];
+    for (std::size_t p = p0; p < p1; ++p)
+      outer_row_[p] = std::uint32_t(outer_row_[p] - from + outer_room_[b]);
+  }
+  outer_row_[n] = outer_room_[nb];
+  for_blocks(n, block, [&](std::size_t b, std::size_t, std::size_t) { mark_partner_blocks(b); });
+}
+
+// partner_blocks_ of block b: the blocks of the partners its outer rows list.
+void SandPairs::mark_partner_blocks(std::size_t b) {
+  std::uint64_t* mask = partner_blocks_.data() + b * partner_words_;
+  std::fill(mask, mask + partner_words_, 0);
+  const BlockOf block_of(outer_block_);
+  for (std::size_t k = outer_room_[b]; k < outer_end_[b]; ++k) {
+    const std::size_t q = block_of(outer_j_[k]);
+    mask[q / 64] |= std::uint64_t(1) << (q % 64);
+  }
+}
+
+std::size_t SandPairs::outer_row_end(std::size_t p) const {
+  const std::size_t b = p / outer_block_, n = outer_row_.size() - 1;
+  return p + 1 == std::min(n, (b + 1) * outer_block_) ? outer_end_[b] : outer_row_[p + 1];
 }
 
 void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std::uint8_t* moved,
                         double skin, const InnerSelection& sel) {
-  const std::size_t n = sel.n, block = sel.block, nb = block_count(n, block);
+  const std::size_t n = sel.n;
+  if (outer_row_.size() != n + 1)
+    throw Error("sand pairs: a partial refresh of a list built for another particle count");
   const auto& order = grid.order();
   // 1. The moved particles searched again: each pair once, as (row, column) = (min, max); a
   // pair of two moved particles is taken by the search of the smaller index. They cluster
@@ -249,33 +318,50 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
   for (std::size_t c = 0; c < chunks; ++c)
     for (const auto& [row, col] : chunk_found_[c]) added_j_[fill_[row]++] = col;
   // 3. The rows that change: a moved particle's, one that found a pair, one that lists a moved
-  // partner. Their new rows (the pairs kept, of no moved partner, merged with those found) are
-  // made in the block's scratch; the others are taken over as they are. The rows to select
-  // again: a renewed particle's, and one that lists a renewed partner (the moved ones are among
-  // them: their rows change), or every row.
+  // partner. A block with one has all its rows made anew in its scratch (the pairs kept, of no
+  // moved partner, merged with those found; lengths in fresh_row_[p + 1]) and written into its
+  // room; the others stay as they are. The rows to select again: a renewed particle's, and one
+  // that lists a renewed partner (the moved ones are among them: their rows change), or every
+  // row.
   const bool marked = flag_partners(sel, moved);
+  const std::size_t ob = outer_block_, nob = block_count(n, ob);
   row_changed_.resize(n);
-  fresh_row_.assign(n + 1, 0);
-  if (block_outer_.size() < nb) block_outer_.resize(nb);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p)
+  fresh_row_.resize(n + 1);
+  block_changed_.assign(nob, 0);
+  outer_used_.resize(nob);
+  if (block_outer_.size() < nob) block_outer_.resize(nob);
+  for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    bool any = false;
+    for (std::size_t p = p0; p < p1; ++p) {
       row_changed_[p] = moved[p] != 0 || added_row_[p + 1] > added_row_[p] ||
                         (partner_flags_[p] & kMovedPartner) != 0;
+      any |= row_changed_[p] != 0;
+    }
+    block_changed_[b] = any;
+    if (!any) {
+      outer_used_[b] = outer_end_[b] - outer_room_[b];
+      return;
+    }
     auto& scratch = block_outer_[b];
-    scratch.clear();
-    for (std::size_t p = p0; p < p1; ++p) {
-      if (row_changed_[p] == 0) {
+    scratch.resize(outer_end_[b] - outer_room_[b] + (added_row_[p1] - added_row_[p0]));
+    std::size_t at_k = 0;
+    auto take_over = [&](std::size_t pa, std::size_t pb) {  // rows [pa, pb) as they are
+      if (pa == pb) return;
+      const std::size_t a0 = outer_row_[pa], a1 = outer_row_end(pb - 1);
+      std::copy(outer_j_.begin() + std::ptrdiff_t(a0), outer_j_.begin() + std::ptrdiff_t(a1),
+                scratch.begin() + std::ptrdiff_t(at_k));
+      for (std::size_t p = pa; p + 1 < pb; ++p)
         fresh_row_[p + 1] = outer_row_[p + 1] - outer_row_[p];
-        continue;
-      }
+      fresh_row_[pb] = std::uint32_t(a1 - outer_row_[pb - 1]);
+      at_k += a1 - a0;
+    };
+    auto make = [&](std::size_t p) {
+      const std::size_t start = at_k, a0 = outer_row_[p], a_end = outer_row_end(p);
       const auto first = added_j_.begin() + std::ptrdiff_t(added_row_[p]);
       const auto last = added_j_.begin() + std::ptrdiff_t(added_row_[p + 1]);
       std::sort(first, last);
-      const std::size_t start = scratch.size();
-      scratch.resize(start + (outer_row_[p + 1] - outer_row_[p]) + std::size_t(last - first));
-      std::size_t a = moved[p] == 0 ? outer_row_[p] : outer_row_[p + 1], at_k = start;
-      std::size_t c = added_row_[p];
-      const std::size_t a_end = outer_row_[p + 1], c_end = added_row_[p + 1];
+      std::size_t a = moved[p] == 0 ? a0 : a_end, c = added_row_[p];
+      const std::size_t c_end = added_row_[p + 1];
       while (true) {
         while (a < a_end && moved[outer_j_[a]] != 0) ++a;  // a moved partner: searched again
         if (a == a_end && c == c_end) break;
@@ -284,30 +370,48 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
         else
           scratch[at_k++] = added_j_[c++];
       }
-      scratch.resize(at_k);
       fresh_row_[p + 1] = std::uint32_t(at_k - start);
-    }
-  });
-  std::partial_sum(fresh_row_.begin(), fresh_row_.end(), fresh_row_.begin());
-  prefault(fresh_j_, fresh_row_[n] + fresh_row_[n] / 8);
-  fresh_j_.resize(fresh_row_[n]);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    const std::uint32_t* from = block_outer_[b].data();
+    };
     over_runs(
-        p0, p1, [&](std::size_t p) { return row_changed_[p] == 0; },
-        [&](std::size_t pa, std::size_t pb) {
-          std::copy(outer_j_.begin() + std::ptrdiff_t(outer_row_[pa]),
-                    outer_j_.begin() + std::ptrdiff_t(outer_row_[pb]),
-                    fresh_j_.begin() + std::ptrdiff_t(fresh_row_[pa]));
-        },
-        [&](std::size_t p) {
-          const std::size_t len = fresh_row_[p + 1] - fresh_row_[p];
-          std::copy(from, from + len, fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p]));
-          from += len;
-        });
+        p0, p1, [&](std::size_t p) { return row_changed_[p] == 0; }, take_over, make);
+    scratch.resize(at_k);
+    outer_used_[b] = std::uint32_t(at_k);
   });
-  outer_row_.swap(fresh_row_);
-  outer_j_.swap(fresh_j_);
+  bool fits = outer_room_.size() == nob + 1;
+  for (std::size_t b = 0; fits && b < nob; ++b)
+    fits = outer_used_[b] <= outer_room_[b + 1] - outer_room_[b];
+  if (fits) {  // each changed block into its own room
+    for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+      if (block_changed_[b] == 0) return;
+      std::copy(block_outer_[b].begin(), block_outer_[b].end(),
+                outer_j_.begin() + std::ptrdiff_t(outer_room_[b]));
+      std::size_t k = outer_room_[b];
+      for (std::size_t p = p0; p < p1; ++p)
+        outer_row_[p] = std::uint32_t(k), k += fresh_row_[p + 1];
+      outer_end_[b] = std::uint32_t(k);
+      mark_partner_blocks(b);
+    });
+    outer_live_ = std::accumulate(outer_used_.begin(), outer_used_.end(), std::size_t(0));
+  } else {  // every block into one piece (as a search gives it), then laid out in new rooms
+    for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+      if (block_changed_[b] != 0) return;
+      for (std::size_t p = p0; p < p1; ++p)
+        fresh_row_[p + 1] = std::uint32_t(outer_row_end(p) - outer_row_[p]);
+    });
+    fresh_row_[0] = 0;
+    std::partial_sum(fresh_row_.begin(), fresh_row_.end(), fresh_row_.begin());
+    fresh_j_.resize(fresh_row_[n]);
+    for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t) {
+      const auto to = fresh_j_.begin() + std::ptrdiff_t(fresh_row_[p0]);
+      if (block_changed_[b] != 0)
+        std::copy(block_outer_[b].begin(), block_outer_[b].end(), to);
+      else
+        std::copy(outer_j_.begin() + std::ptrdiff_t(outer_room_[b]),
+                  outer_j_.begin() + std::ptrdiff_t(outer_end_[b]), to);
+    });
+    outer_row_.swap(fresh_row_);
+    lay_out_outer(n, ob);
+  }
   reselect_from(sel, row_changed_.data(), marked);
 }
 
@@ -326,27 +430,40 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
     partner_flags_.assign(n, 0);
     return marked;
   }
-  // the flags each particle gives the rows that list it
+  // the flags each particle gives the rows that list it; the blocks that hold one
+  const std::size_t ob = outer_block_, nob = block_count(n, ob);
   carried_flags_.resize(n);
   partner_flags_.resize(n);
-  for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+  flagged_blocks_.assign(partner_words_, 0);
+  block_flagged_.resize(nob);
+  for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    std::uint8_t any = 0;
     for (std::size_t p = p0; p < p1; ++p) {
       const bool m = moved != nullptr && moved[p] != 0, r = renewed != nullptr && renewed[p] != 0;
       carried_flags_[p] = std::uint8_t((m ? kMovedPartner : 0) | (r ? kRenewedPartner : 0));
       partner_flags_[p] = r ? kRenewedPartner : 0;
+      any |= carried_flags_[p];
     }
+    block_flagged_[b] = any != 0;
   });
+  for (std::size_t b = 0; b < nob; ++b)
+    if (block_flagged_[b] != 0) flagged_blocks_[b / 64] |= std::uint64_t(1) << (b % 64);
   // each row takes the flags of the partners it lists, without a loop per row (rows of 0 to
   // ~20 partners mispredict its exit once a row): per block, one flat pass counts each flag
   // over the pairs before each pair, and a row has a flag where its end's count passes its
   // start's. One 32-bit word holds both counts: the moved one in the low half (it may carry
   // into the high half over a block, but a row's difference, mod 2^32, is its own counts), the
-  // renewed one in the high half; a row's own counts stay below 2^16 (its length, ~20).
+  // renewed one in the high half; a row's own counts stay below 2^16 (its length, ~20). A block
+  // whose rows list no partner in a block with a flag is left out.
   static_assert(kMovedPartner == 1 && kRenewedPartner == 2);
   const std::uint8_t* carried = carried_flags_.data();
   flag_counts_.resize(outer_j_.size());
-  for_blocks(n, sel.block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    const std::size_t k0 = outer_row_[p0], k1 = outer_row_[p1];
+  for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    const std::uint64_t* mask = partner_blocks_.data() + b * partner_words_;
+    bool reached = false;
+    for (std::size_t w = 0; w < partner_words_; ++w) reached |= (mask[w] & flagged_blocks_[w]) != 0;
+    if (!reached) return;
+    const std::size_t k0 = outer_row_[p0], k1 = outer_end_[b];
     std::uint32_t* before = flag_counts_.data();
     std::uint32_t total = 0;
     for (std::size_t k = k0; k < k1; ++k) {
@@ -356,7 +473,7 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
     }
     auto count = [&](std::size_t k) { return k == k1 ? total : before[k]; };
     for (std::size_t p = p0; p < p1; ++p) {
-      const std::uint32_t d = count(outer_row_[p + 1]) - count(outer_row_[p]);
+      const std::uint32_t d = count(p + 1 < p1 ? outer_row_[p + 1] : k1) - count(outer_row_[p]);
       partner_flags_[p] |= std::uint8_t(((d & 0xFFFFu) != 0 ? kMovedPartner : 0) |
                                         ((d >> 16) != 0 ? kRenewedPartner : 0));
     }
@@ -384,6 +501,17 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
   for_blocks(n, sel.block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     auto& lj = block_j_[b];
     lj.clear();
+    if (marked) {  // a block with no row to select: kept as it is, its rows not visited
+      std::uint8_t any = 0;
+      for (std::size_t p = p0; p < p1; ++p)
+        any |= std::uint8_t((partner_flags_[p] & kRenewedPartner) | (changed ? changed[p] : 0));
+      if (any == 0) {
+        std::fill(row_kept_.begin() + std::ptrdiff_t(p0), row_kept_.begin() + std::ptrdiff_t(p1),
+                  1);
+        block_used_[b] = end_[b] - room_[b], block_dirty_[b] = 0;
+        return;
+      }
+    }
     std::size_t used = 0;
     bool dirty = false;
     for (std::size_t p = p0; p < p1; ++p) {
@@ -396,7 +524,7 @@ void SandPairs::select_rows(const InnerSelection& sel, const std::uint8_t* chang
       }
       dirty = true;
       const std::uint32_t *first = outer_j_.data() + outer_row_[p],
-                          *last = outer_j_.data() + outer_row_[p + 1];
+                          *last = outer_j_.data() + outer_row_end(p);
       const double xi = s.x[p], yi = s.y[p], zi = s.z[p], ri = s.radius[p] + sel.inner_skin;
       const bool all_p = keep_all != nullptr && keep_all[p] != 0;
       const std::size_t start = lj.size();
@@ -720,11 +848,15 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
   slot_owner_.resize(slots);
   reach_.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) reach_[b] = std::uint32_t(b);
+  // reach: a block's is the first block (in this order) that routes a pair into it
+  block_reached_.assign(nb, 0);
+  const BlockOf block_of(block_);
   for (std::size_t b = 0; b < nb; ++b)
     for (const std::uint32_t k : block_cross_[b]) {
-      slot_owner_[route_[k] = fill_[j[k]]++] = j[k];
-      std::uint32_t& reach = reach_[j[k] / block_];
-      reach = std::min(reach, std::uint32_t(b));
+      const std::uint32_t q = j[k];
+      slot_owner_[route_[k] = fill_[q]++] = q;
+      const std::size_t to = block_of(q);
+      if (block_reached_[to] == 0) block_reached_[to] = 1, reach_[to] = std::uint32_t(b);
     }
   sums.resize(kOutStride * n);     // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slots);  // no zero fill: the kernel writes every slot it routes to

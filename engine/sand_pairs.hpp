@@ -91,7 +91,13 @@ class SandPairs {
   void reselect(const InnerSelection& sel);
   // Selects the inner list from the outer one (every row), the carried springs looked up.
   void select(const InnerSelection& sel, const std::vector<CarriedShear>& history);
-  std::size_t candidate_count() const { return outer_j_.size(); }
+  std::size_t candidate_count() const { return outer_live_; }
+  // f(p, q) for every outer pair (candidate), row by row (p ascending, q ascending in a row).
+  template <class F>
+  void for_each_candidate(F&& f) const {
+    for (std::size_t p = 0; p + 1 < outer_row_.size(); ++p)
+      for (std::size_t k = outer_row_[p], e = outer_row_end(p); k < e; ++k) f(p, outer_j_[k]);
+  }
   // Rows the last re-selection took over as they were (not selected again).
   std::size_t rows_taken_over() const {
     return std::size_t(std::count(row_kept_.begin(), row_kept_.end(), std::uint8_t(1)));
@@ -180,9 +186,23 @@ class SandPairs {
   ScratchVector<std::uint32_t> flag_counts_;         // flag_partners: per pair, the flags before it
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::vector<std::uint32_t> reach_;                 // block_reach()
+  std::vector<std::uint8_t> block_reached_;          // assign_slots' scratch
   std::size_t block_ = 1;
-  std::vector<std::uint32_t> outer_row_;  // CSR of the outer list
+  // The outer list in rooms, as the inner one: block b's (of outer_block_ particles) in
+  // [outer_room_[b], outer_room_[b + 1]), the used pairs [outer_room_[b], outer_end_[b]); row p
+  // begins at outer_row_[p] and ends at the next row's start or its block's end.
+  std::vector<std::uint32_t> outer_row_, outer_room_, outer_end_, outer_used_;
   AlignedVector<std::uint32_t> outer_j_;
+  std::size_t outer_block_ = 1, outer_live_ = 0;
+  std::size_t outer_row_end(std::size_t p) const;
+  void lay_out_outer(std::size_t n, std::size_t block);  // from one piece: outer_row_, fresh_j_
+  // partner_blocks_: per block, a bit per block (partner_words_ words) for the blocks its rows
+  // list a partner in; flag_partners reads only the blocks that reach a block with a flag
+  std::size_t partner_words_ = 0;
+  std::vector<std::uint64_t> partner_blocks_, flagged_blocks_;
+  void mark_partner_blocks(std::size_t b);
+  std::vector<std::uint8_t> block_changed_;  // refresh: per outer block, a row made anew
+  std::vector<std::uint8_t> block_flagged_;  // flag_partners: per outer block, a flagged particle
   // per-block scratch, kept across rebuilds (fresh pages are expensive on a VM)
   std::vector<ScratchVector<std::uint32_t>> block_j_;
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside

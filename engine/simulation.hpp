@@ -279,9 +279,11 @@ class Simulation {
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
   // The grains whose inner rows are selected again (renewed_), their reference centres moved to
-  // where they are: those relisted in the outer list (moved, may be null), those whose keep_all
-  // flag changed, and the others that drifted more than inner_renewal x inner_skin from theirs.
-  void renew_inner_references(const std::uint8_t* moved);
+  // where they are: at a prune, those whose keep_all flag changed and the others that drifted
+  // more than inner_renewal x inner_skin from theirs; at a partial rebuild, those relisted in
+  // the outer list (moved_) and those whose keep_all flag changed.
+  void renew_inner_references();
+  void renew_moved_references();
   InnerSelection inner_selection(bool incremental) const;
   void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
                           AlignedVector<double>& z) const;

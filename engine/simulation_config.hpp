@@ -63,12 +63,13 @@ struct SimulationConfig {
   // bench --partial-share`); not in checkpoints.
   double partial_drift = 0.25;
   double partial_share = 0.1;
-  // Inner-list re-selections (the inner skin used up, or a partial rebuild): only the grains
-  // that drifted more than inner_renewal x inner_skin from where they were last selected (and
-  // those relisted, or whose keep-all flag changed) are selected again, with the rows that
-  // list them; the other rows are taken over as they are. Physics unchanged (every contact is
-  // in the inner list either way). 0.1 over 0.25: the renewal at a partial rebuild then also
-  // spares most re-selections for the inner skin (measured: docs/performance/HISTORY.md).
+  // Inner-list re-selections: at a prune (the inner skin used up), only the grains that drifted
+  // more than inner_renewal x inner_skin from where they were last selected, and those whose
+  // keep-all flag changed, are selected again, with the rows that list them; at a partial
+  // rebuild, only the grains relisted and those whose flag changed (the crept ones wait for the
+  // next prune: renewing them there too selected rows in every block at every partial rebuild,
+  // 2026-12-25 in docs/PERFORMANCE.md). The other rows are taken over as they are. Physics
+  // unchanged (every contact is in the inner list either way).
   double inner_renewal = 0.1;
   // Fast grains keep every Verlet pair of theirs in the inner list and are not watched for the
   // inner skin (their rows need no re-selection): those that would use half the inner skin

@@ -3,6 +3,7 @@
 // the large bodies' candidate lists.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 #include <random>
 
@@ -87,25 +88,28 @@ void Simulation::flag_fast_particles() {
   const ParticleStore& s = store_;
   const std::size_t n = s.size(), block = config_.particle_block;
   keep_all_before_.swap(keep_all_);
-  keep_all_.assign(n, 0);
+  keep_all_.resize(n);
   // the speed that uses half the inner skin within `steps` steps
   auto speed = [&](double steps) { return 0.5 * config_.inner_skin / (steps * config_.time_step); };
   auto speed2 = [&](std::size_t i) {
     return s.vx[i] * s.vx[i] + s.vy[i] * s.vy[i] + s.vz[i] * s.vz[i];
   };
+  auto flag_above = [&](double limit) {  // keep_all_ = above the limit; per block, how many
+    block_fast_.assign(block_count(n, block), 0);
+    for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+      std::size_t count = 0;
+      for (std::size_t i = p0; i < p1; ++i) {
+        const bool fast = speed2(i) > limit * limit;
+        keep_all_[i] = fast, count += fast;
+      }
+      block_fast_[b] = count;
+    });
+    return std::accumulate(block_fast_.begin(), block_fast_.end(), std::size_t(0));
+  };
   const double horizon = speed(config_.fast_grain_steps);
-  block_fast_.assign(block_count(n, block), 0);
-  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    std::size_t count = 0;
-    for (std::size_t i = p0; i < p1; ++i) count += speed2(i) > horizon * horizon;
-    block_fast_[b] = count;
-  });
-  const std::size_t fast = std::accumulate(block_fast_.begin(), block_fast_.end(), std::size_t(0));
   // (see the config; a horizon under 16 steps is its own fallback)
-  const double limit = fast <= n / 50 ? horizon : std::max(horizon, speed(16.0));
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t i = p0; i < p1; ++i) keep_all_[i] = speed2(i) > limit * limit;
-  });
+  const double fallback = std::max(horizon, speed(16.0));
+  if (flag_above(horizon) > n / 50 && fallback > horizon) flag_above(fallback);
   for (const std::uint32_t p : body_contacts_.sand) keep_all_[p] = 1;
 }
 
@@ -123,14 +127,14 @@ void Simulation::prune() {
   // partners') are selected again; a switch selects every row
   const bool incremental = pruning_active_ && was_active;
   if (incremental)
-    renew_inner_references(nullptr);
+    renew_inner_references();
   else
     save_inner_reference();
   pairs_.reselect(inner_selection(incremental));
   ++prunes_;
 }
 
-void Simulation::renew_inner_references(const std::uint8_t* moved) {
+void Simulation::renew_inner_references() {
   const ParticleStore& s = store_;
   const std::size_t n = s.size();
   const double limit = config_.inner_renewal * config_.inner_skin;
@@ -140,9 +144,26 @@ void Simulation::renew_inner_references(const std::uint8_t* moved) {
       const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
                    dz = s.z[p] - inner_ref_z_[p];
       const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
-      const bool renew = (moved != nullptr && moved[p] != 0) ||
-                         keep_all_[p] != keep_all_before_[p] ||
-                         (keep_all_[p] == 0 && d2 > limit * limit);
+      const bool renew =
+          keep_all_[p] != keep_all_before_[p] || (keep_all_[p] == 0 && d2 > limit * limit);
+      renewed_[p] = renew;
+      if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
+    }
+  });
+}
+
+void Simulation::renew_moved_references() {
+  const ParticleStore& s = store_;
+  const std::size_t n = s.size();
+  renewed_.resize(n);
+  for_blocks(n, config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    const std::uint8_t *flag = keep_all_.data(), *before = keep_all_before_.data();
+    if (block_moved_[b] == 0 && std::memcmp(flag + p0, before + p0, p1 - p0) == 0) {
+      std::fill(renewed_.begin() + std::ptrdiff_t(p0), renewed_.begin() + std::ptrdiff_t(p1), 0);
+      return;  // (the common case: a block away from the disturbance)
+    }
+    for (std::size_t p = p0; p < p1; ++p) {
+      const bool renew = moved_[p] != 0 || flag[p] != before[p];
       renewed_[p] = renew;
       if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
     }
@@ -249,7 +270,8 @@ bool Simulation::rebuild_partially() {
   if (double(searched_since_full_ + moved) > config_.partial_share * double(n)) return false;
   searched_since_full_ += moved;
   grains_relisted_ += moved;
-  for_blocks(n, block, [&](std::size_t, std::size_t p0, std::size_t p1) {
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    if (block_moved_[b] == 0) return;
     for (std::size_t p = p0; p < p1; ++p)
       if (moved_[p] != 0) ref_x_[p] = s.x[p], ref_y_[p] = s.y[p], ref_z_[p] = s.z[p];
   });
@@ -259,10 +281,11 @@ bool Simulation::rebuild_partially() {
   grid_.rebin(at.x, at.y, at.z, n, moved_list_.data(), moved_list_.size());
   list_bodies();  // before the fast flags: they include the bodies' candidates
   flag_fast_particles();
-  // the inner rows: with pruning on, only those of the moved grains, of the others that
-  // drifted, and of their partners (as in prune)
+  // the inner rows: with pruning on, only those of the moved grains, of the grains whose
+  // keep_all flag changed, and of their partners (the grains that crept are left to the next
+  // prune: renewing them here selected rows in every block at every partial rebuild)
   if (pruning_active_)
-    renew_inner_references(moved_.data());
+    renew_moved_references();
   else
     save_inner_reference();
   pairs_.refresh(grid_, at, moved_.data(), config_.skin, inner_selection(pruning_active_));
@@ -280,7 +303,14 @@ std::size_t Simulation::flag_moved_grains() {
   moved_.resize(n);
   block_moved_.assign(nb, 0);
   block_still2_.assign(nb, 0.0);
+  // block_drift2_: each block's largest squared drift, computed as below (kick_drift_block)
+  const bool bounded = block_drift2_.size() == nb;
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    if (bounded && !(block_drift2_[b] > limit * limit)) {  // none moved: the scan's result
+      std::fill(moved_.begin() + std::ptrdiff_t(p0), moved_.begin() + std::ptrdiff_t(p1), 0);
+      block_still2_[b] = block_drift2_[b];
+      return;
+    }
     std::size_t count = 0;
     double still2 = 0.0;
     for (std::size_t p = p0; p < p1; ++p) {

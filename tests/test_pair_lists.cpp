@@ -196,6 +196,72 @@ TEST(InnerSelection, PartialRefreshGivesTheListOfAFullSelection) {
   EXPECT_GT(taken_over, 8 * n / 2);
 }
 
+// The outer pairs of a list, row by row.
+std::vector<std::pair<std::uint32_t, std::uint32_t>> candidates_of(const SandPairs& pairs) {
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> c;
+  pairs.for_each_candidate(
+      [&](std::size_t p, std::uint32_t q) { c.emplace_back(std::uint32_t(p), q); });
+  return c;
+}
+
+// The outer list lies in rooms per block too: a partial refresh rewrites the blocks whose rows
+// change in their rooms, and lays every block out again where one outgrows its room (here: a
+// block's grains drawn into a small cube, each then near all the others). Either way the outer
+// and inner lists are those a search of every grain at the listed centres gives.
+TEST(OuterList, BlocksRewrittenInTheirRoomsOrLaidOutAgainAreWhatASearchFinds) {
+  std::mt19937_64 rng(29);
+  Grains g = random_grains(3000, rng);
+  const std::size_t n = g.size();
+  SandPairs pairs = built_lists(g);
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  std::uniform_real_distribution<double> step(-0.5 * kSkin, 0.5 * kSkin), in_cube(0.0, 0.06);
+  for (int round = 0; round < 6; ++round) {
+    std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
+    std::fill(g.moved.begin(), g.moved.end(), std::uint8_t(0));
+    auto relist = [&](std::size_t p) {
+      g.rx[p] = g.s.x[p], g.ry[p] = g.s.y[p], g.rz[p] = g.s.z[p];
+      g.moved[p] = g.renewed[p] = 1;
+    };
+    const bool crowd = round % 2 == 1;  // rounds 1, 3, 5: one block's grains crowded
+    if (crowd) {
+      const std::size_t b = std::size_t(round) % (n / kBlock);  // (the block `crowded` below)
+      const double cx = 0.1 + 0.1 * round, cy = 0.3, cz = 0.15;
+      for (std::size_t p = b * kBlock; p < std::min(n, (b + 1) * kBlock); ++p) {
+        g.s.x[p] = cx + in_cube(rng), g.s.y[p] = cy + in_cube(rng), g.s.z[p] = cz + in_cube(rng);
+        relist(p);
+      }
+    } else {
+      for (int c = 0; c < 40; ++c) {
+        const std::size_t p = pick(rng);
+        g.s.x[p] += step(rng), g.s.y[p] += step(rng), g.s.z[p] += step(rng);
+        relist(p);
+      }
+    }
+    g.grid.bin(g.s.x.data(), g.s.y.data(), g.s.z.data(), n);
+    const std::size_t crowded = std::size_t(round) % (n / kBlock);
+    auto rows_of_crowded = [&](const SandPairs& list) {
+      std::size_t c = 0;
+      list.for_each_candidate([&](std::size_t p, std::uint32_t) { c += p / kBlock == crowded; });
+      return c;
+    };
+    const std::size_t before = rows_of_crowded(pairs);
+    pairs.refresh(g.grid, g.listed(), g.moved.data(), kSkin, g.selection(true));
+    const SandPairs searched = built_lists(g);
+    ASSERT_EQ(candidates_of(pairs), candidates_of(searched)) << "round " << round;
+    ASSERT_EQ(pairs.candidate_count(), searched.candidate_count()) << "round " << round;
+    if (crowd) {  // the crowded block outgrew its room (an eighth and 64 pairs of slack, whole
+                  // lines of 16)
+      EXPECT_GT(rows_of_crowded(pairs), before + before / 8 + 64 + 16) << "round " << round;
+    }
+    const std::vector<std::size_t> kp = pair_order(pairs), ks = pair_order(searched);
+    ASSERT_EQ(kp.size(), ks.size()) << "round " << round;
+    for (std::size_t m = 0; m < kp.size(); ++m)
+      ASSERT_TRUE(pairs.i[kp[m]] == searched.i[ks[m]] && pairs.j[kp[m]] == searched.j[ks[m]])
+          << round << " " << m;
+    expect_reach_of_pairs(pairs, n, "a partial refresh");
+  }
+}
+
 // A list re-selected in place, its rows shifted within their blocks' rooms, or laid out again
 // where a block outgrows its room or the blocks change size: it is the list a selection from
 // scratch gives (pair for pair, route for route) with every spring of a pair that stayed carried
