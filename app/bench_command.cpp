@@ -46,6 +46,10 @@ void add_bench_options(CLI::App& cmd, BenchOptions& o) {
                  "at an inner-list re-selection, the grains that drifted more than this share of "
                  "the inner skin get new references (and their rows are selected again)")
       ->check(CLI::Range(0.0, 0.5));
+  cmd.add_option("--partial-renewal", o.partial_renewal,
+                 "at a partial rebuild, the grains that drifted more than this share of the inner "
+                 "skin get new references (with the relisted ones)")
+      ->check(CLI::Range(0.0, 0.5));
   cmd.add_option("--fast-grain-steps", o.fast_grain_steps,
                  "grains that would use half the inner skin within this many steps keep all "
                  "their Verlet pairs in the inner list (while at most 2 % of the grains; else "
@@ -152,6 +156,7 @@ int run_bench(const BenchOptions& o) {
   sim->set_sort_every(o.sort_every);
   sim->set_partial_share(o.partial_share);
   sim->set_inner_renewal(o.inner_renewal);
+  sim->set_partial_renewal(o.partial_renewal);
   sim->set_fast_grain_steps(o.fast_grain_steps);
   const std::string pipeline = o.no_pipeline ? "never" : o.pipeline;  // (--no-pipeline: never)
   sim->set_pipeline(pipeline == "always"  ? Pipeline::always
@@ -201,7 +206,8 @@ int run_bench(const BenchOptions& o) {
     std::printf(
         "{\"ms_per_step\": %.4f, \"particle_steps_per_s\": %.6g, \"contacts_per_particle\": %.4f, "
         "\"rebuilds\": %llu, \"partial_rebuilds\": %llu, \"grains_relisted\": %llu, "
-        "\"partial_share\": %g, \"inner_renewal\": %g, \"fast_grain_steps\": %g, \"slot_stores\": "
+        "\"partial_share\": %g, \"inner_renewal\": %g, \"partial_renewal\": %g, "
+        "\"fast_grain_steps\": %g, \"slot_stores\": "
         "\"%s\", \"pipeline\": "
         "\"%s\", "
         "\"pipelined_steps\": "
@@ -215,9 +221,9 @@ int run_bench(const BenchOptions& o) {
         "%s, \"state_digest\": "
         "\"%016llx\"}\n",
         ms, pps, cpp, (unsigned long long)rebuilds, (unsigned long long)partial,
-        (unsigned long long)relisted, o.partial_share, o.inner_renewal, o.fast_grain_steps,
-        sim->config().streams_slot_records() ? "stream" : "cached", pipeline.c_str(),
-        (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
+        (unsigned long long)relisted, o.partial_share, o.inner_renewal, o.partial_renewal,
+        o.fast_grain_steps, sim->config().streams_slot_records() ? "stream" : "cached",
+        pipeline.c_str(), (unsigned long long)pipelined, (unsigned long long)body_rebuilds,
         (unsigned long long)(sim->prunes() - prunes0), sim->candidate_count(), o.threads,
         o.model.c_str(), sim->config().time_step, o.kernel.c_str(), o.ordering.c_str(),
         o.sort_every, sim->particle_count(), o.steps, o.rock ? "true" : "false", sim->pair_count(),

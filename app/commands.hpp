@@ -25,6 +25,7 @@ struct BenchOptions {
   int sort_every = 1;
   double partial_share = 0.1;        // SimulationConfig::partial_share
   double inner_renewal = 0.1;        // SimulationConfig::inner_renewal
+  double partial_renewal = 0.3;      // SimulationConfig::partial_renewal
   double fast_grain_steps = 64.0;    // SimulationConfig::fast_grain_steps
   std::string slot_stores = "auto";  // SimulationConfig::slot_stores: auto | stream | cached
   std::string pipeline = "timed";    // SimulationConfig::pipeline: timed, always, never

@@ -153,6 +153,7 @@ class Simulation {
   void set_sort_every(int n) { sort_every_ = n; }
   void set_partial_share(double share);                    // see SimulationConfig::partial_share
   void set_inner_renewal(double share);                    // see SimulationConfig::inner_renewal
+  void set_partial_renewal(double share);                  // see SimulationConfig::partial_renewal
   void set_fast_grain_steps(double steps);                 // see SimulationConfig::fast_grain_steps
   void set_pipeline(Pipeline p) { config_.pipeline = p; }  // see SimulationConfig::pipeline
   void set_slot_stores(SlotStores s) { config_.slot_stores = s; }  // (likewise)
@@ -279,9 +280,9 @@ class Simulation {
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
   // The grains whose inner rows are selected again (renewed_), their reference centres moved to
-  // where they are: at a prune, those whose keep_all flag changed and the others that drifted
-  // more than inner_renewal x inner_skin from theirs; at a partial rebuild, those relisted in
-  // the outer list (moved_) and those whose keep_all flag changed.
+  // where they are: those whose keep_all flag changed, the others that drifted more than
+  // inner_renewal x inner_skin from theirs (at a prune) or partial_renewal x inner_skin (at a
+  // partial rebuild), and at a partial rebuild those relisted in the outer list (moved_).
   void renew_inner_references();
   void renew_moved_references();
   InnerSelection inner_selection(bool incremental) const;

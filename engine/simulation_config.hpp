@@ -66,11 +66,15 @@ struct SimulationConfig {
   // Inner-list re-selections: at a prune (the inner skin used up), only the grains that drifted
   // more than inner_renewal x inner_skin from where they were last selected, and those whose
   // keep-all flag changed, are selected again, with the rows that list them; at a partial
-  // rebuild, only the grains relisted and those whose flag changed (the crept ones wait for the
-  // next prune: renewing them there too selected rows in every block at every partial rebuild,
-  // 2026-12-25 in docs/PERFORMANCE.md). The other rows are taken over as they are. Physics
-  // unchanged (every contact is in the inner list either way).
+  // rebuild, the grains relisted, those whose flag changed and those that drifted more than
+  // partial_renewal x inner_skin (the crept grains nearest the prune's limit, half the inner
+  // skin: renewing all above inner_renewal there selected rows in every block at every partial
+  // rebuild, renewing none made three times as many prunes; 2026-12-25 in docs/PERFORMANCE.md).
+  // The other rows are taken over as they are. Physics unchanged (every contact is in the inner
+  // list either way). Measurement knobs (`dem bench --inner-renewal`, `--partial-renewal`); not
+  // in checkpoints.
   double inner_renewal = 0.1;
+  double partial_renewal = 0.3;
   // Fast grains keep every Verlet pair of theirs in the inner list and are not watched for the
   // inner skin (their rows need no re-selection): those that would use half the inner skin
   // within fast_grain_steps steps at their speed, while they are at most 2 % of the grains;

@@ -155,15 +155,24 @@ void Simulation::renew_inner_references() {
 void Simulation::renew_moved_references() {
   const ParticleStore& s = store_;
   const std::size_t n = s.size();
+  const double limit = config_.partial_renewal * config_.inner_skin;
   renewed_.resize(n);
+  const bool bounded = block_inner_drift2_.size() == block_moved_.size();
   for_blocks(n, config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     const std::uint8_t *flag = keep_all_.data(), *before = keep_all_before_.data();
-    if (block_moved_[b] == 0 && std::memcmp(flag + p0, before + p0, p1 - p0) == 0) {
+    // block_inner_drift2_: the largest of the block's grains that were not flagged (those that
+    // are flagged now and were are not renewed; the others' flag changed)
+    if (bounded && block_moved_[b] == 0 && !(block_inner_drift2_[b] > limit * limit) &&
+        std::memcmp(flag + p0, before + p0, p1 - p0) == 0) {
       std::fill(renewed_.begin() + std::ptrdiff_t(p0), renewed_.begin() + std::ptrdiff_t(p1), 0);
       return;  // (the common case: a block away from the disturbance)
     }
     for (std::size_t p = p0; p < p1; ++p) {
-      const bool renew = moved_[p] != 0 || flag[p] != before[p];
+      const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
+                   dz = s.z[p] - inner_ref_z_[p];
+      const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
+      const bool renew =
+          moved_[p] != 0 || flag[p] != before[p] || (flag[p] == 0 && d2 > limit * limit);
       renewed_[p] = renew;
       if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
     }
@@ -329,6 +338,12 @@ void Simulation::set_inner_renewal(double share) {
   if (!(share >= 0.0 && share <= 0.5))
     throw Error("simulation: inner_renewal must be in [0, 0.5] (a share of the inner skin)");
   config_.inner_renewal = share;
+}
+
+void Simulation::set_partial_renewal(double share) {
+  if (!(share >= 0.0 && share <= 0.5))
+    throw Error("simulation: partial_renewal must be in [0, 0.5] (a share of the inner skin)");
+  config_.partial_renewal = share;
 }
 
 void Simulation::set_fast_grain_steps(double steps) {

@@ -297,7 +297,8 @@ namespace {
 // the last full rebuild are fewer than all). Returns the state and the body's, and the rebuilds
 // while the body falls.
 std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::uint64_t* partial,
-                                  std::uint64_t* pipelined = nullptr) {
+                                  std::uint64_t* pipelined = nullptr,
+                                  std::uint64_t* prunes = nullptr) {
   Simulation sim(c);
   fill_bed(sim, 1200, 5);
   sim.set_local_damping(0.5);
@@ -309,10 +310,11 @@ std::vector<double> rock_into_bed(SimulationConfig c, std::uint64_t* full, std::
   const BodyId rock = sim.add_large_sphere(
       {{0.2, 0.2, top + 0.065}, {0.2, 0.0, -1.0}, {}, 0.06, 0.5, 0, false, 0.0});
   const std::uint64_t full0 = sim.rebuilds(), partial0 = sim.partial_rebuilds(),
-                      pipelined0 = sim.pipelined_passes();
+                      pipelined0 = sim.pipelined_passes(), prunes0 = sim.prunes();
   sim.step(1500);
   *full = sim.rebuilds() - full0, *partial = sim.partial_rebuilds() - partial0;
   if (pipelined != nullptr) *pipelined = sim.pipelined_passes() - pipelined0;
+  if (prunes != nullptr) *prunes = sim.prunes() - prunes0;
   std::vector<double> state = test::state_by_id(sim);
   const LargeBody& b = sim.body(rock);
   for (const Vec3d& q : {b.position, b.velocity, b.spin})
@@ -343,6 +345,35 @@ TEST(PartialRebuild, ChangesNothingBitwiseInTheSameOrder) {
   std::size_t differing = 0;
   for (std::size_t k = 0; k < reference.size(); ++k) differing += reference[k] != with_partial[k];
   EXPECT_EQ(differing, 0u);
+}
+
+TEST(PartialRebuild, RenewalAtAPartialRebuildChangesNothingBitwise) {
+  // Which crept grains a partial rebuild gives new inner references (partial_renewal: those
+  // beyond this share of the inner skin) changes which rows are selected again and how often
+  // the inner list is pruned, never a contact: the same state bit for bit.
+  SimulationConfig c = bed_config(2);
+  c.partial_share = 1.0;  // (every rebuild a partial one: many of them)
+  std::uint64_t full = 0, partial = 0, prunes_none = 0, prunes_all = 0, prunes = 0;
+  c.partial_renewal = 0.5;  // none (a grain that far has set off a prune)
+  const auto none = rock_into_bed(c, &full, &partial, nullptr, &prunes_none);
+  EXPECT_GT(partial, 10u);
+  c.partial_renewal = 0.0;  // every grain that moved at all
+  const auto all = rock_into_bed(c, &full, &partial, nullptr, &prunes_all);
+  c.partial_renewal = 0.3;  // the default
+  const auto some = rock_into_bed(c, &full, &partial, nullptr, &prunes);
+  std::printf("prunes: %llu renewing none, %llu renewing all, %llu by default\n",
+              (unsigned long long)prunes_none, (unsigned long long)prunes_all,
+              (unsigned long long)prunes);
+  EXPECT_LT(prunes_all, prunes_none);  // (the knob does something)
+  ASSERT_EQ(none.size(), all.size());
+  ASSERT_EQ(none.size(), some.size());
+  std::size_t differing = 0;
+  for (std::size_t k = 0; k < none.size(); ++k)
+    differing += (none[k] != all[k]) + (none[k] != some[k]);
+  EXPECT_EQ(differing, 0u);
+  Simulation sim(bed_config(1));
+  EXPECT_THROW(sim.set_partial_renewal(0.6), Error);
+  EXPECT_THROW(sim.set_partial_renewal(-0.1), Error);
 }
 
 TEST(Determinism, PipelinedGatherChangesNothingBitwise) {
