@@ -243,7 +243,8 @@ void SandPairs::lay_out_outer(std::size_t n, std::size_t block) {
   outer_live_ = outer_row_[n];
   prefault(outer_j_, at + at / 8);
   outer_j_.resize(at);
-  partner_words_ = (nb + 63) / 64;
+  // (the masks take nb^2 / 64 words: past kMaskedBlocks blocks every block is read)
+  partner_words_ = nb <= kMaskedBlocks ? (nb + 63) / 64 : 0;
   partner_blocks_.resize(nb * partner_words_);
   for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t) {
     const std::size_t from = outer_row_[p0];
@@ -251,8 +252,8 @@ void SandPairs::lay_out_outer(std::size_t n, std::size_t block) {
               fresh_j_.begin() + std::ptrdiff_t(outer_end_[b] - outer_room_[b] + from),
               outer_j_.begin() + std::ptrdiff_t(outer_room_[b]));
   });
-  // the row starts moved with their blocks: block b's after every read of its first row's
-  for (std::size_t b = nb; b-- > 0;) {
+  // the row starts moved with their blocks (each block reads only its own rows' starts)
+  for (std::size_t b = 0; b < nb; ++b) {
     const std::size_t p0 = b * block, p1 = std::min(n, p0 + block), from = outer_row_[p0];
     for (std::size_t p = p0; p < p1; ++p)
       outer_row_[p] = std::uint32_t(outer_row_[p] - from + outer_room_[b]);
@@ -263,6 +264,7 @@ void SandPairs::lay_out_outer(std::size_t n, std::size_t block) {
 
 // partner_blocks_ of block b: the blocks of the partners its outer rows list.
 void SandPairs::mark_partner_blocks(std::size_t b) {
+  if (partner_words_ == 0) return;
   std::uint64_t* mask = partner_blocks_.data() + b * partner_words_;
   std::fill(mask, mask + partner_words_, 0);
   const BlockOf block_of(outer_block_);
@@ -416,6 +418,8 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
 }
 
 void SandPairs::reselect(const InnerSelection& sel) {
+  if (outer_row_.size() != sel.n + 1)
+    throw Error("sand pairs: a re-selection of a list built for another particle count");
   reselect_from(sel, nullptr, flag_partners(sel, nullptr));
 }
 
@@ -447,7 +451,8 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
     block_flagged_[b] = any != 0;
   });
   for (std::size_t b = 0; b < nob; ++b)
-    if (block_flagged_[b] != 0) flagged_blocks_[b / 64] |= std::uint64_t(1) << (b % 64);
+    if (block_flagged_[b] != 0 && partner_words_ != 0)
+      flagged_blocks_[b / 64] |= std::uint64_t(1) << (b % 64);
   // each row takes the flags of the partners it lists, without a loop per row (rows of 0 to
   // ~20 partners mispredict its exit once a row): per block, one flat pass counts each flag
   // over the pairs before each pair, and a row has a flag where its end's count passes its
@@ -460,7 +465,7 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
   flag_counts_.resize(outer_j_.size());
   for_blocks(n, ob, [&](std::size_t b, std::size_t p0, std::size_t p1) {
     const std::uint64_t* mask = partner_blocks_.data() + b * partner_words_;
-    bool reached = false;
+    bool reached = partner_words_ == 0;
     for (std::size_t w = 0; w < partner_words_; ++w) reached |= (mask[w] & flagged_blocks_[w]) != 0;
     if (!reached) return;
     const std::size_t k0 = outer_row_[p0], k1 = outer_end_[b];
@@ -481,7 +486,8 @@ bool SandPairs::flag_partners(const InnerSelection& sel, const std::uint8_t* mov
   return marked;
 }
 
-// The inner rows into each block's scratch (block_j_), row lengths into lengths[p + 1]: the
+// The inner rows into each block's scratch (block_j_), row lengths into lengths[p + 1] (0 for
+// the rows of a block with none to select, which is not visited): the
 // outer pairs with d < ri + rj + inner_skin at the reference centres, and every outer pair of a
 // particle in keep_all. A row that would be selected as it is (row_kept_[p]: an unchanged
 // outer row, neither p nor a partner renewed) is not tested and not written to the scratch.

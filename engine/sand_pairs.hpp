@@ -198,6 +198,7 @@ class SandPairs {
   void lay_out_outer(std::size_t n, std::size_t block);  // from one piece: outer_row_, fresh_j_
   // partner_blocks_: per block, a bit per block (partner_words_ words) for the blocks its rows
   // list a partner in; flag_partners reads only the blocks that reach a block with a flag
+  static constexpr std::size_t kMaskedBlocks = 4096;
   std::size_t partner_words_ = 0;
   std::vector<std::uint64_t> partner_blocks_, flagged_blocks_;
   void mark_partner_blocks(std::size_t b);
@@ -208,7 +209,8 @@ class SandPairs {
   std::vector<std::vector<std::uint32_t>> block_cross_;  // a block's pairs whose j is outside
   std::vector<std::size_t> offset_;
   // partial rebuild scratch: the moved particles; the pairs found per chunk of them, as (row,
-  // column); their CSR by row; the new outer list before it replaces the old
+  // column); their CSR by row; fresh_j_: the outer list in one piece (as a search gives it)
+  // before it is laid out in rooms, at a build and where a block outgrew its room
   std::vector<std::uint32_t> moved_list_;
   std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> chunk_found_;
   std::vector<std::uint32_t> added_row_, added_j_, fresh_row_, inner_row_;

@@ -71,8 +71,10 @@ struct SimulationConfig {
   // skin: renewing all above inner_renewal there selected rows in every block at every partial
   // rebuild, renewing none made three times as many prunes; 2026-12-25 in docs/PERFORMANCE.md).
   // The other rows are taken over as they are. Physics unchanged (every contact is in the inner
-  // list either way). Measurement knobs (`dem bench --inner-renewal`, `--partial-renewal`); not
-  // in checkpoints.
+  // list either way), as long as partial_renewal <= 0.5: a step with a rebuild is not checked
+  // for the inner skin, so a partial rebuild must renew every grain beyond half of it (the
+  // setter refuses more). Measurement knobs (`dem bench --inner-renewal`, `--partial-renewal`);
+  // not in checkpoints.
   double inner_renewal = 0.1;
   double partial_renewal = 0.3;
   // Fast grains keep every Verlet pair of theirs in the inner list and are not watched for the

@@ -291,8 +291,8 @@ bool Simulation::rebuild_partially() {
   list_bodies();  // before the fast flags: they include the bodies' candidates
   flag_fast_particles();
   // the inner rows: with pruning on, only those of the moved grains, of the grains whose
-  // keep_all flag changed, and of their partners (the grains that crept are left to the next
-  // prune: renewing them here selected rows in every block at every partial rebuild)
+  // keep_all flag changed, of the crept ones beyond partial_renewal x inner_skin, and of their
+  // partners (see the config)
   if (pruning_active_)
     renew_moved_references();
   else

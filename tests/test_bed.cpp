@@ -354,7 +354,7 @@ TEST(PartialRebuild, RenewalAtAPartialRebuildChangesNothingBitwise) {
   SimulationConfig c = bed_config(2);
   c.partial_share = 1.0;  // (every rebuild a partial one: many of them)
   std::uint64_t full = 0, partial = 0, prunes_none = 0, prunes_all = 0, prunes = 0;
-  c.partial_renewal = 0.5;  // none (a grain that far has set off a prune)
+  c.partial_renewal = 0.5;  // only those beyond the prune's limit (half the inner skin)
   const auto none = rock_into_bed(c, &full, &partial, nullptr, &prunes_none);
   EXPECT_GT(partial, 10u);
   c.partial_renewal = 0.0;  // every grain that moved at all

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numeric>
 #include <random>
 #include <string>
 #include <utility>
@@ -208,31 +209,64 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> candidates_of(const SandPai
 // change in their rooms, and lays every block out again where one outgrows its room (here: a
 // block's grains drawn into a small cube, each then near all the others). Either way the outer
 // and inner lists are those a search of every grain at the listed centres gives.
-TEST(OuterList, BlocksRewrittenInTheirRoomsOrLaidOutAgainAreWhatASearchFinds) {
+// The grains in the order of x: each block a slab, its rows' partners in a few blocks (as in
+// a Morton order: the blocks that list no flagged partner are skipped, and their masks matter).
+Grains sorted_by_x(Grains g) {
+  const std::size_t n = g.size();
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), std::size_t(0));
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return g.s.x[a] < g.s.x[b]; });
+  auto permute = [&](AlignedVector<double>& v) {
+    AlignedVector<double> w(n);
+    for (std::size_t k = 0; k < n; ++k) w[k] = v[order[k]];
+    v.swap(w);
+  };
+  for (auto* v : {&g.s.x, &g.s.y, &g.s.z, &g.s.radius}) permute(*v);
+  g.rx = g.s.x, g.ry = g.s.y, g.rz = g.s.z;
+  g.grid.bin(g.s.x.data(), g.s.y.data(), g.s.z.data(), n);
+  return g;
+}
+
+void expect_refreshes_as_searched(bool slabs) {
   std::mt19937_64 rng(29);
-  Grains g = random_grains(3000, rng);
+  Grains g = slabs ? sorted_by_x(random_grains(3000, rng)) : random_grains(3000, rng);
   const std::size_t n = g.size();
   SandPairs pairs = built_lists(g);
-  std::uniform_int_distribution<std::size_t> pick(0, n - 1);
+  // moved grains: anywhere, or (slabs) in a window of three blocks
+  std::uniform_int_distribution<std::size_t> pick(0, n - 1), window(0, n / kBlock - 3),
+      in_window(0, 3 * kBlock - 1);
   std::uniform_real_distribution<double> step(-0.5 * kSkin, 0.5 * kSkin), in_cube(0.0, 0.06);
-  for (int round = 0; round < 6; ++round) {
+  // rounds 40 and 41: a grain of the last block visits one of the second block (its row lists
+  // it: the block's partner blocks change) and goes home again (the row drops it: only the
+  // block's new partner blocks lead flag_partners to it)
+  const std::size_t visitor = n - 10, host = kBlock + 5;
+  const double home[3] = {g.s.x[visitor], g.s.y[visitor], g.s.z[visitor]};
+  for (int round = 0; round < 42; ++round) {
     std::fill(g.renewed.begin(), g.renewed.end(), std::uint8_t(0));
     std::fill(g.moved.begin(), g.moved.end(), std::uint8_t(0));
     auto relist = [&](std::size_t p) {
       g.rx[p] = g.s.x[p], g.ry[p] = g.s.y[p], g.rz[p] = g.s.z[p];
       g.moved[p] = g.renewed[p] = 1;
     };
-    const bool crowd = round % 2 == 1;  // rounds 1, 3, 5: one block's grains crowded
-    if (crowd) {
+    const bool crowd = round % 10 == 9;  // rounds 9, 19, ...: one block's grains crowded
+    if (round >= 40) {
+      const double gap = g.s.radius[host] + g.s.radius[visitor] + 0.5 * kSkin;
+      g.s.x[visitor] = round == 40 ? g.s.x[host] : home[0];
+      g.s.y[visitor] = round == 40 ? g.s.y[host] + gap : home[1];
+      g.s.z[visitor] = round == 40 ? g.s.z[host] : home[2];
+      relist(visitor);
+    } else if (crowd) {
       const std::size_t b = std::size_t(round) % (n / kBlock);  // (the block `crowded` below)
-      const double cx = 0.1 + 0.1 * round, cy = 0.3, cz = 0.15;
+      const double cx = 0.05 + 0.1 * (round % 5), cy = 0.3, cz = 0.15;
       for (std::size_t p = b * kBlock; p < std::min(n, (b + 1) * kBlock); ++p) {
         g.s.x[p] = cx + in_cube(rng), g.s.y[p] = cy + in_cube(rng), g.s.z[p] = cz + in_cube(rng);
         relist(p);
       }
     } else {
+      const std::size_t first = window(rng) * kBlock;
       for (int c = 0; c < 40; ++c) {
-        const std::size_t p = pick(rng);
+        const std::size_t p = slabs ? std::min(n - 1, first + in_window(rng)) : pick(rng);
         g.s.x[p] += step(rng), g.s.y[p] += step(rng), g.s.z[p] += step(rng);
         relist(p);
       }
@@ -260,6 +294,14 @@ TEST(OuterList, BlocksRewrittenInTheirRoomsOrLaidOutAgainAreWhatASearchFinds) {
           << round << " " << m;
     expect_reach_of_pairs(pairs, n, "a partial refresh");
   }
+}
+
+TEST(OuterList, BlocksRewrittenInTheirRoomsOrLaidOutAgainAreWhatASearchFinds) {
+  expect_refreshes_as_searched(false);
+}
+
+TEST(OuterList, InSlabsTheBlocksWithNoFlaggedPartnerAreSkippedAsSearched) {
+  expect_refreshes_as_searched(true);
 }
 
 // A list re-selected in place, its rows shifted within their blocks' rooms, or laid out again
