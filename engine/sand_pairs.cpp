@@ -27,6 +27,12 @@ struct BlockOf {
   int shift;
 };
 
+// A block's room for `used` pairs: the slack an eighth and `extra` pairs, in whole lines of 16
+// (of the double columns), so that every room starts on a cache line.
+std::size_t room_for(std::size_t used, std::size_t extra) {
+  return (used + used / 8 + extra + 15) / 16 * 16;
+}
+
 // Rows [p0, p1) in order: each maximal run [pa, pb) of rows taken over as they are (kept(p)),
 // possibly empty, to take_over(pa, pb), and each other row p to make(p).
 template <class Kept, class TakeOver, class Make>
@@ -234,7 +240,7 @@ void SandPairs::lay_out_outer(std::size_t n, std::size_t block) {
   for (std::size_t b = 0; b < nb; ++b) {
     const std::size_t p0 = b * block, p1 = std::min(n, p0 + block);
     const std::size_t used = outer_row_[p1] - outer_row_[p0];
-    const std::size_t room = (used + used / 8 + 64 + 15) / 16 * 16;
+    const std::size_t room = room_for(used, 64);
     if (at + room >= kLocal) throw Error("sand pairs: more than 2^32 - 1 outer pairs");
     outer_room_[b] = std::uint32_t(at), outer_end_[b] = std::uint32_t(at + used);
     at += room;
@@ -379,7 +385,7 @@ void SandPairs::refresh(const CellGrid& grid, const ListedCentres& at, const std
     scratch.resize(at_k);
     outer_used_[b] = std::uint32_t(at_k);
   });
-  bool fits = outer_room_.size() == nob + 1;
+  bool fits = true;  // (the rooms are those of these blocks: the particle count is checked)
   for (std::size_t b = 0; fits && b < nob; ++b)
     fits = outer_used_[b] <= outer_room_[b + 1] - outer_room_[b];
   if (fits) {  // each changed block into its own room
@@ -558,8 +564,7 @@ std::size_t SandPairs::lay_out_rooms(const std::vector<std::uint32_t>& used) {
   room_.resize(nb + 1);
   end_.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) {
-    // the slack: an eighth, and a few lines of pairs, whole lines of the double columns
-    const std::size_t room = (used[b] + used[b] / 8 + 32 + 15) / 16 * 16;
+    const std::size_t room = room_for(used[b], 32);
     if (at + room >= kLocal) throw Error("sand pairs: more than 2^32 - 1 pairs in the list");
     room_[b] = std::uint32_t(at), end_[b] = std::uint32_t(at + used[b]);
     at += room, live += used[b];
@@ -854,15 +859,13 @@ void SandPairs::assign_slots(std::size_t n, std::size_t nb) {
   slot_owner_.resize(slots);
   reach_.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) reach_[b] = std::uint32_t(b);
-  // reach: a block's is the first block (in this order) that routes a pair into it
-  block_reached_.assign(nb, 0);
   const BlockOf block_of(block_);
   for (std::size_t b = 0; b < nb; ++b)
     for (const std::uint32_t k : block_cross_[b]) {
       const std::uint32_t q = j[k];
       slot_owner_[route_[k] = fill_[q]++] = q;
-      const std::size_t to = block_of(q);
-      if (block_reached_[to] == 0) block_reached_[to] = 1, reach_[to] = std::uint32_t(b);
+      std::uint32_t& reach = reach_[block_of(q)];
+      reach = std::min(reach, std::uint32_t(b));
     }
   sums.resize(kOutStride * n);     // no zero fill: each block's run clears its own sums
   out.resize(kOutStride * slots);  // no zero fill: the kernel writes every slot it routes to

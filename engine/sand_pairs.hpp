@@ -186,7 +186,6 @@ class SandPairs {
   ScratchVector<std::uint32_t> flag_counts_;         // flag_partners: per pair, the flags before it
   AlignedVector<std::uint32_t> route_, slot_owner_;  // slot_owner_[slot]: the slot's particle
   std::vector<std::uint32_t> reach_;                 // block_reach()
-  std::vector<std::uint8_t> block_reached_;          // assign_slots' scratch
   std::size_t block_ = 1;
   // The outer list in rooms, as the inner one: block b's (of outer_block_ particles) in
   // [outer_room_[b], outer_room_[b + 1]), the used pairs [outer_room_[b], outer_end_[b]); row p

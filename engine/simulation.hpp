@@ -280,11 +280,10 @@ class Simulation {
   void prune();  // re-select the inner pair list from the outer one
   void save_inner_reference();
   // The grains whose inner rows are selected again (renewed_), their reference centres moved to
-  // where they are: those whose keep_all flag changed, the others that drifted more than
-  // inner_renewal x inner_skin from theirs (at a prune) or partial_renewal x inner_skin (at a
-  // partial rebuild), and at a partial rebuild those relisted in the outer list (moved_).
-  void renew_inner_references();
-  void renew_moved_references();
+  // where they are: those whose keep_all flag changed, the others that drifted more than share x
+  // inner_skin from theirs (inner_renewal at a prune, partial_renewal at a partial rebuild), and
+  // those relisted in the outer list (moved, null at a prune).
+  void renew_inner_references(double share, const std::uint8_t* moved);
   InnerSelection inner_selection(bool incremental) const;
   void snapshot_positions(AlignedVector<double>& x, AlignedVector<double>& y,
                           AlignedVector<double>& z) const;

@@ -127,52 +127,37 @@ void Simulation::prune() {
   // partners') are selected again; a switch selects every row
   const bool incremental = pruning_active_ && was_active;
   if (incremental)
-    renew_inner_references();
+    renew_inner_references(config_.inner_renewal, nullptr);
   else
     save_inner_reference();
   pairs_.reselect(inner_selection(incremental));
   ++prunes_;
 }
 
-void Simulation::renew_inner_references() {
+void Simulation::renew_inner_references(double share, const std::uint8_t* moved) {
   const ParticleStore& s = store_;
-  const std::size_t n = s.size();
-  const double limit = config_.inner_renewal * config_.inner_skin;
+  const std::size_t n = s.size(), block = config_.particle_block;
+  const double limit = share * config_.inner_skin;
   renewed_.resize(n);
-  for_blocks(n, config_.particle_block, [&](std::size_t, std::size_t p0, std::size_t p1) {
-    for (std::size_t p = p0; p < p1; ++p) {
-      const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
-                   dz = s.z[p] - inner_ref_z_[p];
-      const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
-      const bool renew =
-          keep_all_[p] != keep_all_before_[p] || (keep_all_[p] == 0 && d2 > limit * limit);
-      renewed_[p] = renew;
-      if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
-    }
-  });
-}
-
-void Simulation::renew_moved_references() {
-  const ParticleStore& s = store_;
-  const std::size_t n = s.size();
-  const double limit = config_.partial_renewal * config_.inner_skin;
-  renewed_.resize(n);
-  const bool bounded = block_inner_drift2_.size() == block_moved_.size();
-  for_blocks(n, config_.particle_block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
-    const std::uint8_t *flag = keep_all_.data(), *before = keep_all_before_.data();
-    // block_inner_drift2_: the largest of the block's grains that were not flagged (those that
-    // are flagged now and were are not renewed; the others' flag changed)
-    if (bounded && block_moved_[b] == 0 && !(block_inner_drift2_[b] > limit * limit) &&
+  // block_inner_drift2_: each block's largest squared drift of the grains not flagged during the
+  // step (computed as below); a grain flagged now and then is not renewed, any other whose flag
+  // changed is: a block under the limit with no flag changed and none moved renews none
+  const bool bounded = block_inner_drift2_.size() == block_count(n, block) &&
+                       (moved == nullptr || block_moved_.size() == block_inner_drift2_.size());
+  const std::uint8_t *flag = keep_all_.data(), *before = keep_all_before_.data();
+  for_blocks(n, block, [&](std::size_t b, std::size_t p0, std::size_t p1) {
+    if (bounded && (moved == nullptr || block_moved_[b] == 0) &&
+        !(block_inner_drift2_[b] > limit * limit) &&
         std::memcmp(flag + p0, before + p0, p1 - p0) == 0) {
       std::fill(renewed_.begin() + std::ptrdiff_t(p0), renewed_.begin() + std::ptrdiff_t(p1), 0);
-      return;  // (the common case: a block away from the disturbance)
+      return;  // (a block away from the disturbance)
     }
     for (std::size_t p = p0; p < p1; ++p) {
       const double dx = s.x[p] - inner_ref_x_[p], dy = s.y[p] - inner_ref_y_[p],
                    dz = s.z[p] - inner_ref_z_[p];
       const double d2 = dx * dx + dy * dy + dz * dz;  // as kick_drift_block
-      const bool renew =
-          moved_[p] != 0 || flag[p] != before[p] || (flag[p] == 0 && d2 > limit * limit);
+      const bool renew = (moved != nullptr && moved[p] != 0) || flag[p] != before[p] ||
+                         (flag[p] == 0 && d2 > limit * limit);
       renewed_[p] = renew;
       if (renew) inner_ref_x_[p] = s.x[p], inner_ref_y_[p] = s.y[p], inner_ref_z_[p] = s.z[p];
     }
@@ -294,7 +279,7 @@ bool Simulation::rebuild_partially() {
   // keep_all flag changed, of the crept ones beyond partial_renewal x inner_skin, and of their
   // partners (see the config)
   if (pruning_active_)
-    renew_moved_references();
+    renew_inner_references(config_.partial_renewal, moved_.data());
   else
     save_inner_reference();
   pairs_.refresh(grid_, at, moved_.data(), config_.skin, inner_selection(pruning_active_));
